@@ -1,0 +1,34 @@
+"""asapcore: generalized As-Similar-As-Possible warping of square grids (Qt-free core).
+
+>>> from asapcore import Grid, LinePair, Warper
+>>> grid = Grid.for_image(800, 600, cells=60)
+>>> warper = Warper(grid, alpha=1.0, beta=1e-3)
+>>> warp = warper.solve([LinePair(moving=((100, 100), (700, 120)),
+...                               reference=((90, 110), (690, 100)), id=1)])
+"""
+from .constraints import BORDER_CONDITIONS, LINE_KINDS, LinePair, PointPair
+from .energy import PRESETS, preset, quad_matrices, square_matrix, triangle_matrices
+from .errors import ConstraintConflict, ConstraintError, RephotoError
+from .grid import Grid
+from .solver import Warper
+from .warp import Warp
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BORDER_CONDITIONS",
+    "LINE_KINDS",
+    "ConstraintConflict",
+    "ConstraintError",
+    "Grid",
+    "LinePair",
+    "PRESETS",
+    "PointPair",
+    "RephotoError",
+    "Warp",
+    "Warper",
+    "preset",
+    "quad_matrices",
+    "square_matrix",
+    "triangle_matrices",
+]

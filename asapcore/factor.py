@@ -1,0 +1,53 @@
+"""A sparse symmetric positive definite factorisation, solved many times.
+
+CHOLMOD through the ``cholespy`` wheel is used when it imports (measured faster to solve than
+SuperLU here: 0.27 ms vs 1.05 ms for one right-hand side at 61^2 vertices, 9 ms vs 12 ms at
+201^2); scipy's SuperLU is the fallback, so the core still works without it.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+__all__ = ["SPDFactor"]
+
+try:  # pragma: no cover - exercised whichever way the machine is set up
+    from cholespy import CholeskySolverD, MatrixType
+
+    HAVE_CHOLMOD = True
+except ImportError:  # pragma: no cover
+    HAVE_CHOLMOD = False
+
+
+class SPDFactor:
+    """Factor ``K`` once; :meth:`solve` right-hand sides of shape (n,) or (n, k)."""
+
+    def __init__(self, matrix: sp.spmatrix, backend: str | None = None):
+        k = sp.coo_matrix(matrix)
+        if k.shape[0] != k.shape[1]:
+            raise ValueError("matrix must be square")
+        self.n = k.shape[0]
+        self.backend = backend or ("cholmod" if HAVE_CHOLMOD else "superlu")
+        if self.backend == "cholmod":
+            if not HAVE_CHOLMOD:
+                raise RuntimeError("cholespy is not installed")
+            self._solver = CholeskySolverD(
+                self.n, k.row.astype(np.int32), k.col.astype(np.int32), k.data.astype(np.float64), MatrixType.COO
+            )
+        elif self.backend == "superlu":
+            self._lu = spla.splu(k.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
+        else:
+            raise ValueError(f"unknown backend {backend!r}")
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        b = np.ascontiguousarray(rhs, dtype=np.float64)
+        if b.shape[0] != self.n:
+            raise ValueError(f"right-hand side has {b.shape[0]} rows, expected {self.n}")
+        if b.size == 0:
+            return np.zeros_like(b)
+        if self.backend == "cholmod":
+            x = np.zeros_like(b)
+            self._solver.solve(b, x)
+            return x
+        return self._lu.solve(b)

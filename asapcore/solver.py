@@ -1,0 +1,467 @@
+"""The prefactored, exact constrained solve (paper sections 3.5 and 3.6).
+
+Problem (4): minimise ``x^T M x`` over the real 2n vertex coordinates ``x`` subject to
+``C x = d``, where ``M`` is the real form of ``L(alpha, beta)``.  We solve for the displacement
+``delta = x - g`` from the undeformed grid ``g`` (``M g = 0``, so the energy is
+``delta^T M delta``); border conditions fix some coordinates of ``delta`` to zero.
+
+``M`` is singular (free border): its null space ``N`` holds the four similarity motions.
+Following the idea of Jacobson's extension of the Schur complement trick, we factor the
+positive definite ``K = M + E^T E`` (``E`` picks both coordinates of two vertices), for which
+``E K^-1 E^T = I``; this makes the exact solution
+
+    delta = K^-1 C^T lam + N a,   [[C K^-1 C^T, C N], [(C N)^T, 0]] [lam; a] = [r; 0]
+
+with ``r = d - C g``.  No regularisation enters: the result is the minimiser of problem (4).
+When the constraints leave part of the similarity freedom open (none, or one point), the
+remaining null-space motion is chosen to move the grid least (smallest ``|N^T delta|``).
+
+What is kept between solves
+---------------------------
+``Gamma``: the entries of ``K^-1`` between every grid coordinate that some constraint touches
+(one sparse solve per new vertex, two when the border breaks the quarter-turn symmetry).
+``A0`` blocks: ``C0_k K^-1 C0_l^T`` for the samples of each pair of constraints, keyed by the
+moving-side geometry.  A reference-side edit changes only the rows ``T`` applied to the samples,
+so it costs small dense products, a dense factorisation of size (number of rows), and one
+back-substitution with the sparse factor for the final vertex positions.  A moving-side edit
+adds the solves for the vertices its new samples touch that were not touched before.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+import scipy.linalg as la
+import scipy.sparse as sp
+from scipy.linalg import lapack
+
+from .assembly import assemble_grid, real_form
+from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
+from .errors import ConstraintConflict, ConstraintError
+from .factor import SPDFactor
+from .grid import Grid
+from .warp import Warp
+
+__all__ = ["Warper", "fixed_dofs", "constraint_rows"]
+
+
+def fixed_dofs(grid: Grid, border: str) -> np.ndarray:
+    """Real coordinates (x block then y block) held in place by a border condition.
+
+    ``fixed``: both coordinates of every border vertex.  ``sliding``: the coordinate across
+    the border (x on the left and right sides, y on the top and bottom), so border vertices
+    slide along their straight border line; corners keep both.
+    """
+    if border not in BORDER_CONDITIONS:
+        raise ValueError(f"unknown border condition {border!r} (expected one of {', '.join(BORDER_CONDITIONS)})")
+    n = grid.n_vertices
+    if border == "free":
+        return np.zeros(0, dtype=np.int64)
+    b = grid.border_vertices
+    if border == "fixed":
+        return np.concatenate([b, b + n])
+    jj, ii = np.divmod(np.arange(n), grid.nx + 1)
+    xs = np.flatnonzero((ii == 0) | (ii == grid.nx))
+    ys = np.flatnonzero((jj == 0) | (jj == grid.ny))
+    return np.concatenate([xs, ys + n])
+
+
+@dataclass
+class _Samples:
+    """Moving-side data of one constraint: where its samples sit in the grid."""
+
+    vertices: np.ndarray  # (V,) unique grid vertices touched
+    dofs: np.ndarray  # (2V,) their real coordinates, ordered (v0x, v0y, v1x, v1y, ...)
+    Wd: np.ndarray  # (2s, 2V): sample coordinates as combinations of those dofs
+    index: np.ndarray  # (s, 4)
+    weight: np.ndarray  # (s, 4)
+
+
+def _samples(grid: Grid, points: np.ndarray) -> _Samples:
+    n = grid.n_vertices
+    index, weight = grid.interpolation(points)
+    verts, local = np.unique(index, return_inverse=True)
+    local = local.reshape(index.shape)
+    s, nv = len(points), len(verts)
+    wd = np.zeros((2 * s, 2 * nv))
+    rows = np.repeat(np.arange(s), 4)
+    np.add.at(wd, (2 * rows, 2 * local.ravel()), weight.ravel())
+    np.add.at(wd, (2 * rows + 1, 2 * local.ravel() + 1), weight.ravel())
+    dofs = np.stack([verts, verts + n], axis=1).ravel()
+    return _Samples(verts, dofs, wd, index, weight)
+
+
+def constraint_rows(grid: Grid, compiled: Sequence[CompiledConstraint]) -> tuple[sp.csr_matrix, np.ndarray, list]:
+    """The global sparse rows ``C x = d`` of compiled constraints (for checks and baselines).
+
+    Returns ``C`` of shape (m, 2n), ``d`` of shape (m,), and the owning id of each row.
+    """
+    blocks, rhs, owners = [], [], []
+    n = grid.n_vertices
+    for cc in compiled:
+        smp = _samples(grid, cc.samples)
+        local = sp.csr_matrix(cc.T @ smp.Wd)
+        cols = smp.dofs[local.indices]
+        blocks.append(sp.csr_matrix((local.data, cols, local.indptr), shape=(local.shape[0], 2 * n)))
+        rhs.append(cc.d)
+        owners += [cc.id] * len(cc.d)
+    if not blocks:
+        return sp.csr_matrix((0, 2 * n)), np.zeros(0), []
+    return sp.vstack(blocks, format="csr"), np.concatenate(rhs), owners
+
+
+class Warper:
+    """Everything about one (grid, alpha, beta, border) that does not depend on constraints.
+
+    Parameters
+    ----------
+    grid : Grid over the moving photo.
+    alpha, beta : float
+        The square-cell energy ``S = alpha a a^* + beta b b^*``; both must be positive (the
+        AAAP limit is approached with beta in [1e-4, 1e-2]).
+    border : {"free", "fixed", "sliding"}
+    samples_per_cell : default sampling density of line constraints.
+
+    Notes
+    -----
+    :meth:`solve` takes the complete current list of constraints every time and works out
+    itself what changed since earlier solves.  A Warper is not thread-safe: use one per thread.
+    """
+
+    #: keep at most this many vertices' Green's-function entries between solves
+    max_cached_vertices = 6000
+
+    def __init__(
+        self,
+        grid: Grid,
+        alpha: float = 1.0,
+        beta: float = 1e-3,
+        border: str = "free",
+        samples_per_cell: float = 1.0,
+        backend: str | None = None,
+    ):
+        t0 = time.perf_counter()
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise ValueError(f"alpha must be positive, got {alpha}")
+        if not (np.isfinite(beta) and beta > 0):
+            raise ValueError(
+                f"beta must be positive, got {beta}: at beta = 0 the energy has a null space as large as the "
+                "border (section 3.2); use beta in [1e-4, 1e-2] for AAAP"
+            )
+        if not (np.isfinite(samples_per_cell) and samples_per_cell > 0):
+            raise ValueError("samples_per_cell must be positive")
+        self.grid = grid
+        self.alpha = float(alpha)
+        self.beta = float(beta)
+        self.border = border
+        self.samples_per_cell = float(samples_per_cell)
+        n = grid.n_vertices
+        self._n = n
+        self.M = real_form(assemble_grid(grid, self.alpha, self.beta))
+        self._g = np.concatenate([grid.vertices[:, 0], grid.vertices[:, 1]])
+        fixed = fixed_dofs(grid, border)
+        is_free = np.ones(2 * n, dtype=bool)
+        is_free[fixed] = False
+        self._free = np.flatnonzero(is_free)
+        self._free_pos = np.full(2 * n, -1, dtype=np.int64)
+        self._free_pos[self._free] = np.arange(len(self._free))
+        # Quarter-turn symmetry: K^-1 commutes with J when the fixed set is J-invariant.
+        self._j_symmetric = bool(np.array_equal(is_free[:n], is_free[n:]))
+        if border == "free":
+            gx, gy = grid.vertices[:, 0], grid.vertices[:, 1]
+            one, zero = np.ones(n), np.zeros(n)
+            basis = np.stack(
+                [np.r_[one, zero], np.r_[zero, one], np.r_[gx, gy], np.r_[-gy, gx]], axis=1
+            )
+            self._N, _ = np.linalg.qr(basis)
+            pins = np.array([0, n, n - 1, 2 * n - 1])  # both coordinates of two opposite corners
+            E = sp.coo_matrix((np.ones(4), (np.arange(4), pins)), shape=(4, 2 * n))
+            K = (self.M + E.T @ E).tocsr()
+        else:
+            self._N = np.zeros((2 * n, 0))
+            K = self.M.tocsr()
+        t1 = time.perf_counter()
+        Kff = K[self._free][:, self._free]
+        self._factor = SPDFactor(Kff, backend)
+        t2 = time.perf_counter()
+        self.assembly_ms = (t1 - t0) * 1e3
+        self.factor_ms = (t2 - t1) * 1e3
+        # caches
+        self._slot: dict[int, int] = {}
+        self._gamma = np.zeros((0, 0))
+        self._samples_cache: dict[tuple, _Samples] = {}
+        self._compiled_cache: dict[Constraint, CompiledConstraint] = {}
+        self._a0_cache: dict[tuple, np.ndarray] = {}
+        self.last_stats: dict = {}
+
+    # --- sparse solves ---------------------------------------------------------------------
+    def _solve_full(self, rhs: np.ndarray) -> np.ndarray:
+        """``K^-1 rhs`` on the free coordinates, zero on the fixed ones; rhs (2n,) or (2n, k)."""
+        out = np.zeros_like(rhs, dtype=float)
+        out[self._free] = self._factor.solve(rhs[self._free])
+        return out
+
+    def _ensure_vertices(self, vertices: np.ndarray) -> int:
+        """Add Green's-function entries for vertices not yet in ``Gamma``; returns the count."""
+        new = [int(v) for v in np.unique(vertices) if int(v) not in self._slot]
+        if not new:
+            return 0
+        if len(self._slot) + len(new) > self.max_cached_vertices:
+            self._slot.clear()
+            self._gamma = np.zeros((0, 0))
+            self._a0_cache.clear()
+            new = [int(v) for v in np.unique(vertices)]
+        n = self._n
+        old = len(self._slot)
+        total = old + len(new)
+        cap = self._gamma.shape[0] // 2
+        if total > cap:
+            grown = np.zeros((2 * max(total, 2 * cap, 64),) * 2)
+            grown[: 2 * old, : 2 * old] = self._gamma[: 2 * old, : 2 * old]
+            self._gamma = grown
+        for k, v in enumerate(new):
+            self._slot[v] = old + k
+        new_arr = np.asarray(new)
+        if self._j_symmetric:
+            rhs = np.zeros((2 * n, len(new)))
+            rhs[new_arr, np.arange(len(new))] = 1.0
+            colx = self._solve_full(rhs)
+            coly = np.concatenate([-colx[n:], colx[:n]])  # J applied to each column
+            cols = np.empty((2 * n, 2 * len(new)))
+            cols[:, 0::2], cols[:, 1::2] = colx, coly
+        else:
+            rhs = np.zeros((2 * n, 2 * len(new)))
+            rhs[new_arr, 2 * np.arange(len(new))] = 1.0
+            rhs[new_arr + n, 2 * np.arange(len(new)) + 1] = 1.0
+            cols = self._solve_full(rhs)
+        verts = np.fromiter(self._slot.keys(), dtype=np.int64, count=total)
+        slots = np.fromiter(self._slot.values(), dtype=np.int64, count=total)
+        gamma_rows = np.empty(2 * total, dtype=np.int64)
+        gamma_rows[0::2], gamma_rows[1::2] = 2 * slots, 2 * slots + 1
+        dof_rows = np.empty(2 * total, dtype=np.int64)
+        dof_rows[0::2], dof_rows[1::2] = verts, verts + n
+        new_idx = np.arange(2 * old, 2 * total)
+        block = cols[dof_rows]  # (2 total, 2 new)
+        self._gamma[np.ix_(gamma_rows, new_idx)] = block
+        self._gamma[np.ix_(new_idx, gamma_rows)] = block.T
+        return len(new)
+
+    def _gamma_index(self, smp: _Samples) -> np.ndarray:
+        slots = np.array([self._slot[int(v)] for v in smp.vertices])
+        out = np.empty(2 * len(slots), dtype=np.int64)
+        out[0::2], out[1::2] = 2 * slots, 2 * slots + 1
+        return out
+
+    # --- compiling constraints -------------------------------------------------------------
+    def _compile(self, c: Constraint) -> CompiledConstraint:
+        cc = self._compiled_cache.get(c)
+        if cc is None:
+            cc = compile_constraint(c, self.grid.extent, self.grid.cell_size, self.samples_per_cell)
+            self._compiled_cache[c] = cc
+        return cc
+
+    def _sample_data(self, cc: CompiledConstraint) -> _Samples:
+        smp = self._samples_cache.get(cc.moving_key)
+        if smp is None:
+            smp = _samples(self.grid, cc.samples)
+            self._samples_cache[cc.moving_key] = smp
+        return smp
+
+    # --- the solve -------------------------------------------------------------------------
+    def solve(self, constraints: Iterable[Constraint]) -> Warp:
+        """Solve problem (4) for the given constraints and return the warp.
+
+        Raises
+        ------
+        ConstraintError : a constraint is malformed (message names it).
+        ConstraintConflict : the constraints cannot all hold (``ids`` names those involved).
+        """
+        t_start = time.perf_counter()
+        items = check_ids(constraints)
+        compiled = [self._compile(c) for c in items]
+        smps = [self._sample_data(cc) for cc in compiled]
+        t_compile = time.perf_counter()
+        all_vertices = np.concatenate([s.vertices for s in smps]) if smps else np.zeros(0, dtype=np.int64)
+        new_vertices = self._ensure_vertices(all_vertices)
+        t_gamma = time.perf_counter()
+        gidx = [self._gamma_index(s) for s in smps]
+        keys = [cc.moving_key for cc in compiled]
+        # sample-space blocks C0_k K^-1 C0_l^T, kept by moving-side geometry
+        a0 = {}
+        fresh_blocks = 0
+        for k in range(len(compiled)):
+            for l in range(k, len(compiled)):
+                key = (keys[k], keys[l])
+                blk = self._a0_cache.get(key)
+                if blk is None:
+                    blk = smps[k].Wd @ self._gamma[np.ix_(gidx[k], gidx[l])] @ smps[l].Wd.T
+                    self._a0_cache[key] = blk
+                    fresh_blocks += 1
+                a0[(k, l)] = blk
+        current = set(a0_key for a0_key in ((keys[k], keys[l]) for (k, l) in a0))
+        for stale in [kk for kk in self._a0_cache if kk not in current]:
+            del self._a0_cache[stale]
+        for stale in [kk for kk in self._samples_cache if kk not in set(keys)]:
+            del self._samples_cache[stale]
+        live = set(items)
+        for stale in [c for c in self._compiled_cache if c not in live]:
+            del self._compiled_cache[stale]
+        t_blocks = time.perf_counter()
+
+        sizes = [len(cc.d) for cc in compiled]
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        m = int(offsets[-1])
+        A = np.empty((m, m))
+        for (k, l), blk in a0.items():
+            sub = compiled[k].T @ blk @ compiled[l].T.T
+            A[offsets[k] : offsets[k + 1], offsets[l] : offsets[l + 1]] = sub
+            if k != l:
+                A[offsets[l] : offsets[l + 1], offsets[k] : offsets[k + 1]] = sub.T
+        nnull = self._N.shape[1]
+        B = np.empty((m, nnull))
+        r = np.empty(m)
+        rows_of = []  # (compiled index, local rows mapped onto the dofs of its vertices)
+        for k, (cc, smp) in enumerate(zip(compiled, smps)):
+            rk = cc.T @ smp.Wd  # (m_k, 2V): the rows on the vertex coordinates
+            rows_of.append(rk)
+            B[offsets[k] : offsets[k + 1]] = rk @ self._N[smp.dofs]
+            r[offsets[k] : offsets[k + 1]] = cc.d - cc.T @ cc.samples.ravel()
+        owners = np.repeat(np.arange(len(compiled)), sizes)
+
+        lam, a, kept = self._saddle(A, B, r, owners, compiled)
+        t_dense = time.perf_counter()
+
+        rhs = np.zeros(2 * self._n)
+        for k, smp in enumerate(smps):
+            sel = kept[offsets[k] : offsets[k + 1]]
+            if np.any(sel):
+                np.add.at(rhs, smp.dofs, rows_of[k][sel].T @ lam[offsets[k] : offsets[k + 1]][sel])
+        delta = self._solve_full(rhs) + self._N @ a
+        if nnull:
+            # tie-break: null-space motion the constraints leave free moves the grid least
+            Z = self._free_null(B[kept])
+            if Z.shape[1]:
+                delta -= self._N @ (Z @ (Z.T @ (self._N.T @ delta)))
+        t_back = time.perf_counter()
+
+        vertices = np.stack([self._g[: self._n] + delta[: self._n], self._g[self._n :] + delta[self._n :]], axis=1)
+        residuals = {}
+        for cc, smp in zip(compiled, smps):
+            pos = np.einsum("sk,skd->sd", smp.weight, vertices[smp.index]).ravel()
+            res = cc.T @ pos - cc.d
+            residuals[cc.id] = float(np.abs(res).max()) if len(res) else 0.0
+        energy = float(delta @ (self.M @ delta))
+        t_end = time.perf_counter()
+        self.last_stats = {
+            "constraints": len(compiled),
+            "rows": m,
+            "rank": int(kept.sum()),
+            "new_vertices": new_vertices,
+            "fresh_blocks": fresh_blocks,
+            "ms_compile": (t_compile - t_start) * 1e3,
+            "ms_green": (t_gamma - t_compile) * 1e3,
+            "ms_blocks": (t_blocks - t_gamma) * 1e3,
+            "ms_dense": (t_dense - t_blocks) * 1e3,
+            "ms_back": (t_back - t_dense) * 1e3,
+            "ms_total": (t_end - t_start) * 1e3,
+        }
+        return Warp(
+            self.grid,
+            vertices,
+            energy=energy,
+            residuals=residuals,
+            solve_time_ms=(t_end - t_start) * 1e3,
+            info=dict(self.last_stats, alpha=self.alpha, beta=self.beta, border=self.border),
+        )
+
+    def _free_null(self, B: np.ndarray) -> np.ndarray:
+        """Orthonormal basis (columns) of the null-space motions the constraint rows ``B`` leave free."""
+        if B.shape[0] == 0:
+            return np.eye(B.shape[1])
+        _, sv, vt = np.linalg.svd(B, full_matrices=True)
+        rank = int(np.sum(sv > 1e-9 * max(sv[0], 1e-300))) if len(sv) else 0
+        return vt[rank:].T
+
+    def _saddle(self, A, B, r, owners, compiled):
+        """Solve ``[[A, B], [B^T, 0]] [lam; a] = [r; 0]`` exactly, dropping dependent rows.
+
+        Dependent rows are allowed when consistent (two lines sharing a snapped endpoint);
+        inconsistent ones raise :class:`ConstraintConflict` naming the constraints involved.
+        """
+        m, nnull = B.shape
+        kept = np.zeros(m, dtype=bool)
+        if m == 0:
+            return np.zeros(0), np.zeros(nnull), kept
+        diag_max = float(np.max(np.diag(A)))
+        if not diag_max > 0:
+            self._raise_conflict(np.arange(m), r, owners, compiled, None, None, border_only=True)
+        c, piv, rank, info = lapack.dpstrf(A, tol=1e-10 * diag_max, lower=0)
+        piv = piv[:m] - 1
+        order_kept = piv[:rank]
+        kept[order_kept] = True
+        U = np.triu(c[:rank, :rank])
+
+        def a_solve(rhs):
+            y = la.solve_triangular(U, rhs, trans="T", lower=False, check_finite=False)
+            return la.solve_triangular(U, y, lower=False, check_finite=False)
+
+        Bk = B[order_kept]
+        rk = r[order_kept]
+        z = a_solve(rk)
+        if nnull:
+            _, sv, vt = np.linalg.svd(Bk, full_matrices=False) if len(Bk) else (None, np.zeros(0), np.zeros((0, nnull)))
+            brank = int(np.sum(sv > 1e-9 * sv[0])) if len(sv) else 0
+            Ub = vt[:brank].T  # (nnull, brank)
+            Bt = Bk @ Ub
+            Y = a_solve(Bt)
+            S4 = Bt.T @ Y
+            at = np.linalg.solve(S4, Bt.T @ z) if brank else np.zeros(0)
+            lam_k = z - Y @ at
+            a = Ub @ at
+        else:
+            lam_k, a = z, np.zeros(0)
+        lam = np.zeros(m)
+        lam[order_kept] = lam_k
+        dropped = piv[rank:]
+        if len(dropped):
+            # value each dropped row takes at the solution, versus what it asks for
+            value = A[np.ix_(dropped, order_kept)] @ lam_k + (B[dropped] @ a if nnull else 0.0)
+            miss = np.abs(value - r[dropped])
+            scale = 1e-6 * max(1.0, float(np.abs(r).max()))
+            bad = np.flatnonzero(miss > scale)
+            if len(bad):
+                i = dropped[bad[np.argmax(miss[bad])]]
+                w = a_solve(A[order_kept, i])
+                self._raise_conflict(
+                    np.r_[i, order_kept[np.abs(w) > 1e-8 * max(np.abs(w).max(), 1e-300)]],
+                    r,
+                    owners,
+                    compiled,
+                    float(miss.max()),
+                    i,
+                    border_only=not np.any(np.abs(w) > 0),
+                )
+        return lam, a, kept
+
+    def _raise_conflict(self, rows, r, owners, compiled, miss, row, border_only=False):
+        ids = []
+        for k in rows:
+            cid = compiled[owners[k]].id
+            if cid not in ids:
+                ids.append(cid)
+        names = ", ".join(str(i) for i in ids)
+        if border_only or (miss is not None and len(ids) == 1 and self.border != "free" and len(rows) == 1):
+            raise ConstraintConflict(
+                f"constraint {names} asks to move a point that the {self.border} border holds in place",
+                tuple(ids),
+                float("nan") if miss is None else miss,
+            )
+        if len(ids) == 1:
+            msg = f"constraint {names} contradicts itself"
+        else:
+            msg = f"constraints {names} cannot all hold at once"
+        if miss is not None:
+            msg += f" (they disagree by {miss:.3g} px)"
+        raise ConstraintConflict(msg, tuple(ids), float("nan") if miss is None else miss)
