@@ -55,3 +55,12 @@ def real_form(hermitian: sp.spmatrix) -> sp.csr_matrix:
     out = sp.bmat([[p, -q], [q, p]], format="csr")
     out.eliminate_zeros()
     return out
+
+
+def grid_energy(grid, vertices: np.ndarray, alpha: float, beta: float) -> float:
+    """``h^* L h`` of deformed ``vertices`` (n, 2), summed cell by cell (never negative)."""
+    from .energy import FOURIER_A, FOURIER_B
+
+    z = vertices[:, 0] + 1j * vertices[:, 1]
+    q = z[grid.cells]
+    return float(alpha * np.sum(np.abs(q @ FOURIER_A.conj()) ** 2) + beta * np.sum(np.abs(q @ FOURIER_B.conj()) ** 2))

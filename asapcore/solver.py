@@ -37,7 +37,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from .assembly import assemble_grid, real_form
+from .assembly import assemble_grid, grid_energy, real_form
 from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
 from .errors import ConstraintConflict, ConstraintError
 from .factor import SPDFactor
@@ -330,15 +330,38 @@ class Warper:
             r[offsets[k] : offsets[k + 1]] = cc.d - cc.T @ cc.samples.ravel()
         owners = np.repeat(np.arange(len(compiled)), sizes)
 
-        lam, a, kept = self._saddle(A, B, r, owners, compiled)
+        lam, a, kept, dense_solve, conflict = self._saddle(A, B, r, owners, compiled)
         t_dense = time.perf_counter()
 
-        rhs = np.zeros(2 * self._n)
-        for k, smp in enumerate(smps):
-            sel = kept[offsets[k] : offsets[k + 1]]
-            if np.any(sel):
-                np.add.at(rhs, smp.dofs, rows_of[k][sel].T @ lam[offsets[k] : offsets[k + 1]][sel])
-        delta = self._solve_full(rhs) + self._N @ a
+        def back_substitute(lam, a):
+            rhs = np.zeros(2 * self._n)
+            for k, smp in enumerate(smps):
+                sel = kept[offsets[k] : offsets[k + 1]]
+                if np.any(sel):
+                    np.add.at(rhs, smp.dofs, rows_of[k][sel].T @ lam[offsets[k] : offsets[k + 1]][sel])
+            return self._solve_full(rhs) + self._N @ a
+
+        def row_residual(delta):
+            out = np.empty(m)
+            for k, smp in enumerate(smps):
+                out[offsets[k] : offsets[k + 1]] = r[offsets[k] : offsets[k + 1]] - rows_of[k] @ delta[smp.dofs]
+            return out
+
+        delta = back_substitute(lam, a)
+        # Iterative refinement: K^-1 is applied with the rounding of an ill-conditioned factor
+        # (beta -> 0), so the rows may miss by more than we accept.  Each step costs one
+        # back-substitution and is skipped when the rows already hold.
+        refinements = 0
+        tol = 1e-9 * max(1.0, float(np.abs(r).max()) if m else 1.0)
+        while m and refinements < 4:
+            miss = row_residual(delta)
+            if float(np.abs(miss[kept]).max()) <= tol:
+                break
+            dlam, da = dense_solve(miss)
+            delta = delta + back_substitute(dlam, da)
+            refinements += 1
+        if m:
+            conflict(row_residual(delta))
         if nnull:
             # tie-break: null-space motion the constraints leave free moves the grid least
             Z = self._free_null(B[kept])
@@ -352,7 +375,7 @@ class Warper:
             pos = np.einsum("sk,skd->sd", smp.weight, vertices[smp.index]).ravel()
             res = cc.T @ pos - cc.d
             residuals[cc.id] = float(np.abs(res).max()) if len(res) else 0.0
-        energy = float(delta @ (self.M @ delta))
+        energy = grid_energy(self.grid, vertices, self.alpha, self.beta)
         t_end = time.perf_counter()
         self.last_stats = {
             "constraints": len(compiled),
@@ -360,6 +383,7 @@ class Warper:
             "rank": int(kept.sum()),
             "new_vertices": new_vertices,
             "fresh_blocks": fresh_blocks,
+            "refinements": refinements,
             "ms_compile": (t_compile - t_start) * 1e3,
             "ms_green": (t_gamma - t_compile) * 1e3,
             "ms_blocks": (t_blocks - t_gamma) * 1e3,
@@ -393,7 +417,7 @@ class Warper:
         m, nnull = B.shape
         kept = np.zeros(m, dtype=bool)
         if m == 0:
-            return np.zeros(0), np.zeros(nnull), kept
+            return np.zeros(0), np.zeros(nnull), kept, None, None
         diag_max = float(np.max(np.diag(A)))
         if not diag_max > 0:
             self._raise_conflict(np.arange(m), r, owners, compiled, None, None, border_only=True)
@@ -408,42 +432,44 @@ class Warper:
             return la.solve_triangular(U, y, lower=False, check_finite=False)
 
         Bk = B[order_kept]
-        rk = r[order_kept]
-        z = a_solve(rk)
-        if nnull:
-            _, sv, vt = np.linalg.svd(Bk, full_matrices=False) if len(Bk) else (None, np.zeros(0), np.zeros((0, nnull)))
+        if nnull and len(Bk):
+            _, sv, vt = np.linalg.svd(Bk, full_matrices=False)
             brank = int(np.sum(sv > 1e-9 * sv[0])) if len(sv) else 0
-            Ub = vt[:brank].T  # (nnull, brank)
-            Bt = Bk @ Ub
-            Y = a_solve(Bt)
-            S4 = Bt.T @ Y
-            at = np.linalg.solve(S4, Bt.T @ z) if brank else np.zeros(0)
-            lam_k = z - Y @ at
-            a = Ub @ at
         else:
-            lam_k, a = z, np.zeros(0)
-        lam = np.zeros(m)
-        lam[order_kept] = lam_k
+            brank, vt = 0, np.zeros((0, nnull))
+        Ub = vt[:brank].T  # (nnull, brank): the null-space motions the rows see
+        Bt = Bk @ Ub
+        Y = a_solve(Bt)
+        S4 = Bt.T @ Y
+
+        def dense_solve(rhs_rows):
+            """(lam, a) for right-hand side ``rhs_rows`` (length m) on the kept rows."""
+            z = a_solve(rhs_rows[order_kept])
+            at = np.linalg.solve(S4, Bt.T @ z) if brank else np.zeros(0)
+            lam = np.zeros(m)
+            lam[order_kept] = z - Y @ at
+            return lam, Ub @ at
+
+        lam, a = dense_solve(r)
         dropped = piv[rank:]
-        if len(dropped):
-            # value each dropped row takes at the solution, versus what it asks for
-            value = A[np.ix_(dropped, order_kept)] @ lam_k + (B[dropped] @ a if nnull else 0.0)
-            miss = np.abs(value - r[dropped])
+
+        def conflict(miss_all):
+            """Raise if a dropped (dependent) row is not met by the solution: a contradiction."""
+            if not len(dropped):
+                return
+            miss = np.abs(miss_all[dropped])
             scale = 1e-6 * max(1.0, float(np.abs(r).max()))
             bad = np.flatnonzero(miss > scale)
-            if len(bad):
-                i = dropped[bad[np.argmax(miss[bad])]]
-                w = a_solve(A[order_kept, i])
-                self._raise_conflict(
-                    np.r_[i, order_kept[np.abs(w) > 1e-8 * max(np.abs(w).max(), 1e-300)]],
-                    r,
-                    owners,
-                    compiled,
-                    float(miss.max()),
-                    i,
-                    border_only=not np.any(np.abs(w) > 0),
-                )
-        return lam, a, kept
+            if not len(bad):
+                return
+            i = dropped[bad[np.argmax(miss[bad])]]
+            w = a_solve(A[order_kept, i])
+            involved = order_kept[np.abs(w) > 1e-8 * max(np.abs(w).max(), 1e-300)]
+            self._raise_conflict(
+                np.r_[i, involved], r, owners, compiled, float(miss.max()), i, border_only=not len(involved)
+            )
+
+        return lam, a, kept, dense_solve, conflict
 
     def _raise_conflict(self, rows, r, owners, compiled, miss, row, border_only=False):
         ids = []
