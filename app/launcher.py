@@ -1,10 +1,31 @@
-"""The ``rephoto`` command: Qt-free sub-commands go to :mod:`asapcore.cli`, the rest opens the app."""
+"""The ``rephoto`` command: Qt-free sub-commands go to :mod:`asapcore.cli`, the rest opens the app.
+
+``rephoto`` and ``rephoto SESSION.rephoto.json`` open the window; ``rephoto gui [SESSION]
+[--screenshot OUT.png]`` too.  Any other first word is a core sub-command (``warp``,
+``composite``, ``map``, ``info``, ...), handled without importing Qt.
+"""
 from __future__ import annotations
 
+import os
 import sys
 
 
+def wants_gui(argv: list[str]) -> bool:
+    """True when ``argv`` (without the program name) asks for the desktop application."""
+    if not argv:
+        return True
+    first = argv[0]
+    if first == "gui":
+        return True
+    return not first.startswith("-") and (first.endswith(".json") or os.path.isfile(first))
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if wants_gui(argv):
+        from .gui import main as gui_main  # Qt is imported only here
+
+        return gui_main(argv[1:] if argv and argv[0] == "gui" else argv)
     from asapcore import cli
 
     return cli.main(argv)

@@ -1,0 +1,737 @@
+"""The two photo views: a QGraphicsView per photo whose items draw what the model holds.
+
+Scene coordinates are image pixel coordinates (pixel centres at integers, the photo covering
+``[-0.5, w - 0.5] x [-0.5, h - 0.5]``).  Handles, labels and lines are drawn at a constant size
+on screen by painting them in device coordinates.  Mouse events go to
+:class:`app.interaction.CanvasController`, which edits the session through the model.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from PySide6.QtCore import QEvent, QPointF, QRect, QRectF, Qt, QTimer, Signal
+from PySide6.QtGui import (
+    QColor,
+    QFont,
+    QImage,
+    QPainter,
+    QPainterPath,
+    QPen,
+    QPixmap,
+    QPolygonF,
+    QTransform,
+)
+from PySide6.QtWidgets import QFrame, QGraphicsItem, QGraphicsPixmapItem, QGraphicsScene, QGraphicsView, QWidget
+
+from asapcore import LinePair, PointPair
+
+from . import edits
+from .interaction import CanvasController, Pointer
+from .model import SessionModel, ViewOptions
+
+__all__ = ["PhotoView", "pair_colour", "PALETTE", "array_to_qimage"]
+
+PALETTE = [
+    "#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6", "#bfef45",
+    "#fabed4", "#469990", "#ffe119", "#9a6324", "#800000", "#aaffc3", "#808000", "#000075",
+]
+KIND_MARK = {"flexible": "", "linear": "L", "vertical": "V", "horizontal": "H", "angle": "\u2220"}
+
+
+def pair_colour(pair_id) -> QColor:
+    if isinstance(pair_id, int):
+        return QColor(PALETTE[(pair_id - 1) % len(PALETTE)])
+    return QColor(PALETTE[hash(str(pair_id)) % len(PALETTE)])
+
+
+def array_to_qimage(arr: np.ndarray) -> QImage:
+    """A deep-copied QImage of an (h, w, 3) uint8 RGB or (h, w) uint8 grey array."""
+    a = np.ascontiguousarray(arr)
+    if a.ndim == 2:
+        img = QImage(a.data, a.shape[1], a.shape[0], a.strides[0], QImage.Format.Format_Grayscale8)
+    else:
+        img = QImage(a.data, a.shape[1], a.shape[0], a.strides[0], QImage.Format.Format_RGB888)
+    return img.copy()
+
+
+def _photo_rect(photo) -> QRectF:
+    return QRectF(-0.5, -0.5, photo.width, photo.height)
+
+
+class _ModelItem(QGraphicsItem):
+    """Base of items that paint from the model; their bounds are the photo plus a margin."""
+
+    def __init__(self, view: "PhotoView"):
+        super().__init__()
+        self.view = view
+        self._rect = QRectF(0, 0, 1, 1)
+
+    def set_bounds(self, rect: QRectF) -> None:
+        if rect != self._rect:
+            self.prepareGeometryChange()
+            self._rect = QRectF(rect)
+
+    def boundingRect(self) -> QRectF:
+        return self._rect
+
+
+class OverlayItem(_ModelItem):
+    """The warped moving photo (latest good preview), drawn per comparison mode."""
+
+    def __init__(self, view):
+        super().__init__(view)
+        self.flicker_on = True
+        self.drawn_request_id = -1
+
+    def paint(self, painter: QPainter, option, widget=None) -> None:
+        result = self.view.model.good_result
+        opts = self.view.options
+        if result is None or result.image is None or not opts.show_overlay:
+            return
+        img: QImage = result.image
+        s = result.overlay_scale
+        target = QRectF(-0.5, -0.5, img.width() / s, img.height() / s)
+        source = QRectF(0, 0, img.width(), img.height())
+        mode = opts.mode
+        painter.save()
+        if mode == "blend":
+            painter.setOpacity(opts.opacity)
+            painter.drawImage(target, img, source)
+        elif mode == "difference":
+            painter.setCompositionMode(QPainter.CompositionMode.CompositionMode_Difference)
+            painter.drawImage(target, img, source)
+        elif mode == "flicker":
+            if self.flicker_on:
+                painter.drawImage(target, img, source)
+        elif mode == "swipe":
+            x = self.view.swipe_x()
+            painter.setClipRect(QRectF(target.left(), target.top(), x - target.left(), target.height()))
+            painter.drawImage(target, img, source)
+        elif mode == "checkerboard":
+            side = self.view.checker_side()
+            exposed = option.exposedRect if option is not None else target
+            area = exposed.intersected(target)
+            i0, i1 = int(math.floor((area.left() + 0.5) / side)), int(math.ceil((area.right() + 0.5) / side))
+            j0, j1 = int(math.floor((area.top() + 0.5) / side)), int(math.ceil((area.bottom() + 0.5) / side))
+            for j in range(j0, j1):
+                for i in range(i0, i1):
+                    if (i + j) % 2:
+                        continue
+                    sq = QRectF(i * side - 0.5, j * side - 0.5, side, side).intersected(target)
+                    if sq.isEmpty():
+                        continue
+                    src = QRectF((sq.left() + 0.5) * s, (sq.top() + 0.5) * s, sq.width() * s, sq.height() * s)
+                    painter.drawImage(sq, img, src)
+        painter.restore()
+        self.drawn_request_id = result.request_id
+
+
+class MeshItem(_ModelItem):
+    """The grid: undeformed over the moving photo, deformed (from the warp) over the reference."""
+
+    def __init__(self, view):
+        super().__init__(view)
+        self._cache_key = None
+        self._path = QPainterPath()
+        self._folds = QPainterPath()
+
+    def _build(self):
+        model = self.view.model
+        result = model.good_result
+        if result is None:
+            return None
+        warp = result.warp
+        key = (id(warp), self.view.side)
+        if key == self._cache_key:
+            return True
+        g = warp.grid
+        verts = warp.vertices if self.view.side == "reference" else g.vertices
+        rows = verts.reshape(g.ny + 1, g.nx + 1, 2)
+        path = QPainterPath()
+        for line in list(rows) + list(rows.transpose(1, 0, 2)):
+            path.addPolygon(QPolygonF([QPointF(float(x), float(y)) for x, y in line]))
+        folds = QPainterPath()
+        if self.view.side == "reference":
+            for c in warp.folded_cells:
+                q = warp.quads[c]
+                folds.addPolygon(QPolygonF([QPointF(float(x), float(y)) for x, y in q]))
+                folds.closeSubpath()
+        self._path, self._folds, self._cache_key = path, folds, key
+        return True
+
+    def paint(self, painter, option, widget=None) -> None:
+        if not self.view.options.show_mesh or self._build() is None:
+            return
+        pen = QPen(QColor(255, 255, 255, 150), 1)
+        pen.setCosmetic(True)
+        painter.setPen(pen)
+        painter.setBrush(Qt.BrushStyle.NoBrush)
+        painter.drawPath(self._path)
+        if not self._folds.isEmpty():
+            painter.setPen(Qt.PenStyle.NoPen)
+            painter.setBrush(QColor(255, 0, 0, 110))
+            painter.drawPath(self._folds)
+
+
+class PairsItem(_ModelItem):
+    """All pairs of one side: segments, handles and numbers in matching colours; residuals."""
+
+    HANDLE = 4.5
+
+    def paint(self, painter: QPainter, option, widget=None) -> None:
+        model = self.view.model
+        session = model.session
+        if session is None:
+            return
+        side = self.view.side
+        T: QTransform = painter.transform()
+        painter.save()
+        painter.resetTransform()
+        painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+        font = QFont(painter.font())
+        font.setPixelSize(12)
+        font.setBold(True)
+        painter.setFont(font)
+        sel = model.selection
+        error_ids = set(model.result.error_ids) if model.result is not None and not model.result.ok else set()
+        warp = model.warp
+        opts = self.view.options
+
+        def dev(p):
+            return T.map(QPointF(float(p[0]), float(p[1])))
+
+        if side == "reference" and opts.show_residuals and warp is not None:
+            self._paint_residuals(painter, dev, session, warp)
+
+        for pair in edits.all_pairs(session):
+            colour = pair_colour(pair.id)
+            pts = edits.pair_points(pair, side)
+            ghost = False
+            if pts is None and side == "reference" and warp is not None and isinstance(pair, LinePair):
+                pts = [tuple(p) for p in np.asarray(warp(np.asarray(pair.moving, dtype=float)))]
+                ghost = True  # where a direction line's moving segment lands: shown, not edited
+            if pts is None:
+                continue
+            selected = sel is not None and sel.pair_id == pair.id
+            dpts = [dev(p) for p in pts]
+            if len(dpts) == 2:
+                if selected:
+                    painter.setPen(QPen(QColor(255, 255, 255, 220), 6, Qt.PenStyle.SolidLine, Qt.PenCapStyle.RoundCap))
+                    painter.drawLine(dpts[0], dpts[1])
+                pen = QPen(colour, 2.5 if selected else 2.0)
+                if not pair.enabled or ghost:
+                    pen.setStyle(Qt.PenStyle.DashLine)
+                if not pair.enabled:
+                    pen.setColor(QColor(colour.red(), colour.green(), colour.blue(), 120))
+                painter.setPen(pen)
+                painter.drawLine(dpts[0], dpts[1])
+            if pair.id in error_ids:
+                painter.setPen(QPen(QColor("red"), 2, Qt.PenStyle.DotLine))
+                painter.setBrush(Qt.BrushStyle.NoBrush)
+                for d in dpts:
+                    painter.drawEllipse(d, 11, 11)
+            if not ghost:
+                for k, d in enumerate(dpts):
+                    active = selected and sel.side == side and sel.part in (k, None)
+                    r = self.HANDLE + (1.5 if active else 0)
+                    painter.setPen(QPen(QColor("white") if active else QColor(0, 0, 0, 200), 1.5))
+                    painter.setBrush(colour if pair.enabled else QColor(128, 128, 128))
+                    if isinstance(pair, PointPair):
+                        painter.drawRect(QRectF(d.x() - r, d.y() - r, 2 * r, 2 * r))
+                        painter.drawLine(QPointF(d.x() - r - 4, d.y()), QPointF(d.x() + r + 4, d.y()))
+                        painter.drawLine(QPointF(d.x(), d.y() - r - 4), QPointF(d.x(), d.y() + r + 4))
+                    else:
+                        painter.drawEllipse(d, r, r)
+            label = str(pair.id)
+            if isinstance(pair, LinePair) and KIND_MARK.get(pair.kind):
+                label += " " + KIND_MARK[pair.kind]
+            anchor = dpts[0]
+            if len(dpts) == 2:
+                # put the number beside the first endpoint, away from the segment
+                dx, dy = dpts[0].x() - dpts[1].x(), dpts[0].y() - dpts[1].y()
+                n = math.hypot(dx, dy) or 1.0
+                anchor = QPointF(dpts[0].x() + 12 * dx / n - 6, dpts[0].y() + 12 * dy / n + 5)
+            else:
+                anchor = QPointF(anchor.x() + 8, anchor.y() - 8)
+            painter.setPen(QPen(QColor(0, 0, 0, 200), 3))
+            path = QPainterPath()
+            path.addText(anchor, font, label)
+            painter.strokePath(path, QPen(QColor(0, 0, 0, 190), 3))
+            painter.fillPath(path, QColor("white") if selected else colour)
+        marker = self.view.controller.snap_marker
+        if marker is not None:
+            d = dev(marker[0])
+            painter.setPen(QPen(QColor("#ffff00"), 2))
+            painter.setBrush(Qt.BrushStyle.NoBrush)
+            painter.drawEllipse(d, 9, 9)
+        painter.restore()
+
+    def _paint_residuals(self, painter, dev, session, warp) -> None:
+        residuals = warp.residuals
+        small = QFont(painter.font())
+        small.setPixelSize(11)
+        small.setBold(False)
+        for pair in edits.all_pairs(session):
+            if not pair.enabled:
+                continue
+            colour = pair_colour(pair.id)
+            if isinstance(pair, LinePair):
+                t = np.linspace(0.0, 1.0, 24)[:, None]
+                a, b = np.asarray(pair.moving, dtype=float)
+                img = warp(a[None] * (1 - t) + b[None] * t)
+                pen = QPen(colour.lighter(140), 1.2, Qt.PenStyle.DotLine)
+                painter.setPen(pen)
+                painter.drawPolyline(QPolygonF([dev(p) for p in img]))
+                ends = img[[0, -1]]
+                ref = pair.reference if pair.kind in ("flexible", "linear") else None
+            else:
+                ends = warp(np.asarray([pair.moving], dtype=float))
+                ref = (pair.reference,)
+            if ref is not None:
+                painter.setPen(QPen(QColor(255, 60, 60), 1.2))
+                for e, r in zip(ends, ref):
+                    painter.drawLine(dev(e), dev(r))
+            value = residuals.get(pair.id)
+            if value is not None:
+                mid = dev(np.mean(ends, axis=0))
+                painter.setFont(small)
+                text = f"{value:.2f} px"
+                path = QPainterPath()
+                path.addText(QPointF(mid.x() + 6, mid.y() + 14), small, text)
+                painter.strokePath(path, QPen(QColor(0, 0, 0, 200), 3))
+                painter.fillPath(path, QColor(255, 230, 120))
+
+
+class Loupe(QWidget):
+    """A magnifier of the scene around a point, shown in a corner while an endpoint is dragged."""
+
+    SIZE = 168
+    ZOOM = 4.0
+
+    def __init__(self, view: "PhotoView"):
+        super().__init__(view.viewport())
+        self.view = view
+        self.centre = QPointF()
+        self.resize(self.SIZE, self.SIZE)
+        self.setAttribute(Qt.WidgetAttribute.WA_TransparentForMouseEvents)
+        self.hide()
+
+    def show_at(self, scene_pt: QPointF, cursor_in_view: QPointF) -> None:
+        self.centre = QPointF(scene_pt)
+        vp = self.view.viewport()
+        margin = 10
+        left = cursor_in_view.x() > vp.width() / 2
+        top = cursor_in_view.y() > vp.height() / 2
+        x = margin if left else vp.width() - self.SIZE - margin
+        y = margin if top else vp.height() - self.SIZE - margin
+        self.move(int(x), int(y))
+        if not self.isVisible():
+            self.show()
+        self.update()
+
+    def paintEvent(self, event) -> None:
+        painter = QPainter(self)
+        painter.fillRect(self.rect(), QColor(20, 20, 20))
+        scale = abs(self.view.transform().m11()) * self.ZOOM
+        half = self.SIZE / 2 / scale
+        source = QRectF(self.centre.x() - half, self.centre.y() - half, 2 * half, 2 * half)
+        self.view.scene().render(painter, QRectF(0, 0, self.SIZE, self.SIZE), source,
+                                 Qt.AspectRatioMode.IgnoreAspectRatio)
+        c = self.SIZE / 2
+        painter.setPen(QPen(QColor(255, 255, 0, 200), 1))
+        painter.drawLine(QPointF(c - 12, c), QPointF(c - 3, c))
+        painter.drawLine(QPointF(c + 3, c), QPointF(c + 12, c))
+        painter.drawLine(QPointF(c, c - 12), QPointF(c, c - 3))
+        painter.drawLine(QPointF(c, c + 3), QPointF(c, c + 12))
+        painter.setPen(QPen(QColor("white"), 2))
+        painter.drawRect(QRect(1, 1, self.SIZE - 2, self.SIZE - 2))
+        painter.setPen(QColor("white"))
+        painter.drawText(QRect(6, self.SIZE - 20, self.SIZE - 12, 16), Qt.AlignmentFlag.AlignLeft,
+                         f"{self.centre.x():.1f}, {self.centre.y():.1f}")
+        painter.end()
+
+
+class PhotoView(QGraphicsView):
+    """One photo with its pairs; the reference view adds the warped overlay and comparison modes.
+
+    Signals
+    -------
+    viewChanged() : zoom or scroll changed (for linked views).
+    painted(int) : the viewport finished painting; the request id of the overlay it showed.
+    """
+
+    viewChanged = Signal()
+    painted = Signal(int)
+    filesDropped = Signal(list)
+
+    def __init__(self, model: SessionModel, options: ViewOptions, side: str, commit, detected_lines=None,
+                 parent=None):
+        super().__init__(parent)
+        self.model = model
+        self.options = options
+        self.side = side
+        self.setObjectName(f"{side}_view")
+        self.controller = CanvasController(model, options, side, commit, detected_lines)
+        self.setScene(QGraphicsScene(self))
+        self.setBackgroundBrush(QColor(46, 46, 48))
+        self.setFrameShape(QFrame.Shape.NoFrame)
+        self.setTransformationAnchor(QGraphicsView.ViewportAnchor.AnchorUnderMouse)
+        self.setResizeAnchor(QGraphicsView.ViewportAnchor.AnchorViewCenter)
+        self.setViewportUpdateMode(QGraphicsView.ViewportUpdateMode.FullViewportUpdate)
+        self.setDragMode(QGraphicsView.DragMode.NoDrag)
+        self.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.setVerticalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.setMouseTracking(True)
+        self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
+        self.setAcceptDrops(True)
+        self.viewport().setAcceptDrops(True)
+        self.setRenderHint(QPainter.RenderHint.SmoothPixmapTransform, True)
+        self.photo_item = QGraphicsPixmapItem()
+        self.photo_item.setOffset(-0.5, -0.5)
+        self.photo_item.setTransformationMode(Qt.TransformationMode.SmoothTransformation)
+        self.photo_item.setShapeMode(QGraphicsPixmapItem.ShapeMode.BoundingRectShape)
+        self.scene().addItem(self.photo_item)
+        self.overlay_item = OverlayItem(self) if side == "reference" else None
+        self.mesh_item = MeshItem(self)
+        self.pairs_item = PairsItem(self)
+        z = 1
+        for item in (self.overlay_item, self.mesh_item, self.pairs_item):
+            if item is not None:
+                item.setZValue(z)
+                self.scene().addItem(item)
+                z += 1
+        self.loupe = Loupe(self)
+        self._pan = None  # (start viewport pos, h value, v value)
+        self._space = False
+        self._swipe_drag = False
+        self._fitted = False
+        self._flicker = QTimer(self)
+        self._flicker.timeout.connect(self._toggle_flicker)
+        self.horizontalScrollBar().valueChanged.connect(self.viewChanged)
+        self.verticalScrollBar().valueChanged.connect(self.viewChanged)
+        model.events.session.connect(self._on_session)
+        model.events.selection.connect(self._on_any)
+        model.events.result.connect(self._on_result)
+        model.events.photos.connect(self._on_photos)
+        options.events.changed.connect(self._on_option)
+
+    def disconnect_model(self) -> None:
+        self.model.events.session.disconnect(self._on_session)
+        self.model.events.selection.disconnect(self._on_any)
+        self.model.events.result.disconnect(self._on_result)
+        self.model.events.photos.disconnect(self._on_photos)
+        self.options.events.changed.disconnect(self._on_option)
+        self._flicker.stop()
+
+    # --- model events ----------------------------------------------------------------------
+    def _on_session(self, session, phase) -> None:
+        self._update_bounds()
+        self.viewport().update()
+
+    def _on_any(self, *args) -> None:
+        self.viewport().update()
+
+    def _on_result(self, result) -> None:
+        self.viewport().update()
+
+    def _on_photos(self, side) -> None:
+        photo = self.model.photos.get(self.side)
+        if side != self.side:
+            return
+        if photo is None:
+            self.photo_item.setPixmap(QPixmap())
+            return
+        self.photo_item.setPixmap(QPixmap.fromImage(array_to_qimage(photo.display)))
+        self._update_bounds()
+        self.fit()
+
+    def _on_option(self, name, value) -> None:
+        if name in ("mode", "flicker_hz"):
+            self._sync_flicker()
+        self.viewport().update()
+
+    def _sync_flicker(self) -> None:
+        if self.overlay_item is None:
+            return
+        if self.options.mode == "flicker":
+            self._flicker.start(max(20, int(500 / max(0.1, self.options.flicker_hz))))
+        else:
+            self._flicker.stop()
+            self.overlay_item.flicker_on = True
+
+    def _toggle_flicker(self) -> None:
+        self.overlay_item.flicker_on = not self.overlay_item.flicker_on
+        self.viewport().update()
+
+    def _update_bounds(self) -> None:
+        photo = self.model.photos.get(self.side)
+        if photo is None:
+            return
+        rect = _photo_rect(photo)
+        session = self.model.session
+        if session is not None:
+            pts = [p for pair in edits.all_pairs(session) for p in (edits.pair_points(pair, self.side) or [])]
+            if pts:
+                a = np.asarray(pts)
+                rect = rect.united(QRectF(QPointF(*a.min(axis=0)), QPointF(*a.max(axis=0))))
+        if self.side == "reference" and self.model.warp is not None:
+            x0, y0, x1, y1 = self.model.warp.bounds()
+            rect = rect.united(QRectF(x0, y0, x1 - x0, y1 - y0))
+        margin = 0.6 * max(rect.width(), rect.height())
+        big = rect.adjusted(-margin, -margin, margin, margin)
+        for item in (self.overlay_item, self.mesh_item, self.pairs_item):
+            if item is not None:
+                item.set_bounds(big)
+        self.setSceneRect(big)
+
+    # --- geometry helpers ------------------------------------------------------------------
+    def photo_rect(self) -> QRectF | None:
+        photo = self.model.photos.get(self.side)
+        return None if photo is None else _photo_rect(photo)
+
+    def zoom(self) -> float:
+        return abs(self.transform().m11())
+
+    def swipe_x(self) -> float:
+        ref = self.model.photos["reference"]
+        w = ref.width if ref is not None else 1
+        return -0.5 + self.options.swipe * w
+
+    def checker_side(self) -> float:
+        if self.options.checker_px > 0:
+            return float(self.options.checker_px)
+        ref = self.model.photos["reference"]
+        return max(8.0, max(ref.width, ref.height) / 10.0) if ref is not None else 64.0
+
+    def to_scene(self, pos: QPointF) -> QPointF:
+        inv, _ = self.viewportTransform().inverted()
+        return inv.map(QPointF(pos))
+
+    def pointer(self, event, button=None) -> Pointer:
+        p = self.to_scene(event.position())
+        mods = event.modifiers()
+        return Pointer(
+            p.x(), p.y(), button,
+            shift=bool(mods & Qt.KeyboardModifier.ShiftModifier),
+            ctrl=bool(mods & Qt.KeyboardModifier.ControlModifier),
+            alt=bool(mods & Qt.KeyboardModifier.AltModifier),
+            tolerance=7.0 / max(self.zoom(), 1e-9),
+        )
+
+    # --- view commands ---------------------------------------------------------------------
+    def fit(self) -> None:
+        rect = self.photo_rect()
+        if rect is None or self.viewport().width() < 2:
+            return
+        self.fitInView(rect, Qt.AspectRatioMode.KeepAspectRatio)
+        self._fitted = True
+        self.viewChanged.emit()
+
+    def one_to_one(self) -> None:
+        centre = self.to_scene(QPointF(self.viewport().width() / 2, self.viewport().height() / 2))
+        self.setTransform(QTransform())
+        self.centerOn(centre)
+        self._fitted = False
+        self.viewChanged.emit()
+
+    def zoom_by(self, factor: float, anchor: QPointF | None = None) -> None:
+        z = self.zoom()
+        factor = min(max(factor, 0.01 / z), 64.0 / z)
+        if anchor is not None:
+            before = self.to_scene(anchor)
+            self.setTransformationAnchor(QGraphicsView.ViewportAnchor.NoAnchor)
+            self.scale(factor, factor)
+            after = self.to_scene(anchor)
+            d = after - before
+            self.translate(d.x(), d.y())
+            self.setTransformationAnchor(QGraphicsView.ViewportAnchor.AnchorUnderMouse)
+        else:
+            self.scale(factor, factor)
+        self._fitted = False
+        self.viewChanged.emit()
+
+    def centre_scene(self) -> QPointF:
+        return self.to_scene(QPointF(self.viewport().width() / 2, self.viewport().height() / 2))
+
+    def set_zoom_and_centre(self, zoom: float, centre: QPointF) -> None:
+        self.setTransform(QTransform.fromScale(zoom, zoom))
+        self.centerOn(centre)
+        self._fitted = False
+
+    # --- Qt events -------------------------------------------------------------------------
+    def resizeEvent(self, event) -> None:
+        super().resizeEvent(event)
+        if self._fitted:  # still showing the whole photo: keep doing so
+            self.fit()
+
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        self.fit()
+
+    def paintEvent(self, event) -> None:
+        super().paintEvent(event)
+        self.painted.emit(self.overlay_item.drawn_request_id if self.overlay_item is not None else -1)
+
+    def wheelEvent(self, event) -> None:
+        delta = event.angleDelta().y() or event.angleDelta().x()
+        if delta:
+            self.zoom_by(1.0015 ** delta, event.position())
+        event.accept()
+
+    def _near_divider(self, ev: Pointer) -> bool:
+        return (self.side == "reference" and self.options.mode == "swipe" and self.model.ready
+                and abs(ev.x - self.swipe_x()) <= ev.tolerance * 1.2)
+
+    def mousePressEvent(self, event) -> None:
+        btn = event.button()
+        if btn == Qt.MouseButton.MiddleButton or (btn == Qt.MouseButton.LeftButton and self._space):
+            self._pan = (event.position(), self.horizontalScrollBar().value(), self.verticalScrollBar().value())
+            self.viewport().setCursor(Qt.CursorShape.ClosedHandCursor)
+            event.accept()
+            return
+        if btn == Qt.MouseButton.LeftButton:
+            ev = self.pointer(event, "left")
+            if self.controller.hit_test(ev.xy, ev.tolerance) is None and self._near_divider(ev):
+                self._swipe_drag = True
+                event.accept()
+                return
+            self.setFocus(Qt.FocusReason.MouseFocusReason)
+            if self.controller.press(ev):
+                self._show_loupe(event)
+                event.accept()
+                return
+        super().mousePressEvent(event)
+
+    def mouseMoveEvent(self, event) -> None:
+        if self._pan is not None:
+            start, h, v = self._pan
+            d = event.position() - start
+            self.horizontalScrollBar().setValue(int(h - d.x()))
+            self.verticalScrollBar().setValue(int(v - d.y()))
+            self._fitted = False
+            event.accept()
+            return
+        ev = self.pointer(event, "left")
+        if self._swipe_drag:
+            ref = self.model.photos["reference"]
+            self.options.swipe = min(1.0, max(0.0, (ev.x + 0.5) / ref.width))
+            event.accept()
+            return
+        if self.controller.move(ev):
+            self._show_loupe(event)
+            event.accept()
+            return
+        self._hover_cursor(ev)
+        super().mouseMoveEvent(event)
+
+    def mouseReleaseEvent(self, event) -> None:
+        if self._pan is not None and event.button() in (Qt.MouseButton.MiddleButton, Qt.MouseButton.LeftButton):
+            self._pan = None
+            self.viewport().setCursor(Qt.CursorShape.OpenHandCursor if self._space else Qt.CursorShape.ArrowCursor)
+            event.accept()
+            return
+        if self._swipe_drag and event.button() == Qt.MouseButton.LeftButton:
+            self._swipe_drag = False
+            event.accept()
+            return
+        if event.button() == Qt.MouseButton.LeftButton and self.controller.release(self.pointer(event, "left")):
+            self.loupe.hide()
+            self.viewport().update()
+            event.accept()
+            return
+        super().mouseReleaseEvent(event)
+
+    def _show_loupe(self, event) -> None:
+        d = self.controller.drag
+        if not self.options.loupe or d is None or d["kind"] not in ("endpoint", "draw"):
+            return
+        if d["kind"] == "draw" and d["pair_id"] is None:
+            return
+        sel = self.model.selection
+        pair = edits.find_pair(self.model.session, sel.pair_id) if sel is not None else None
+        pts = edits.pair_points(pair, self.side) if pair is not None else None
+        if not pts or sel.part is None:
+            return
+        p = pts[sel.part]
+        self.loupe.show_at(QPointF(p[0], p[1]), event.position())
+
+    def _hover_cursor(self, ev: Pointer) -> None:
+        if self._space:
+            return
+        if not self.model.ready:
+            self.viewport().setCursor(Qt.CursorShape.ArrowCursor)
+            return
+        hit = self.controller.hit_test(ev.xy, ev.tolerance)
+        if hit is not None:
+            shape = Qt.CursorShape.PointingHandCursor if hit.part is not None else Qt.CursorShape.SizeAllCursor
+        elif self._near_divider(ev):
+            shape = Qt.CursorShape.SplitHCursor
+        else:
+            shape = Qt.CursorShape.CrossCursor
+        self.viewport().setCursor(shape)
+
+    def keyPressEvent(self, event) -> None:
+        key = event.key()
+        if key == Qt.Key.Key_Space and not event.isAutoRepeat():
+            self._space = True
+            self.viewport().setCursor(Qt.CursorShape.OpenHandCursor)
+            event.accept()
+            return
+        if key == Qt.Key.Key_Escape and self.controller.cancel():
+            self.loupe.hide()
+            event.accept()
+            return
+        steps = {Qt.Key.Key_Left: (-1, 0), Qt.Key.Key_Right: (1, 0), Qt.Key.Key_Up: (0, -1), Qt.Key.Key_Down: (0, 1)}
+        if key in steps:
+            mods = event.modifiers()
+            amount = 10.0 if mods & Qt.KeyboardModifier.ShiftModifier else (
+                0.1 if mods & Qt.KeyboardModifier.AltModifier else 1.0)
+            dx, dy = steps[key]
+            if self.controller.nudge(dx * amount, dy * amount):
+                event.accept()
+                return
+        super().keyPressEvent(event)
+
+    def keyReleaseEvent(self, event) -> None:
+        if event.key() == Qt.Key.Key_Space and not event.isAutoRepeat():
+            self._space = False
+            self.viewport().setCursor(Qt.CursorShape.CrossCursor)
+            event.accept()
+            return
+        super().keyReleaseEvent(event)
+
+    def focusOutEvent(self, event) -> None:
+        self._space = False
+        super().focusOutEvent(event)
+
+    def event(self, event) -> bool:
+        # arrows and Tab would otherwise move focus or scroll before keyPressEvent sees them
+        if event.type() == QEvent.Type.ShortcutOverride and event.key() in (
+            Qt.Key.Key_Left, Qt.Key.Key_Right, Qt.Key.Key_Up, Qt.Key.Key_Down, Qt.Key.Key_Space
+        ):
+            event.accept()
+            return True
+        return super().event(event)
+
+    # --- dropping photos -------------------------------------------------------------------
+    def dragEnterEvent(self, event) -> None:
+        if event.mimeData().hasUrls():
+            event.acceptProposedAction()
+        else:
+            super().dragEnterEvent(event)
+
+    def dragMoveEvent(self, event) -> None:
+        if event.mimeData().hasUrls():
+            event.acceptProposedAction()
+        else:
+            super().dragMoveEvent(event)
+
+    def dropEvent(self, event) -> None:
+        paths = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+        if paths:
+            self.filesDropped.emit(paths)
+            event.acceptProposedAction()
+        else:
+            super().dropEvent(event)
+

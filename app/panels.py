@@ -1,0 +1,319 @@
+"""Side panel widgets: the list of pairs and the method parameters.  They draw the model and
+turn user input into undoable edits through ``commit(before, after, text, merge_key)``."""
+from __future__ import annotations
+
+import math
+
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QColor, QIcon, QPixmap
+from PySide6.QtWidgets import (
+    QAbstractItemView,
+    QComboBox,
+    QDoubleSpinBox,
+    QFormLayout,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QSlider,
+    QSpinBox,
+    QTableWidget,
+    QTableWidgetItem,
+    QWidget,
+)
+
+from asapcore import LinePair
+from asapcore.constraints import BORDER_CONDITIONS
+from asapcore.energy import PRESETS, preset
+
+from . import edits
+from .canvas import pair_colour
+from .model import Selection, SessionModel
+
+__all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
+
+METHOD_NAMES = (*PRESETS, "mean-value")
+BETA_LOG_RANGE = (-5.0, 1.0)
+
+
+def _swatch(colour: QColor) -> QIcon:
+    pm = QPixmap(14, 14)
+    pm.fill(colour)
+    return QIcon(pm)
+
+
+class PairTable(QTableWidget):
+    """Line and point pairs: number, colour, kind, residual, enabled."""
+
+    COLUMNS = ("#", "kind", "residual", "on")
+    deleteRequested = Signal()
+
+    def __init__(self, model: SessionModel, commit, parent=None):
+        super().__init__(0, len(self.COLUMNS), parent)
+        self.setObjectName("pair_table")
+        self.model = model
+        self.commit = commit
+        self.setHorizontalHeaderLabels(self.COLUMNS)
+        self.verticalHeader().hide()
+        self.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
+        self.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
+        self.setEditTriggers(QAbstractItemView.EditTrigger.NoEditTriggers)
+        hh = self.horizontalHeader()
+        hh.setSectionResizeMode(0, QHeaderView.ResizeMode.ResizeToContents)
+        hh.setSectionResizeMode(1, QHeaderView.ResizeMode.Stretch)
+        hh.setSectionResizeMode(2, QHeaderView.ResizeMode.ResizeToContents)
+        hh.setSectionResizeMode(3, QHeaderView.ResizeMode.ResizeToContents)
+        self._structure = None
+        self._ids: list = []
+        self._syncing = False
+        self.itemSelectionChanged.connect(self._on_row_selected)
+        self.itemChanged.connect(self._on_item_changed)
+        model.events.session.connect(self._on_session)
+        model.events.result.connect(self._on_result)
+        model.events.selection.connect(self._on_selection)
+
+    def disconnect_model(self) -> None:
+        self.model.events.session.disconnect(self._on_session)
+        self.model.events.result.disconnect(self._on_result)
+        self.model.events.selection.disconnect(self._on_selection)
+
+    def row_of(self, pair_id) -> int:
+        return self._ids.index(pair_id) if pair_id in self._ids else -1
+
+    def _on_session(self, session, phase) -> None:
+        pairs = edits.all_pairs(session) if session is not None else ()
+        structure = tuple((p.id, getattr(p, "kind", "point"), p.enabled) for p in pairs)
+        if structure != self._structure:
+            self._rebuild(pairs)
+            self._structure = structure
+        self._update_residuals()
+
+    def _rebuild(self, pairs) -> None:
+        self._syncing = True
+        try:
+            self.setRowCount(len(pairs))
+            self._ids = [p.id for p in pairs]
+            for row, pair in enumerate(pairs):
+                num = QTableWidgetItem(_swatch(pair_colour(pair.id)), str(pair.id))
+                num.setData(Qt.ItemDataRole.UserRole, pair.id)
+                self.setItem(row, 0, num)
+                if isinstance(pair, LinePair):
+                    combo = QComboBox()
+                    combo.addItems(edits.EDITABLE_KINDS)
+                    combo.setCurrentText(pair.kind)
+                    combo.setObjectName(f"kind_{pair.id}")
+                    combo.currentTextChanged.connect(lambda kind, pid=pair.id: self._set_kind(pid, kind))
+                    self.setCellWidget(row, 1, combo)
+                else:
+                    self.removeCellWidget(row, 1)
+                    self.setItem(row, 1, QTableWidgetItem("point"))
+                self.setItem(row, 2, QTableWidgetItem(""))
+                on = QTableWidgetItem()
+                on.setFlags(Qt.ItemFlag.ItemIsUserCheckable | Qt.ItemFlag.ItemIsEnabled | Qt.ItemFlag.ItemIsSelectable)
+                on.setCheckState(Qt.CheckState.Checked if pair.enabled else Qt.CheckState.Unchecked)
+                self.setItem(row, 3, on)
+            self._on_selection(self.model.selection)
+        finally:
+            self._syncing = False
+
+    def _on_result(self, result) -> None:
+        self._update_residuals()
+
+    def _update_residuals(self) -> None:
+        warp = self.model.warp
+        result = self.model.result
+        bad = set(result.error_ids) if result is not None and not result.ok else set()
+        self._syncing = True
+        try:
+            for row, pid in enumerate(self._ids):
+                item = self.item(row, 2)
+                if item is None:
+                    continue
+                value = warp.residuals.get(pid) if warp is not None else None
+                text = "" if value is None else f"{value:.2f} px"
+                if pid in bad:
+                    text = "conflict"
+                item.setText(text)
+                item.setForeground(QColor("red") if pid in bad else self.palette().text().color())
+        finally:
+            self._syncing = False
+
+    def _on_selection(self, selection) -> None:
+        self._syncing = True
+        try:
+            row = self.row_of(selection.pair_id) if selection is not None else -1
+            if row < 0:
+                self.clearSelection()
+            elif self.currentRow() != row or not self.selectionModel().isRowSelected(row):
+                self.selectRow(row)
+        finally:
+            self._syncing = False
+
+    def _on_row_selected(self) -> None:
+        if self._syncing:
+            return
+        rows = {i.row() for i in self.selectedIndexes()}
+        if not rows:
+            return
+        pid = self._ids[min(rows)]
+        sel = self.model.selection
+        if sel is None or sel.pair_id != pid:
+            self.model.select(Selection(pid, sel.side if sel is not None else "moving", None))
+
+    def _on_item_changed(self, item) -> None:
+        if self._syncing or item.column() != 3:
+            return
+        pid = self._ids[item.row()]
+        before = self.model.session
+        on = item.checkState() == Qt.CheckState.Checked
+        after = edits.set_enabled(before, pid, on)
+        self.commit(before, after, f"{'Enable' if on else 'Disable'} pair {pid}", None)
+
+    def _set_kind(self, pid, kind) -> None:
+        if self._syncing:
+            return
+        before = self.model.session
+        after = edits.set_kind(before, pid, kind, self.model.warp)
+        self.commit(before, after, f"Make pair {pid} {kind}", None)
+
+    def keyPressEvent(self, event) -> None:
+        if event.key() in (Qt.Key.Key_Delete, Qt.Key.Key_Backspace):
+            self.deleteRequested.emit()
+            event.accept()
+            return
+        super().keyPressEvent(event)
+
+
+class BetaSlider(QSlider):
+    """A horizontal slider over log10(beta) in :data:`BETA_LOG_RANGE`, 100 steps per decade."""
+
+    def __init__(self, parent=None):
+        super().__init__(Qt.Orientation.Horizontal, parent)
+        lo, hi = BETA_LOG_RANGE
+        self.setRange(int(lo * 100), int(hi * 100))
+        self.setPageStep(25)
+        self.setSingleStep(5)
+
+    def beta(self) -> float:
+        return 10.0 ** (self.value() / 100.0)
+
+    def set_beta(self, beta: float) -> None:
+        self.setValue(int(round(math.log10(max(beta, 1e-12)) * 100)))
+
+
+class MethodPanel(QWidget):
+    """Method (energy preset), beta (log slider), grid cells, samples per cell, border."""
+
+    def __init__(self, model: SessionModel, commit, parent=None):
+        super().__init__(parent)
+        self.setObjectName("method_panel")
+        self.model = model
+        self.commit = commit
+        self._syncing = False
+        self._drag_before = None
+        form = QFormLayout(self)
+        self.method = QComboBox()
+        self.method.setObjectName("method_combo")
+        for name in METHOD_NAMES:
+            self.method.addItem(name.upper() if name in ("aaap", "asap") else name, name)
+        self.method.setToolTip("The energy of the warp: AAAP keeps lines straight and is the default.")
+        form.addRow("Method", self.method)
+        row = QHBoxLayout()
+        self.beta = BetaSlider()
+        self.beta.setObjectName("beta_slider")
+        self.beta_label = QLabel()
+        self.beta_label.setMinimumWidth(58)
+        row.addWidget(self.beta, 1)
+        row.addWidget(self.beta_label)
+        form.addRow("Beta", row)
+        self.alpha_label = QLabel()
+        form.addRow("Alpha", self.alpha_label)
+        self.cells = QSpinBox()
+        self.cells.setObjectName("cells_spin")
+        self.cells.setRange(4, 400)
+        self.cells.setKeyboardTracking(False)
+        self.cells.setToolTip("Grid cells along the long side of the moving photo")
+        form.addRow("Grid cells", self.cells)
+        self.samples = QDoubleSpinBox()
+        self.samples.setObjectName("samples_spin")
+        self.samples.setRange(0.25, 16.0)
+        self.samples.setSingleStep(0.25)
+        self.samples.setKeyboardTracking(False)
+        form.addRow("Samples per cell", self.samples)
+        self.border = QComboBox()
+        self.border.setObjectName("border_combo")
+        self.border.addItems(BORDER_CONDITIONS)
+        form.addRow("Border", self.border)
+        self.method.currentIndexChanged.connect(self._on_method)
+        self.beta.valueChanged.connect(self._on_beta_moved)
+        self.beta.sliderPressed.connect(self._on_beta_pressed)
+        self.beta.sliderReleased.connect(self._on_beta_released)
+        self.cells.valueChanged.connect(lambda v: self._set("cells", int(v), f"Grid cells {v}"))
+        self.samples.valueChanged.connect(lambda v: self._set("samples_per_cell", float(v), f"Samples per cell {v}"))
+        self.border.currentTextChanged.connect(lambda v: self._set("border", v, f"Border {v}"))
+        model.events.session.connect(self._on_session)
+        self.setEnabled(False)
+
+    def disconnect_model(self) -> None:
+        self.model.events.session.disconnect(self._on_session)
+
+    def _on_session(self, session, phase) -> None:
+        self.setEnabled(session is not None)
+        if session is None:
+            return
+        m = session.method
+        self._syncing = True
+        try:
+            i = self.method.findData(m.name)
+            if i >= 0:
+                self.method.setCurrentIndex(i)
+            if not self.beta.isSliderDown():
+                self.beta.set_beta(m.beta)
+            self.beta_label.setText(f"{m.beta:.3g}")
+            self.alpha_label.setText(f"{m.alpha:.4g}")
+            self.cells.setValue(int(m.cells))
+            self.samples.setValue(float(m.samples_per_cell))
+            self.border.setCurrentText(m.border)
+        finally:
+            self._syncing = False
+
+    def _set(self, field: str, value, text: str) -> None:
+        if self._syncing or self.model.session is None:
+            return
+        before = self.model.session
+        if getattr(before.method, field) == value:
+            return
+        self.commit(before, edits.set_method(before, **{field: value}), text, ("method", field))
+
+    def _on_method(self, index: int) -> None:
+        if self._syncing or self.model.session is None:
+            return
+        name = self.method.itemData(index)
+        p = preset(name)
+        before = self.model.session
+        after = edits.set_method(before, name=name, alpha=p.alpha, beta=p.beta)
+        self.commit(before, after, f"Method {name}", None)
+
+    def _on_beta_pressed(self) -> None:
+        self._drag_before = self.model.session
+
+    def _on_beta_moved(self, value: int) -> None:
+        if self._syncing or self.model.session is None:
+            return
+        beta = self.beta.beta()
+        self.beta_label.setText(f"{beta:.3g}")
+        if self.beta.isSliderDown() and self._drag_before is not None:
+            self.model.set_session(edits.set_method(self._drag_before, beta=beta), "changing")
+        else:
+            self._set("beta", beta, f"Beta {beta:.3g}")
+
+    def _on_beta_released(self) -> None:
+        before, self._drag_before = self._drag_before, None
+        if before is None:
+            return
+        beta = self.beta.beta()
+        after = edits.set_method(before, beta=beta)
+        if after == before:
+            self.model.set_session(before, "changed")
+        else:
+            self.commit(before, after, f"Beta {beta:.3g}", ("method", "beta"))
+

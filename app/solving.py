@@ -1,0 +1,185 @@
+"""The work one live update needs, as Qt-free values: a request in, a result out.
+
+:class:`Solver` keeps an :class:`asapcore.Warper` and rebuilds it only when the grid, alpha, beta,
+the border condition or the sampling density change; every request then costs one
+prefactored solve plus a preview render of about a megapixel.  :mod:`app.worker` runs it on a
+thread.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from asapcore import Grid, Warper
+from asapcore.errors import RephotoError
+
+from . import core
+
+__all__ = ["SolveRequest", "SolveResult", "Solver", "preview_scale", "PREVIEW_PIXELS"]
+
+_log = logging.getLogger(__name__)
+
+#: pixel budget of the live overlay
+PREVIEW_PIXELS = 1_000_000
+
+
+def preview_scale(width: int, height: int, pixels: int = PREVIEW_PIXELS) -> float:
+    """Scale factor (at most 1) that brings a width x height frame to about ``pixels`` pixels."""
+    return min(1.0, math.sqrt(pixels / max(1, width * height)))
+
+
+@dataclass(frozen=True, eq=False)
+class SolveRequest:
+    """A frozen snapshot of everything one solve and preview render need.
+
+    Attributes
+    ----------
+    request_id : increasing number; results carry it back.
+    generation : changes when another session is opened (results of older ones are dropped).
+    session : the (immutable) Session value.
+    moving_size, reference_size : (width, height) of the two photos.
+    moving_display : ndarray of shape (h, w, 3), uint8, read-only, or None to skip the render.
+    preview_pixels : pixel budget of the overlay.
+    submitted_at : ``time.perf_counter()`` when the edit happened (for latency figures).
+    """
+
+    request_id: int
+    generation: int
+    session: Any
+    moving_size: tuple[int, int]
+    reference_size: tuple[int, int]
+    moving_display: np.ndarray | None = None
+    preview_pixels: int = PREVIEW_PIXELS
+    submitted_at: float = field(default_factory=time.perf_counter)
+
+
+@dataclass(frozen=True, eq=False)
+class SolveResult:
+    """What came back for one request.
+
+    Attributes
+    ----------
+    warp : the solved Warp, or None when the solve failed (see ``error``).
+    overlay : ndarray of shape (h, w, 4), uint8, premultiplied B, G, R, A (Qt's
+        ARGB32_Premultiplied byte order); alpha 0 where the warped photo does not reach.
+    overlay_scale : overlay pixels per reference pixel.
+    skipped : requests superseded (never solved) since the previous result.
+    error, error_ids : a plain-words message and the ids of the pairs involved.
+    """
+
+    request_id: int
+    generation: int
+    session: Any
+    warp: Any = None
+    overlay: np.ndarray | None = None
+    overlay_scale: float = 1.0
+    solve_ms: float = math.nan
+    render_ms: float = math.nan
+    rebuilt: bool = False
+    skipped: int = 0
+    error: str | None = None
+    error_ids: tuple = ()
+    submitted_at: float = 0.0
+    finished_at: float = 0.0
+    image: Any = None  # a QImage over ``overlay``, attached by the worker
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+    @property
+    def max_residual(self) -> float:
+        return self.warp.max_residual if self.warp is not None else math.nan
+
+    @property
+    def folded(self) -> int:
+        return int(len(self.warp.folded_cells)) if self.warp is not None else 0
+
+
+def warper_key(session, moving_size) -> tuple:
+    m = session.method
+    return (tuple(moving_size), int(m.cells), float(m.alpha), float(m.beta), str(m.border), float(m.samples_per_cell))
+
+
+def to_premultiplied_bgra(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """RGB uint8 image + bool mask -> premultiplied BGRA (alpha 255 inside, all zero outside)."""
+    import cv2
+
+    if image.ndim == 2:
+        bgra = cv2.cvtColor(image, cv2.COLOR_GRAY2BGRA)
+    else:
+        bgra = cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2BGRA)
+    bgra[~mask] = 0
+    return bgra
+
+
+class Solver:
+    """Solves requests with a kept Warper and renders the preview overlay.  Not thread-safe."""
+
+    def __init__(self):
+        self._warper: Warper | None = None
+        self._key: tuple | None = None
+        self.rebuilds = 0
+
+    def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
+        key = warper_key(session, moving_size)
+        if key != self._key:
+            m = session.method
+            self._warper = None
+            self._key = None
+            grid = Grid.for_image(int(moving_size[0]), int(moving_size[1]), cells=int(m.cells))
+            self._warper = Warper(grid, float(m.alpha), float(m.beta), border=str(m.border),
+                                  samples_per_cell=float(m.samples_per_cell))
+            self._key = key
+            self.rebuilds += 1
+            return self._warper, True
+        return self._warper, False
+
+    def run(self, request: SolveRequest, skipped: int = 0, cancel: Callable[[], bool] | None = None) -> SolveResult:
+        base = dict(request_id=request.request_id, generation=request.generation, session=request.session,
+                    skipped=skipped, submitted_at=request.submitted_at)
+        session = request.session
+        t0 = time.perf_counter()
+        try:
+            warper, rebuilt = self.warper_for(session, request.moving_size)
+            warp = warper.solve([*session.line_pairs, *session.point_pairs])
+        except RephotoError as exc:
+            return SolveResult(**base, error=str(exc), error_ids=tuple(getattr(exc, "ids", ())),
+                               solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
+        except ValueError as exc:  # bad method parameters (beta <= 0, ...): the message is for users
+            return SolveResult(**base, error=str(exc), solve_ms=(time.perf_counter() - t0) * 1e3,
+                               finished_at=time.perf_counter())
+        except Exception as exc:  # a bug: keep the worker alive, say what happened
+            _log.error("solve failed:\n%s", traceback.format_exc())
+            return SolveResult(**base, error=f"internal error while solving: {exc!r}", finished_at=time.perf_counter())
+        t1 = time.perf_counter()
+        overlay, scale = None, 1.0
+        if request.moving_display is not None:
+            rw, rh = request.reference_size
+            scale = preview_scale(rw, rh, request.preview_pixels)
+            out_shape = (max(1, round(rh * scale)), max(1, round(rw * scale)))
+            try:
+                image, mask = core.render(request.moving_display, warp, out_shape, quality="preview", scale=scale,
+                                          cancel=cancel)
+            except RephotoError as exc:
+                if core.RenderCancelled is not None and isinstance(exc, core.RenderCancelled):
+                    image = None  # shutting down
+                else:
+                    return SolveResult(**base, warp=warp, solve_ms=(t1 - t0) * 1e3, rebuilt=rebuilt,
+                                       error=str(exc), finished_at=time.perf_counter())
+            except Exception as exc:
+                _log.error("preview render failed:\n%s", traceback.format_exc())
+                return SolveResult(**base, warp=warp, solve_ms=(t1 - t0) * 1e3, rebuilt=rebuilt,
+                                   error=f"could not draw the preview: {exc}", finished_at=time.perf_counter())
+            if image is not None:
+                overlay = to_premultiplied_bgra(image, mask)
+        t2 = time.perf_counter()
+        return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=scale, solve_ms=(t1 - t0) * 1e3,
+                           render_ms=(t2 - t1) * 1e3 if request.moving_display is not None else math.nan,
+                           rebuilt=rebuilt, finished_at=t2)

@@ -1,0 +1,166 @@
+"""Threads: the one live solver worker, and short background jobs (loading, detection, export).
+
+Both are ``QThread`` subclasses that the GUI keeps references to and stops cooperatively:
+:meth:`SolverWorker.stop` / :meth:`Job.stop` request interruption, wake the thread, ``quit()``
+and ``wait()``.  Results leave the thread only through signals; receivers connect them with
+``Qt.QueuedConnection`` to a bound method of a GUI-thread QObject, so they run on the GUI thread.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import traceback
+import weakref
+from typing import Callable
+
+from PySide6.QtCore import QThread, Signal
+from PySide6.QtGui import QImage
+
+from .solving import SolveRequest, Solver
+
+__all__ = ["SolverWorker", "Job", "running_threads", "stop_all"]
+
+_log = logging.getLogger(__name__)
+_started: "weakref.WeakSet[QThread]" = weakref.WeakSet()
+
+
+def running_threads() -> list[QThread]:
+    """The app's threads that are still running (tests fail when any is left)."""
+    out = []
+    for t in list(_started):
+        try:
+            if t.isRunning():
+                out.append(t)
+        except RuntimeError:  # C++ side already gone: not running
+            pass
+    return out
+
+
+def stop_all() -> None:
+    for t in running_threads():
+        t.stop()
+
+
+class SolverWorker(QThread):
+    """Solves the latest submitted snapshot; a newer submission replaces a pending one.
+
+    Signals
+    -------
+    result_ready(SolveResult) : emitted on the worker thread for every request that was run.
+    """
+
+    result_ready = Signal(object)
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setObjectName("rephoto-solver")
+        self._cond = threading.Condition()
+        self._pending: SolveRequest | None = None
+        self._superseded = 0
+        self.superseded_total = 0
+        self.solver = Solver()  # touched only by run() once the thread started
+
+    def start(self, *args) -> None:
+        _started.add(self)
+        super().start(*args)
+
+    def submit(self, request: SolveRequest) -> None:
+        """Queue ``request`` (GUI thread); a still pending older request is dropped."""
+        with self._cond:
+            if self._pending is not None:
+                self._superseded += 1
+                self.superseded_total += 1
+            self._pending = request
+            self._cond.notify()
+
+    @property
+    def busy(self) -> bool:
+        with self._cond:
+            return self._pending is not None
+
+    def run(self) -> None:
+        while not self.isInterruptionRequested():
+            with self._cond:
+                while self._pending is None:
+                    if self.isInterruptionRequested():
+                        return
+                    self._cond.wait(0.2)
+                request, skipped = self._pending, self._superseded
+                self._pending, self._superseded = None, 0
+            try:
+                result = self.solver.run(request, skipped, cancel=self.isInterruptionRequested)
+                if result.overlay is not None:
+                    ov = result.overlay
+                    img = QImage(ov.data, ov.shape[1], ov.shape[0], ov.strides[0], QImage.Format.Format_ARGB32_Premultiplied)
+                    object.__setattr__(result, "image", img)  # the result keeps ``ov`` alive with it
+            except Exception:  # never let the worker die silently
+                _log.error("solver worker:\n%s", traceback.format_exc())
+                continue
+            if self.isInterruptionRequested():
+                return
+            self.result_ready.emit(result)
+
+    def stop(self) -> None:
+        self.requestInterruption()
+        with self._cond:
+            self._cond.notify_all()
+        self.quit()
+        self.wait()
+
+
+class Job(QThread):
+    """Run ``fn(progress, cancelled)`` on a thread; ``progress(fraction)`` and ``cancelled()`` are callables.
+
+    ``tag`` is any value the owner wants back with the results (e.g. which photo is loading).
+
+    Signals
+    -------
+    progressed(float) : fraction done, 0..1.
+    succeeded(job, value) : the function's return value.
+    failed(job, message) : a plain-words message (the exception's text).
+    """
+
+    progressed = Signal(float)
+    succeeded = Signal(object, object)
+    failed = Signal(object, str)
+
+    def __init__(self, fn: Callable, name: str = "job", tag=None, parent=None):
+        super().__init__(parent)
+        self.setObjectName(f"rephoto-{name}")
+        self.tag = tag
+        self._fn = fn
+        self._cancel = threading.Event()
+        self.outcome = None  # ("ok", value) | ("error", message) | ("cancelled", None)
+
+    def start(self, *args) -> None:
+        _started.add(self)
+        super().start(*args)
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    def cancelled(self) -> bool:
+        return self._cancel.is_set() or self.isInterruptionRequested()
+
+    def run(self) -> None:
+        try:
+            value = self._fn(self.progressed.emit, self.cancelled)
+        except Exception as exc:
+            if self.cancelled():  # e.g. RenderCancelled: the user asked for it
+                self.outcome = ("cancelled", None)
+                return
+            _log.info("job %s failed:\n%s", self.objectName(), traceback.format_exc())
+            self.outcome = ("error", str(exc) or type(exc).__name__)
+            self.failed.emit(self, self.outcome[1])
+            return
+        if self.cancelled():
+            self.outcome = ("cancelled", None)
+            return
+        self.outcome = ("ok", value)
+        self.succeeded.emit(self, value)
+
+    def stop(self) -> None:
+        self.cancel()
+        self.requestInterruption()
+        self.quit()
+        self.wait()

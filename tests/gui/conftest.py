@@ -1,0 +1,104 @@
+"""GUI test set-up: offscreen Qt, isolated settings, generated photos, and no thread left behind."""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+import threading  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+DOGMAN = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "hpatches_v_dogman"
+
+#: the moving photo is the reference seen through this homography (moving = H @ reference)
+H_MOVING = np.array([[0.93, 0.06, 18.0], [-0.04, 0.97, 10.0], [-6e-5, 4e-5, 1.0]])
+
+
+def facade(width: int = 480, height: int = 360) -> np.ndarray:
+    """An RGB uint8 'building': gradient sky, a wall with a grid of windows, a few long edges."""
+    y, x = np.mgrid[0:height, 0:width]
+    img = np.zeros((height, width, 3), np.uint8)
+    img[..., 0] = (90 + 100 * y / height).astype(np.uint8)
+    img[..., 1] = (120 + 60 * x / width).astype(np.uint8)
+    img[..., 2] = 200
+    cv2.rectangle(img, (40, 60), (440, 330), (178, 120, 84), -1)
+    rng = np.random.default_rng(3)
+    for j in range(4):
+        for i in range(6):
+            x0, y0 = 60 + i * 64, 80 + j * 62
+            colour = tuple(int(c) for c in rng.integers(20, 240, 3))
+            cv2.rectangle(img, (x0, y0), (x0 + 40, y0 + 40), colour, -1)
+            cv2.rectangle(img, (x0, y0), (x0 + 40, y0 + 40), (20, 20, 20), 2)
+    cv2.line(img, (40, 60), (440, 60), (250, 250, 250), 3)
+    cv2.line(img, (20, 345), (460, 345), (30, 30, 30), 4)
+    return img
+
+
+def moving_point(p):
+    v = H_MOVING @ np.array([p[0], p[1], 1.0])
+    return (float(v[0] / v[2]), float(v[1] / v[2]))
+
+
+@pytest.fixture
+def photos(tmp_path):
+    """Paths of a generated reference photo and its perspective-changed moving photo (PNG)."""
+    ref = facade()
+    h, w = ref.shape[:2]
+    mov = cv2.warpPerspective(ref, H_MOVING, (w + 20, h + 10), flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+    rp, mp = tmp_path / "vintage.png", tmp_path / "modern.png"
+    cv2.imwrite(str(rp), ref[:, :, ::-1])
+    cv2.imwrite(str(mp), mov[:, :, ::-1])
+    return str(rp), str(mp)
+
+
+@pytest.fixture
+def dogman():
+    if not (DOGMAN / "1.ppm").exists():
+        pytest.skip(f"HPatches v_dogman photos not found at {DOGMAN}")
+    return str(DOGMAN / "1.ppm"), str(DOGMAN / "2.ppm")
+
+
+@pytest.fixture
+def settings(tmp_path):
+    from PySide6.QtCore import QSettings
+
+    return QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+
+
+@pytest.fixture(autouse=True)
+def no_thread_left_running():
+    """Fail the test when it leaves a QThread of the app, or a Python thread, running."""
+    before = set(threading.enumerate())
+    yield
+    from app.worker import running_threads, stop_all
+
+    left = [t.objectName() for t in running_threads()]
+    extra = [t.name for t in threading.enumerate()
+             if t not in before and t.is_alive() and not isinstance(t, threading._DummyThread)]
+    if left:
+        stop_all()  # so that the process does not abort on a destroyed running QThread
+    if left or extra:
+        pytest.fail(f"threads left running: {left + extra}")
+
+
+@pytest.fixture
+def window(qtbot, settings):
+    """A shown MainWindow with isolated settings; closed and its threads stopped afterwards."""
+    from app.main_window import MainWindow
+
+    win = MainWindow(settings=settings, preview_pixels=300_000)
+    win.ask_unsaved = lambda: "discard"
+    win.errors = []
+    win.show_error = lambda title, text: win.errors.append((title, text))
+    qtbot.addWidget(win)
+    win.resize(1200, 760)
+    win.show()
+    qtbot.waitExposed(win)
+    yield win
+    win.close()
+    win.shutdown()

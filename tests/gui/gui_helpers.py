@@ -1,0 +1,71 @@
+"""Helpers of the GUI tests: real mouse and key events on a view's viewport, waiting for solves."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from PySide6.QtCore import QEvent, QPointF, Qt
+from PySide6.QtGui import QMouseEvent
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QApplication
+
+NO_MODS = Qt.KeyboardModifier.NoModifier
+LEFT = Qt.MouseButton.LeftButton
+
+
+def to_viewport(view, scene_xy) -> QPointF:
+    """Viewport position (float) of a scene (image pixel) point."""
+    return view.viewportTransform().map(QPointF(float(scene_xy[0]), float(scene_xy[1])))
+
+
+def mouse(view, kind: str, scene_xy, button=LEFT, modifiers=NO_MODS) -> None:
+    """Send one real QMouseEvent ('press', 'move', 'release') to ``view``'s viewport."""
+    vp = view.viewport()
+    pos = to_viewport(view, scene_xy)
+    glob = QPointF(vp.mapToGlobal(pos.toPoint()))
+    etype = {"press": QEvent.Type.MouseButtonPress, "move": QEvent.Type.MouseMove,
+             "release": QEvent.Type.MouseButtonRelease}[kind]
+    buttons = Qt.MouseButton.NoButton if kind == "release" else button
+    ev_button = Qt.MouseButton.NoButton if kind == "move" else button
+    ev = QMouseEvent(etype, pos, glob, ev_button, buttons, modifiers)
+    QApplication.sendEvent(vp, ev)
+
+
+def drag(view, points, button=LEFT, modifiers=NO_MODS, release=True) -> None:
+    """Press at points[0], move through the rest, release at the last (scene coordinates)."""
+    mouse(view, "press", points[0], button, modifiers)
+    for p in points[1:]:
+        mouse(view, "move", p, button, modifiers)
+    if release:
+        mouse(view, "release", points[-1], button, modifiers)
+
+
+def line(a, b, steps=8):
+    return [(a[0] + (b[0] - a[0]) * k / steps, a[1] + (b[1] - a[1]) * k / steps) for k in range(steps + 1)]
+
+
+def key(widget, k, modifiers=NO_MODS) -> None:
+    QTest.keyClick(widget, k, modifiers)
+
+
+def open_new_session(qtbot, win, reference, moving, line_pairs=(), point_pairs=()):
+    """Start a session on two photos and wait until its first warp is on screen."""
+    from app import core
+
+    session = core.Session.new(reference, moving)
+    if line_pairs or point_pairs:
+        session = replace(session, line_pairs=tuple(line_pairs), point_pairs=tuple(point_pairs))
+    win.start_session(session, None)
+    wait_for_state(qtbot, win)
+    return win.model.session
+
+
+def wait_for_state(qtbot, win, timeout=15000):
+    """Wait until the overlay on screen was solved from the model's current session."""
+
+    def done():
+        r = win.model.result
+        assert win.model.ready
+        assert r is not None and r.session is win.model.session
+        assert not r.ok or win.reference_view.overlay_item.drawn_request_id == win.model.good_result.request_id
+
+    qtbot.waitUntil(done, timeout=timeout)
