@@ -37,7 +37,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from .assembly import assemble_grid, grid_energy, real_form
+from .assembly import assemble_grid, real_form
 from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
 from .errors import ConstraintConflict, ConstraintError
 from .factor import SPDFactor
@@ -45,6 +45,21 @@ from .grid import Grid
 from .warp import Warp
 
 __all__ = ["Warper", "fixed_dofs", "constraint_rows"]
+
+_controller = None
+
+#: largest miss (px) of a constraint row accepted without another refinement step
+ROW_TOLERANCE = 2e-6
+
+
+def _single_thread_blas():
+    """Context limiting BLAS to one thread (threadpoolctl; about 13 us to enter)."""
+    global _controller
+    if _controller is None:
+        from threadpoolctl import ThreadpoolController
+
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas")
 
 
 def fixed_dofs(grid: Grid, border: str) -> np.ndarray:
@@ -77,6 +92,18 @@ class _Samples:
     Wd: np.ndarray  # (2s, 2V): sample coordinates as combinations of those dofs
     index: np.ndarray  # (s, 4)
     weight: np.ndarray  # (s, 4)
+
+
+@dataclass
+class _Rows:
+    """One constraint's rows: on vertex coordinates, on the null space, and as sparse T."""
+
+    R: np.ndarray  # (m_k, 2V)
+    B: np.ndarray  # (m_k, nnull)
+    rhs: np.ndarray  # (m_k,) d - C g: what the displacement must do
+    t_row: np.ndarray
+    t_col: np.ndarray
+    t_val: np.ndarray
 
 
 def _samples(grid: Grid, points: np.ndarray) -> _Samples:
@@ -131,7 +158,9 @@ class Warper:
     """
 
     #: keep at most this many vertices' Green's-function entries between solves
-    max_cached_vertices = 6000
+    max_cached_vertices = 3000  # Gamma is (2 x this)^2 doubles: 288 MB at most
+    #: vertices whose Green's functions are solved in one batch
+    solve_chunk = 32
 
     def __init__(
         self,
@@ -194,6 +223,8 @@ class Warper:
         self._samples_cache: dict[tuple, _Samples] = {}
         self._compiled_cache: dict[Constraint, CompiledConstraint] = {}
         self._a0_cache: dict[tuple, np.ndarray] = {}
+        self._a0_full: dict[tuple, np.ndarray] = {}
+        self._rows_cache: dict[Constraint, _Rows] = {}
         self.last_stats: dict = {}
 
     # --- sparse solves ---------------------------------------------------------------------
@@ -212,6 +243,7 @@ class Warper:
             self._slot.clear()
             self._gamma = np.zeros((0, 0))
             self._a0_cache.clear()
+            self._a0_full.clear()
             new = [int(v) for v in np.unique(vertices)]
         n = self._n
         old = len(self._slot)
@@ -223,29 +255,32 @@ class Warper:
             self._gamma = grown
         for k, v in enumerate(new):
             self._slot[v] = old + k
-        new_arr = np.asarray(new)
-        if self._j_symmetric:
-            rhs = np.zeros((2 * n, len(new)))
-            rhs[new_arr, np.arange(len(new))] = 1.0
-            colx = self._solve_full(rhs)
-            coly = np.concatenate([-colx[n:], colx[:n]])  # J applied to each column
-            cols = np.empty((2 * n, 2 * len(new)))
-            cols[:, 0::2], cols[:, 1::2] = colx, coly
-        else:
-            rhs = np.zeros((2 * n, 2 * len(new)))
-            rhs[new_arr, 2 * np.arange(len(new))] = 1.0
-            rhs[new_arr + n, 2 * np.arange(len(new)) + 1] = 1.0
-            cols = self._solve_full(rhs)
         verts = np.fromiter(self._slot.keys(), dtype=np.int64, count=total)
         slots = np.fromiter(self._slot.values(), dtype=np.int64, count=total)
         gamma_rows = np.empty(2 * total, dtype=np.int64)
         gamma_rows[0::2], gamma_rows[1::2] = 2 * slots, 2 * slots + 1
         dof_rows = np.empty(2 * total, dtype=np.int64)
         dof_rows[0::2], dof_rows[1::2] = verts, verts + n
-        new_idx = np.arange(2 * old, 2 * total)
-        block = cols[dof_rows]  # (2 total, 2 new)
-        self._gamma[np.ix_(gamma_rows, new_idx)] = block
-        self._gamma[np.ix_(new_idx, gamma_rows)] = block.T
+        # in chunks: a dense right-hand side per vertex is 2n doubles (1.3 MB at 201^2)
+        for lo in range(0, len(new), self.solve_chunk):
+            chunk = np.asarray(new[lo : lo + self.solve_chunk])
+            k = len(chunk)
+            cols = np.empty((2 * n, 2 * k))
+            if self._j_symmetric:
+                rhs = np.zeros((2 * n, k))
+                rhs[chunk, np.arange(k)] = 1.0
+                colx = self._solve_full(rhs)
+                cols[:, 0::2] = colx
+                cols[:, 1::2] = np.concatenate([-colx[n:], colx[:n]])  # J colx
+            else:
+                rhs = np.zeros((2 * n, 2 * k))
+                rhs[chunk, 2 * np.arange(k)] = 1.0
+                rhs[chunk + n, 2 * np.arange(k) + 1] = 1.0
+                cols = self._solve_full(rhs)
+            new_idx = np.arange(2 * (old + lo), 2 * (old + lo + k))
+            block = cols[dof_rows]  # (2 total, 2 k): entries at every kept vertex
+            self._gamma[np.ix_(gamma_rows, new_idx)] = block
+            self._gamma[np.ix_(new_idx, gamma_rows)] = block.T
         return len(new)
 
     def _gamma_index(self, smp: _Samples) -> np.ndarray:
@@ -269,6 +304,22 @@ class Warper:
             self._samples_cache[cc.moving_key] = smp
         return smp
 
+    def _rows(self, c: Constraint, cc: CompiledConstraint, smp: _Samples) -> "_Rows":
+        rw = self._rows_cache.get(c)
+        if rw is None:
+            R = cc.T @ smp.Wd  # the rows on the coordinates of the vertices the samples touch
+            t_row, t_col = np.nonzero(cc.T)
+            rw = _Rows(
+                R=R,
+                B=R @ self._N[smp.dofs],
+                rhs=cc.d - cc.T @ cc.samples.ravel(),
+                t_row=t_row,
+                t_col=t_col,
+                t_val=cc.T[t_row, t_col],
+            )
+            self._rows_cache[c] = rw
+        return rw
+
     # --- the solve -------------------------------------------------------------------------
     def solve(self, constraints: Iterable[Constraint]) -> Warp:
         """Solve problem (4) for the given constraints and return the warp.
@@ -278,6 +329,13 @@ class Warper:
         ConstraintError : a constraint is malformed (message names it).
         ConstraintConflict : the constraints cannot all hold (``ids`` names those involved).
         """
+        # The dense work is a few hundred rows: multi-threaded BLAS only adds hand-over cost
+        # there, and under load (the GUI thread rendering) it was 10x slower (25 ms vs 1.8 ms
+        # at 61^2), so the solve runs its BLAS on one thread.
+        with _single_thread_blas():
+            return self._solve(constraints)
+
+    def _solve(self, constraints: Iterable[Constraint]) -> Warp:
         t_start = time.perf_counter()
         items = check_ids(constraints)
         compiled = [self._compile(c) for c in items]
@@ -286,60 +344,73 @@ class Warper:
         all_vertices = np.concatenate([s.vertices for s in smps]) if smps else np.zeros(0, dtype=np.int64)
         new_vertices = self._ensure_vertices(all_vertices)
         t_gamma = time.perf_counter()
-        gidx = [self._gamma_index(s) for s in smps]
-        keys = [cc.moving_key for cc in compiled]
-        # sample-space blocks C0_k K^-1 C0_l^T, kept by moving-side geometry
-        a0 = {}
+        keys = tuple(cc.moving_key for cc in compiled)
         fresh_blocks = 0
-        for k in range(len(compiled)):
-            for l in range(k, len(compiled)):
-                key = (keys[k], keys[l])
-                blk = self._a0_cache.get(key)
-                if blk is None:
-                    blk = smps[k].Wd @ self._gamma[np.ix_(gidx[k], gidx[l])] @ smps[l].Wd.T
-                    self._a0_cache[key] = blk
-                    fresh_blocks += 1
-                a0[(k, l)] = blk
-        current = set(a0_key for a0_key in ((keys[k], keys[l]) for (k, l) in a0))
-        for stale in [kk for kk in self._a0_cache if kk not in current]:
-            del self._a0_cache[stale]
-        for stale in [kk for kk in self._samples_cache if kk not in set(keys)]:
-            del self._samples_cache[stale]
+        a0_full = self._a0_full.get(keys)
+        if a0_full is None:
+            # sample-space matrix C0 K^-1 C0^T, assembled from blocks kept by moving geometry
+            gidx = [self._gamma_index(s) for s in smps]
+            sizes0 = [2 * len(cc.samples) for cc in compiled]
+            off0 = np.concatenate([[0], np.cumsum(sizes0)]).astype(int)
+            a0_full = np.empty((off0[-1], off0[-1]))
+            for k in range(len(compiled)):
+                for l in range(k, len(compiled)):
+                    key = (keys[k], keys[l])
+                    blk = self._a0_cache.get(key)
+                    if blk is None:
+                        blk = smps[k].Wd @ self._gamma[np.ix_(gidx[k], gidx[l])] @ smps[l].Wd.T
+                        self._a0_cache[key] = blk
+                        fresh_blocks += 1
+                    a0_full[off0[k] : off0[k + 1], off0[l] : off0[l + 1]] = blk
+                    a0_full[off0[l] : off0[l + 1], off0[k] : off0[k + 1]] = blk.T
+            current = {(keys[k], keys[l]) for k in range(len(keys)) for l in range(k, len(keys))}
+            for stale in [kk for kk in self._a0_cache if kk not in current]:
+                del self._a0_cache[stale]
+            live_keys = set(keys)
+            for stale in [kk for kk in self._samples_cache if kk not in live_keys]:
+                del self._samples_cache[stale]
+            self._a0_full = {keys: a0_full}  # the last geometry only: a drag keeps it
         live = set(items)
         for stale in [c for c in self._compiled_cache if c not in live]:
             del self._compiled_cache[stale]
+            self._rows_cache.pop(stale, None)
         t_blocks = time.perf_counter()
 
+        rows = [self._rows(c, cc, smp) for c, cc, smp in zip(items, compiled, smps)]
         sizes = [len(cc.d) for cc in compiled]
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         m = int(offsets[-1])
-        A = np.empty((m, m))
-        for (k, l), blk in a0.items():
-            sub = compiled[k].T @ blk @ compiled[l].T.T
-            A[offsets[k] : offsets[k + 1], offsets[l] : offsets[l + 1]] = sub
-            if k != l:
-                A[offsets[l] : offsets[l + 1], offsets[k] : offsets[k + 1]] = sub.T
         nnull = self._N.shape[1]
-        B = np.empty((m, nnull))
-        r = np.empty(m)
-        rows_of = []  # (compiled index, local rows mapped onto the dofs of its vertices)
-        for k, (cc, smp) in enumerate(zip(compiled, smps)):
-            rk = cc.T @ smp.Wd  # (m_k, 2V): the rows on the vertex coordinates
-            rows_of.append(rk)
-            B[offsets[k] : offsets[k + 1]] = rk @ self._N[smp.dofs]
-            r[offsets[k] : offsets[k + 1]] = cc.d - cc.T @ cc.samples.ravel()
+        if m:
+            sample_off = np.concatenate([[0], np.cumsum([2 * len(cc.samples) for cc in compiled])]).astype(int)
+            T = sp.csr_matrix(
+                (
+                    np.concatenate([rw.t_val for rw in rows]),
+                    (
+                        np.concatenate([rw.t_row + offsets[k] for k, rw in enumerate(rows)]),
+                        np.concatenate([rw.t_col + sample_off[k] for k, rw in enumerate(rows)]),
+                    ),
+                ),
+                shape=(m, sample_off[-1]),
+            )
+            TA0 = T @ a0_full
+            A = np.asarray(T @ TA0.T)
+            B = np.concatenate([rw.B for rw in rows])
+            r = np.concatenate([rw.rhs for rw in rows])
+        else:
+            A, B, r = np.zeros((0, 0)), np.zeros((0, nnull)), np.zeros(0)
+        rows_of = [rw.R for rw in rows]
         owners = np.repeat(np.arange(len(compiled)), sizes)
 
-        lam, a, kept, dense_solve, conflict = self._saddle(A, B, r, owners, compiled)
+        lam, a, kept, dense_solve, conflict, free_null = self._saddle(A, B, r, owners, compiled)
         t_dense = time.perf_counter()
 
         def back_substitute(lam, a):
-            rhs = np.zeros(2 * self._n)
-            for k, smp in enumerate(smps):
-                sel = kept[offsets[k] : offsets[k + 1]]
-                if np.any(sel):
-                    np.add.at(rhs, smp.dofs, rows_of[k][sel].T @ lam[offsets[k] : offsets[k + 1]][sel])
-            return self._solve_full(rhs) + self._N @ a
+            # C^T lam; lam is zero on dropped rows, so every row may take part
+            parts = [rows_of[k].T @ lam[offsets[k] : offsets[k + 1]] for k in range(len(smps))]
+            dofs = np.concatenate([smp.dofs for smp in smps]) if smps else np.zeros(0, dtype=np.int64)
+            rhs = np.bincount(dofs, weights=np.concatenate(parts) if parts else None, minlength=2 * self._n)
+            return self._solve_full(rhs.astype(float)) + self._N @ a
 
         def row_residual(delta):
             out = np.empty(m)
@@ -352,7 +423,8 @@ class Warper:
         # (beta -> 0), so the rows may miss by more than we accept.  Each step costs one
         # back-substitution and is skipped when the rows already hold.
         refinements = 0
-        tol = 1e-9 * max(1.0, float(np.abs(r).max()) if m else 1.0)
+        # rows are promised to 1e-5 px; refine while any misses by more than ROW_TOLERANCE
+        tol = ROW_TOLERANCE
         while m and refinements < 4:
             miss = row_residual(delta)
             if float(np.abs(miss[kept]).max()) <= tol:
@@ -364,7 +436,7 @@ class Warper:
             conflict(row_residual(delta))
         if nnull:
             # tie-break: null-space motion the constraints leave free moves the grid least
-            Z = self._free_null(B[kept])
+            Z = free_null
             if Z.shape[1]:
                 delta -= self._N @ (Z @ (Z.T @ (self._N.T @ delta)))
         t_back = time.perf_counter()
@@ -375,7 +447,7 @@ class Warper:
             pos = np.einsum("sk,skd->sd", smp.weight, vertices[smp.index]).ravel()
             res = cc.T @ pos - cc.d
             residuals[cc.id] = float(np.abs(res).max()) if len(res) else 0.0
-        energy = grid_energy(self.grid, vertices, self.alpha, self.beta)
+        energy = max(0.0, float(delta @ (self.M @ delta)))  # rounding can dip below 0 by 1e-12
         t_end = time.perf_counter()
         self.last_stats = {
             "constraints": len(compiled),
@@ -417,7 +489,7 @@ class Warper:
         m, nnull = B.shape
         kept = np.zeros(m, dtype=bool)
         if m == 0:
-            return np.zeros(0), np.zeros(nnull), kept, None, None
+            return np.zeros(0), np.zeros(nnull), kept, None, None, np.eye(nnull)
         diag_max = float(np.max(np.diag(A)))
         if not diag_max > 0:
             self._raise_conflict(np.arange(m), r, owners, compiled, None, None, border_only=True)
@@ -433,7 +505,7 @@ class Warper:
 
         Bk = B[order_kept]
         if nnull and len(Bk):
-            _, sv, vt = np.linalg.svd(Bk, full_matrices=False)
+            _, sv, vt = np.linalg.svd(Bk, full_matrices=True)
             brank = int(np.sum(sv > 1e-9 * sv[0])) if len(sv) else 0
         else:
             brank, vt = 0, np.zeros((0, nnull))
@@ -469,7 +541,7 @@ class Warper:
                 np.r_[i, involved], r, owners, compiled, float(miss.max()), i, border_only=not len(involved)
             )
 
-        return lam, a, kept, dense_solve, conflict
+        return lam, a, kept, dense_solve, conflict, vt[brank:].T if nnull else np.zeros((0, 0))
 
     def _raise_conflict(self, rows, r, owners, compiled, miss, row, border_only=False):
         ids = []
