@@ -18,10 +18,10 @@ JPEG      ``cv2.imdecode(IMREAD_UNCHANGED)``: it reports truncation (returns Non
 PNG, PNM  ``cv2.imdecode(IMREAD_UNCHANGED)``: it keeps 16-bit RGB(A), which Pillow silently
           reduces to 8 bits.
 TIFF      ``tifffile`` when it can decode the compression without ``imagecodecs`` (none,
-          Deflate, ...): exact for every layout and orientation.  LZW/JPEG/PackBits TIFFs go to
-          Pillow when it is exact (8-bit, and 16-bit grey), and 16-bit colour ones to OpenCV, on
-          a copy of the bytes whose orientation tag is set to 1 first: ``cv2`` fails on
-          orientations 5-8, and premultiplies 8-bit alpha (hence Pillow for those).
+          Deflate, ...): exact for every layout and orientation.  Otherwise (LZW, JPEG,
+          PackBits, ...) OpenCV, on a copy of the bytes whose orientation tag reads 1 (``cv2``
+          fails on orientations 5-8 and applies others itself), except 8-bit TIFFs with
+          alpha, which ``cv2`` premultiplies: those go to Pillow, which is exact for them.
 ========  ===================================================================================
 
 Metadata
@@ -37,12 +37,11 @@ Every failure is a :class:`PhotoError` whose message is one sentence naming the 
 """
 from __future__ import annotations
 
-import io
-import math
 import os
 import secrets
 import stat
 import struct
+import warnings
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -459,8 +458,11 @@ def _tiff_header(path: Path) -> _Header:
             width, height = int(page.imagewidth), int(page.imagelength)
             tags = page.tags
             orientation_tag = tags.get(_ORIENTATION)
-            orientation = int(orientation_tag.value) if orientation_tag is not None else 1
-            if not 1 <= orientation <= 8:
+            orientation = _first_int(orientation_tag.value, 1) if orientation_tag is not None else 1
+            if orientation_tag is not None and (
+                not 1 <= orientation <= 8 or orientation_tag.count != 1 or orientation_tag.dtype != 3
+            ):
+                orientation_tag = None  # damaged: neither trusted nor patched
                 orientation = 1
             icc_tag = tags.get(_ICC_TAG)
             icc = bytes(icc_tag.value) if icc_tag is not None and icc_tag.value else None
@@ -482,11 +484,41 @@ def _tiff_header(path: Path) -> _Header:
             )
     except PhotoError:
         raise
-    except (tifffile.TiffFileError, ValueError, KeyError, IndexError, struct.error, OSError) as exc:
-        raise _damaged(path, str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    except _TIFF_ERRORS as exc:
+        raise _damaged(path, _first_line(exc)) from None
     if width < 1 or height < 1:
         raise _damaged(path, "zero image size")
     return _Header("tiff", width, height, orientation, icc, None, None, layout)
+
+
+#: what tifffile (and Pillow's TIFF plugin) raise on damaged files
+_TIFF_ERRORS = (
+    tifffile.TiffFileError,
+    ValueError,
+    TypeError,
+    KeyError,
+    IndexError,
+    struct.error,
+    zlib.error,
+    OSError,
+    EOFError,
+    SyntaxError,
+)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc)
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _first_int(value, default: int) -> int:
+    """An integer tag value, also when a damaged file makes it a tuple; else ``default``."""
+    if isinstance(value, (tuple, list)):
+        value = value[0] if len(value) else default
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        return default
 
 
 def _tifffile_decodes(page) -> bool:
@@ -553,10 +585,19 @@ def _read_buffer(path: Path) -> np.ndarray:
 
 
 def _decode_with_cv2(path: Path, header: _Header) -> np.ndarray:
-    return _cv2_decode(_read_buffer(path), path)
+    pixels = _cv2_decode(_read_buffer(path), path)
+    return _orient(pixels, header, path)
+
+
+def _orient(stored: np.ndarray, header: _Header, path: Path) -> np.ndarray:
+    """Check decoded pixels against the header, then turn them upright."""
+    if stored.shape[:2] != (header.height, header.width):
+        raise _damaged(path, f"decoded {stored.shape[1]} x {stored.shape[0]}, header says {header.width} x {header.height}")
+    return apply_orientation(stored, header.orientation)
 
 
 def _decode_tiff(path: Path, header: _Header) -> np.ndarray:
+    """Upright pixels of a TIFF's first image, from the most exact reader available for it."""
     layout = header.tiff
     assert layout is not None
     if layout.sample_format != 1 or layout.bits not in (1, 8, 16):
@@ -567,14 +608,17 @@ def _decode_tiff(path: Path, header: _Header) -> np.ndarray:
         )
     simple = layout.photometric in (0, 1, 2, 3)  # white/black-is-zero grey, RGB, palette
     if layout.natively_decodable and simple:
-        return _decode_tiff_tifffile(path, layout)
-    if layout.bits == 16 and layout.samples >= 3:
-        if layout.photometric != 2:
-            raise PhotoError(
-                f"The TIFF {_name(path)} stores 16-bit colour in a form other than RGB, which is not supported.", path
-            )
-        return _decode_tiff_cv2(path, layout)
-    return _decode_tiff_pillow(path)
+        return _orient(_decode_tiff_tifffile(path, layout), header, path)
+    has_alpha = layout.samples in (2, 4)
+    if layout.bits <= 8 and has_alpha:
+        return _decode_tiff_pillow(path, header)  # cv2 would premultiply the colour by alpha
+    if layout.bits == 16 and layout.photometric not in (1, 2):
+        raise PhotoError(
+            f"The TIFF {_name(path)} stores 16-bit samples in a colour space other than grey or RGB, "
+            "which is not supported.",
+            path,
+        )
+    return _orient(_decode_tiff_cv2(path, layout), header, path)
 
 
 def _decode_tiff_tifffile(path: Path, layout: _TiffLayout) -> np.ndarray:
@@ -584,8 +628,8 @@ def _decode_tiff_tifffile(path: Path, layout: _TiffLayout) -> np.ndarray:
             data = page.asarray()
             axes = page.axes
             colormap = page.colormap
-    except (tifffile.TiffFileError, ValueError, KeyError, IndexError, struct.error, OSError, zlib.error) as exc:
-        raise _damaged(path, str(exc).splitlines()[0] if str(exc) else "") from None
+    except _TIFF_ERRORS as exc:
+        raise _damaged(path, _first_line(exc)) from None
     if axes.startswith("S") and data.ndim == 3:
         data = np.moveaxis(data, 0, -1)  # planar configuration "separate"
     elif axes not in ("YX", "YXS"):
@@ -627,36 +671,47 @@ def _decode_tiff_cv2(path: Path, layout: _TiffLayout) -> np.ndarray:
     return _cv2_decode(buffer, path)
 
 
-def _decode_tiff_pillow(path: Path) -> np.ndarray:
+def _decode_tiff_pillow(path: Path, header: _Header) -> np.ndarray:
+    """8-bit TIFFs with alpha in codecs tifffile lacks.  Returns upright pixels."""
     try:
-        with open(path, "rb") as f:
-            # Construct the plugin directly: Image.open's decompression-bomb check (179 MP)
-            # is stricter than our own limit, which has already been applied.
+        with open(path, "rb") as f, warnings.catch_warnings():
+            # Our own size limit has been applied; Pillow's stricter bomb check (a warning
+            # above 89 MP, an error above 179 MP) would refuse photos we accept.  Its other
+            # warnings are about odd tags it skips: real damage still raises an error.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            warnings.simplefilter("ignore", UserWarning)
             im = TiffImagePlugin.TiffImageFile(f)
+            had_orientation = _ORIENTATION in im.tag_v2
             im.load()
-            if im.mode in ("I;16", "I;16B", "I;16L", "I;16N"):
-                data = np.asarray(im).astype(np.uint16)
-            elif im.mode in ("L", "RGB", "RGBA"):
+            # Pillow applies the orientation while loading a TIFF, and then drops the tag.
+            oriented = had_orientation and _ORIENTATION not in im.tag_v2
+            if im.mode in ("L", "RGB", "RGBA"):
                 data = np.asarray(im)
-            elif im.mode == "1":
-                data = np.asarray(im.convert("L"))
             elif im.mode in ("LA", "La", "PA", "RGBa") or (im.mode == "P" and "transparency" in im.info):
                 data = np.asarray(im.convert("RGBA"))
-            elif im.mode in ("P", "CMYK", "YCbCr", "RGBX"):
-                data = np.asarray(im.convert("RGB"))
             else:
-                raise PhotoError(f"The TIFF {_name(path)} uses the pixel format {im.mode}, which is not supported.", path)
-    except PhotoError:
-        raise
-    except (OSError, ValueError, SyntaxError, struct.error, KeyError, IndexError, EOFError) as exc:
-        raise _damaged(path, str(exc).splitlines()[0] if str(exc) else "") from None
-    return _normalise_channels(np.array(data), path)
+                data = np.asarray(im.convert("RGB"))
+    except Image.DecompressionBombError:
+        raise PhotoError(
+            f"The TIFF {_name(path)} is too large for the reader of its compression with transparency; "
+            "save it uncompressed or with ZIP compression.",
+            path,
+        ) from None
+    except _TIFF_ERRORS as exc:
+        raise _damaged(path, _first_line(exc)) from None
+    data = _normalise_channels(np.array(data), path)
+    if oriented or header.orientation == 1:
+        if data.shape[:2] != header.upright_size[::-1]:
+            raise _damaged(path, "unexpected decoded size")
+        return data
+    return _orient(data, header, path)
 
 
 def _tiff_exif(path: Path) -> bytes | None:
     """The EXIF of a TIFF as an APP1 payload: descriptive first-IFD tags and the sub-IFDs."""
     try:
-        with open(path, "rb") as f:
+        with open(path, "rb") as f, warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "possibly corrupt EXIF" and the like
             im = TiffImagePlugin.TiffImageFile(f)
             source = im.getexif()
             out = Image.Exif()
@@ -707,10 +762,7 @@ def read_image(path: os.PathLike | str, max_pixels: int = DEFAULT_MAX_PIXELS) ->
     path = Path(path)
     header = _read_header(path)
     _check_size(header, path, max_pixels)
-    pixels = _DECODERS[header.format](path, header)
-    if pixels.shape[:2] != (header.height, header.width):
-        raise _damaged(path, f"decoded {pixels.shape[1]} x {pixels.shape[0]}, header says {header.width} x {header.height}")
-    pixels = apply_orientation(pixels, header.orientation)
+    pixels = _DECODERS[header.format](path, header)  # upright, checked against the header
     exif = _tiff_exif(path) if header.format == "tiff" else header.exif
     depth = 8 if pixels.dtype == np.uint8 else 16
     if pixels.dtype not in (np.uint8, np.uint16):
