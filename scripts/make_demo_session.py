@@ -1,6 +1,6 @@
 # Regenerates resources/demo from the HPatches v_dogman pair in ../shared/data (run from the repo root).
 import cv2, numpy as np, json
-d='/work/shared/data/hpatches_v_dogman/'
+d='../shared/data/hpatches_v_dogman/'
 H=np.loadtxt(d+'H_1_4'); Hi=np.linalg.inv(H)
 def hp(H,p):
     q=np.c_[p,np.ones(len(p))]@H.T; return q[:,:2]/q[:,2:]
