@@ -225,6 +225,9 @@ class Warper:
         self._a0_cache: dict[tuple, np.ndarray] = {}
         self._a0_full: dict[tuple, np.ndarray] = {}
         self._rows_cache: dict[Constraint, _Rows] = {}
+        self._last_compiled = None
+        self._last_changed = None
+        self._drag = None
         self.last_stats: dict = {}
 
     # --- sparse solves ---------------------------------------------------------------------
@@ -402,7 +405,8 @@ class Warper:
         rows_of = [rw.R for rw in rows]
         owners = np.repeat(np.arange(len(compiled)), sizes)
 
-        lam, a, kept, dense_solve, conflict, free_null = self._saddle(A, B, r, owners, compiled)
+        drag = self._drag_plan(compiled, keys, offsets, sample_off if m else None, T if m else None, a0_full, A)
+        lam, a, kept, dense_solve, conflict, free_null = self._saddle(A, B, r, owners, compiled, drag)
         t_dense = time.perf_counter()
 
         def back_substitute(lam, a):
@@ -480,7 +484,105 @@ class Warper:
         rank = int(np.sum(sv > 1e-9 * max(sv[0], 1e-300))) if len(sv) else 0
         return vt[rank:].T
 
-    def _saddle(self, A, B, r, owners, compiled):
+    #: below this many rows a fresh factorisation is as quick as the bookkeeping of a drag
+    drag_min_rows = 64
+
+    def _drag_plan(self, compiled, keys, offsets, sample_off, T, a0_full, A):
+        """Recognise a drag (the same constraint edited twice running) and prepare its factor."""
+        prev, self._last_compiled = self._last_compiled, list(compiled)
+        m = A.shape[0]
+        if prev is None or len(prev) != len(compiled) or m < self.drag_min_rows:
+            self._drag, self._last_changed = None, None
+            return None
+        changed = [j for j, (a, b) in enumerate(zip(compiled, prev)) if a is not b]
+        if len(changed) != 1:
+            self._drag, self._last_changed = None, None
+            return None
+        k = changed[0]
+        if self._last_changed != k:  # first edit of this constraint: plain factorisation
+            self._drag, self._last_changed = None, k
+            return None
+        rows_k = np.arange(offsets[k], offsets[k + 1])
+        rows_other = np.r_[np.arange(0, offsets[k]), np.arange(offsets[k + 1], m)]
+        others = [c for j, c in enumerate(compiled) if j != k]
+        dc = self._drag
+        if dc is None or dc["k"] != k or any(a is not b for a, b in zip(dc["others"], others)):
+            A11 = A[np.ix_(rows_other, rows_other)]
+            c, piv, rank, info = lapack.dpstrf(A11, tol=1e-10 * float(np.max(np.diag(A))), lower=0)
+            piv = piv[: len(rows_other)] - 1
+            dc = {"k": k, "others": others, "U11": np.triu(c[:rank, :rank]), "local1": piv[:rank],
+                  "local_dropped1": piv[rank:], "pkey": None, "P": None}
+            self._drag = dc
+        dc["kept1"] = rows_other[dc["local1"]]
+        dc["dropped1"] = rows_other[dc["local_dropped1"]]
+        sk = slice(sample_off[k], sample_off[k + 1])
+        Tk = T[rows_k][:, sk]
+
+        def coupling(dc):
+            # P = U11^-T T1 (C0 K^-1 C0^T)[others, k]: fixed while only k's reference side moves
+            if dc["pkey"] != keys[k]:
+                G = np.asarray(T[dc["kept1"]] @ a0_full[:, sk])
+                dc["P"] = la.solve_triangular(dc["U11"], G, trans="T", check_finite=False)
+                dc["pkey"] = keys[k]
+            return np.asarray(Tk @ dc["P"].T).T
+
+        return k, rows_k, rows_other, coupling
+
+    def _factor_rows(self, A, r, owners, compiled, drag=None):
+        """Pivoted Cholesky of ``A``: the independent rows, the dependent ones, and a solver.
+
+        ``drag`` (see :meth:`_drag_factor`) reuses the factor of every row but those of the
+        one constraint being dragged.
+        """
+        m = A.shape[0]
+        diag_max = float(np.max(np.diag(A)))
+        if not diag_max > 0:
+            self._raise_conflict(np.arange(m), r, owners, compiled, None, None, border_only=True)
+        tol = 1e-10 * diag_max
+        if drag is not None:
+            return self._drag_factor(A, tol, *drag)
+        c, piv, rank, info = lapack.dpstrf(A, tol=tol, lower=0)
+        piv = piv[:m] - 1
+        U = np.triu(c[:rank, :rank])
+
+        def a_solve(rhs):
+            y = la.solve_triangular(U, rhs, trans="T", lower=False, check_finite=False)
+            return la.solve_triangular(U, y, lower=False, check_finite=False)
+
+        return piv[:rank], piv[rank:], a_solve
+
+    def _drag_factor(self, A, tol, k, rows_k, rows_other, P):
+        """Block factor for a drag of constraint ``k``: ``A11`` (all other rows) is kept.
+
+        ``A = [[A11, A12], [A21, A22]]`` with ``A11 = U11^T U11`` cached, ``W = U11^-T A12``
+        and the Schur complement ``S = A22 - W^T W`` factored afresh (its size is one
+        constraint's rows).  ``P`` gives ``W`` without touching ``A11``.
+        """
+        dc = self._drag
+        W = P(dc)
+        A22 = A[np.ix_(rows_k, rows_k)]
+        S = A22 - W.T @ W
+        c, piv, rank, info = lapack.dpstrf(S, tol=tol, lower=0)
+        piv = piv[: len(rows_k)] - 1
+        U2 = np.triu(c[:rank, :rank])
+        Wp = W[:, piv[:rank]]
+        U11 = dc["U11"]
+        r1 = U11.shape[0]
+        trsm = la.solve_triangular
+
+        def a_solve(rhs):
+            b1, b2 = rhs[:r1], rhs[r1:]
+            z1 = trsm(U11, b1, trans="T", check_finite=False)
+            z2 = trsm(U2, b2 - Wp.T @ z1, trans="T", check_finite=False)
+            y2 = trsm(U2, z2, check_finite=False)
+            y1 = trsm(U11, z1 - Wp @ y2, check_finite=False)
+            return np.concatenate([y1, y2])
+
+        order_kept = np.concatenate([dc["kept1"], rows_k[piv[:rank]]])
+        dropped = np.concatenate([dc["dropped1"], rows_k[piv[rank:]]])
+        return order_kept, dropped, a_solve
+
+    def _saddle(self, A, B, r, owners, compiled, drag=None):
         """Solve ``[[A, B], [B^T, 0]] [lam; a] = [r; 0]`` exactly, dropping dependent rows.
 
         Dependent rows are allowed when consistent (two lines sharing a snapped endpoint);
@@ -490,18 +592,8 @@ class Warper:
         kept = np.zeros(m, dtype=bool)
         if m == 0:
             return np.zeros(0), np.zeros(nnull), kept, None, None, np.eye(nnull)
-        diag_max = float(np.max(np.diag(A)))
-        if not diag_max > 0:
-            self._raise_conflict(np.arange(m), r, owners, compiled, None, None, border_only=True)
-        c, piv, rank, info = lapack.dpstrf(A, tol=1e-10 * diag_max, lower=0)
-        piv = piv[:m] - 1
-        order_kept = piv[:rank]
+        order_kept, dropped, a_solve = self._factor_rows(A, r, owners, compiled, drag)
         kept[order_kept] = True
-        U = np.triu(c[:rank, :rank])
-
-        def a_solve(rhs):
-            y = la.solve_triangular(U, rhs, trans="T", lower=False, check_finite=False)
-            return la.solve_triangular(U, y, lower=False, check_finite=False)
 
         Bk = B[order_kept]
         if nnull and len(Bk):
@@ -523,7 +615,6 @@ class Warper:
             return lam, Ub @ at
 
         lam, a = dense_solve(r)
-        dropped = piv[rank:]
 
         def conflict(miss_all):
             """Raise if a dropped (dependent) row is not met by the solution: a contradiction."""
@@ -536,7 +627,7 @@ class Warper:
                 return
             i = dropped[bad[np.argmax(miss[bad])]]
             w = a_solve(A[order_kept, i])
-            involved = order_kept[np.abs(w) > 1e-8 * max(np.abs(w).max(), 1e-300)]
+            involved = order_kept[np.abs(w) > 1e-6 * max(np.abs(w).max(), 1e-300)]
             self._raise_conflict(
                 np.r_[i, involved], r, owners, compiled, float(miss.max()), i, border_only=not len(involved)
             )

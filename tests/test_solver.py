@@ -265,3 +265,34 @@ def test_disabled_pairs_are_ignored():
     b = Warper(grid).solve([on])
     np.testing.assert_allclose(a.vertices, b.vertices)
     assert 2 not in a.residuals
+
+
+def test_drags_reuse_the_factor_and_stay_exact():
+    rng = np.random.default_rng(9)
+    grid = Grid(40, 40, 10.0)
+    pairs = random_lines(rng, 400, 8)
+    # two lines sharing a snapped endpoint: dependent rows, inside and outside the dragged line
+    a = LinePair(((50.0, 50.0), (200.0, 60.0)), ((55.0, 52.0), (195.0, 70.0)), id="a")
+    b = LinePair(((50.0, 50.0), (70.0, 250.0)), ((55.0, 52.0), (80.0, 240.0)), id="b")
+    pairs += [a, b]
+    warper = Warper(grid)
+    warper.drag_min_rows = 1
+    warper.solve(pairs)
+    for side in ("reference", "moving", "reference"):
+        for step in range(4):
+            p = pairs[-1]
+            if side == "reference":
+                pairs[-1] = LinePair(p.moving, (p.reference[0], (p.reference[1][0] + 3, p.reference[1][1] + 1)), id=p.id)
+            else:
+                pairs[-1] = LinePair((p.moving[0], (p.moving[1][0] + 2, p.moving[1][1] - 3)), p.reference, id=p.id)
+            warp = warper.solve(pairs)
+            assert warp.max_residual < 1e-5
+            fresh = Warper(grid).solve(pairs)
+            assert np.abs(warp.vertices - fresh.vertices).max() < 1e-6
+        assert warper._drag is not None and warper._drag["k"] == len(pairs) - 1
+    # the dragged line's shared endpoint pulled away from its partner is a conflict, named
+    p = pairs[-1]
+    pairs[-1] = LinePair(p.moving, ((60.0, 52.0), p.reference[1]), id=p.id)
+    with pytest.raises(ConstraintConflict) as err:
+        warper.solve(pairs)
+    assert set(err.value.ids) == {"a", "b"}
