@@ -8,6 +8,7 @@ on screen by painting them in device coordinates.  Mouse events go to
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from PySide6.QtCore import QEvent, QPointF, QRect, QRectF, Qt, QTimer, Signal
@@ -178,6 +179,20 @@ class PairsItem(_ModelItem):
     """All pairs of one side: segments, handles and numbers in matching colours; residuals."""
 
     HANDLE = 4.5
+    _text_paths: dict = {}
+
+    @classmethod
+    def text_path(cls, text: str, font: QFont) -> QPainterPath:
+        """The outline of ``text`` at the origin (cached: building text paths is slow)."""
+        key = (text, font.pixelSize(), font.bold())
+        path = cls._text_paths.get(key)
+        if path is None:
+            if len(cls._text_paths) > 4096:
+                cls._text_paths.clear()
+            path = QPainterPath()
+            path.addText(QPointF(0, 0), font, text)
+            cls._text_paths[key] = path
+        return path
 
     def paint(self, painter: QPainter, option, widget=None) -> None:
         model = self.view.model
@@ -254,9 +269,7 @@ class PairsItem(_ModelItem):
                 anchor = QPointF(dpts[0].x() + 12 * dx / n - 6, dpts[0].y() + 12 * dy / n + 5)
             else:
                 anchor = QPointF(anchor.x() + 8, anchor.y() - 8)
-            painter.setPen(QPen(QColor(0, 0, 0, 200), 3))
-            path = QPainterPath()
-            path.addText(anchor, font, label)
+            path = self.text_path(label, font).translated(anchor)
             painter.strokePath(path, QPen(QColor(0, 0, 0, 190), 3))
             painter.fillPath(path, QColor("white") if selected else colour)
         marker = self.view.controller.snap_marker
@@ -297,8 +310,7 @@ class PairsItem(_ModelItem):
                 mid = dev(np.mean(ends, axis=0))
                 painter.setFont(small)
                 text = f"{value:.2f} px"
-                path = QPainterPath()
-                path.addText(QPointF(mid.x() + 6, mid.y() + 14), small, text)
+                path = self.text_path(text, small).translated(QPointF(mid.x() + 6, mid.y() + 14))
                 painter.strokePath(path, QPen(QColor(0, 0, 0, 200), 3))
                 painter.fillPath(path, QColor(255, 230, 120))
 
@@ -331,24 +343,58 @@ class Loupe(QWidget):
         self.update()
 
     def paintEvent(self, event) -> None:
+        """Draw the photo (and overlay) around the point straight from their images, then the pair."""
         painter = QPainter(self)
         painter.fillRect(self.rect(), QColor(20, 20, 20))
-        scale = abs(self.view.transform().m11()) * self.ZOOM
+        view = self.view
+        scale = max(1.0, abs(view.transform().m11()) * self.ZOOM)
         half = self.SIZE / 2 / scale
-        source = QRectF(self.centre.x() - half, self.centre.y() - half, 2 * half, 2 * half)
-        self.view.scene().render(painter, QRectF(0, 0, self.SIZE, self.SIZE), source,
-                                 Qt.AspectRatioMode.IgnoreAspectRatio)
+        cx, cy = self.centre.x(), self.centre.y()
+        source = QRectF(cx - half, cy - half, 2 * half, 2 * half)
+        painter.save()
+        painter.translate(self.SIZE / 2, self.SIZE / 2)
+        painter.scale(scale, scale)
+        painter.translate(-cx, -cy)
+        pm = view.photo_item.pixmap()
+        if not pm.isNull():
+            area = source.intersected(QRectF(-0.5, -0.5, pm.width(), pm.height()))
+            if not area.isEmpty():
+                painter.drawPixmap(area, pm, area.translated(0.5, 0.5))
+        result = view.model.good_result
+        opts = view.options
+        if view.side == "reference" and result is not None and result.image is not None and opts.show_overlay:
+            s = result.overlay_scale
+            img = result.image
+            area = source.intersected(QRectF(-0.5, -0.5, img.width() / s, img.height() / s))
+            if not area.isEmpty():
+                painter.setOpacity(opts.opacity if opts.mode == "blend" else 0.5)
+                src = QRectF((area.left() + 0.5) * s, (area.top() + 0.5) * s, area.width() * s, area.height() * s)
+                painter.drawImage(area, img, src)
+                painter.setOpacity(1.0)
+        painter.restore()
+        sel = view.model.selection
+        pair = edits.find_pair(view.model.session, sel.pair_id) if sel is not None and view.model.session else None
+        pts = edits.pair_points(pair, view.side) if pair is not None else None
+        to_loupe = lambda p: QPointF((p[0] - cx) * scale + self.SIZE / 2, (p[1] - cy) * scale + self.SIZE / 2)  # noqa: E731
+        if pts:
+            painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+            painter.setPen(QPen(pair_colour(pair.id), 1.2))
+            if len(pts) == 2:
+                painter.drawLine(to_loupe(pts[0]), to_loupe(pts[1]))
+            for p in pts:
+                d = to_loupe(p)
+                painter.drawEllipse(d, 3, 3)
         c = self.SIZE / 2
         painter.setPen(QPen(QColor(255, 255, 0, 200), 1))
-        painter.drawLine(QPointF(c - 12, c), QPointF(c - 3, c))
-        painter.drawLine(QPointF(c + 3, c), QPointF(c + 12, c))
-        painter.drawLine(QPointF(c, c - 12), QPointF(c, c - 3))
-        painter.drawLine(QPointF(c, c + 3), QPointF(c, c + 12))
+        painter.drawLine(QPointF(c - 14, c), QPointF(c - 5, c))
+        painter.drawLine(QPointF(c + 5, c), QPointF(c + 14, c))
+        painter.drawLine(QPointF(c, c - 14), QPointF(c, c - 5))
+        painter.drawLine(QPointF(c, c + 5), QPointF(c, c + 14))
         painter.setPen(QPen(QColor("white"), 2))
         painter.drawRect(QRect(1, 1, self.SIZE - 2, self.SIZE - 2))
         painter.setPen(QColor("white"))
         painter.drawText(QRect(6, self.SIZE - 20, self.SIZE - 12, 16), Qt.AlignmentFlag.AlignLeft,
-                         f"{self.centre.x():.1f}, {self.centre.y():.1f}")
+                         f"{cx:.1f}, {cy:.1f}   \u00d7{scale:.1f}")
         painter.end()
 
 
@@ -402,6 +448,9 @@ class PhotoView(QGraphicsView):
                 self.scene().addItem(item)
                 z += 1
         self.loupe = Loupe(self)
+        self.last_paint_ms = 0.0
+        self._drawn_state = None
+        self._drawn_error = False
         self._pan = None  # (start viewport pos, h value, v value)
         self._space = False
         self._swipe_drag = False
@@ -425,15 +474,42 @@ class PhotoView(QGraphicsView):
         self._flicker.stop()
 
     # --- model events ----------------------------------------------------------------------
+    def _side_state(self, session):
+        """What this view draws of a session: changes of anything else need no repaint."""
+        if session is None:
+            return None
+        return (tuple((p.id, p.enabled, getattr(p, "kind", None), p.moving if self.side == "moving" else p.reference)
+                      for p in edits.all_pairs(session)), session.method if self.side == "moving" else None)
+
     def _on_session(self, session, phase) -> None:
-        self._update_bounds()
+        state = self._side_state(session)
+        ghosts = self.side == "reference" and any(
+            p.reference is None for p in (session.line_pairs if session is not None else ()))
+        if state == self._drawn_state and not ghosts and phase == "changing":
+            return  # e.g. a drag in the other view: nothing here moved
+        self._drawn_state = state
+        if phase == "changed" or self._bounds_stale(session):
+            self._update_bounds()
         self.viewport().update()
+
+    def _bounds_stale(self, session) -> bool:
+        if session is None:
+            return False
+        r = self.sceneRect()
+        for pair in edits.all_pairs(session):
+            for p in edits.pair_points(pair, self.side) or ():
+                if not r.contains(QPointF(p[0], p[1])):
+                    return True
+        return False
 
     def _on_any(self, *args) -> None:
         self.viewport().update()
 
     def _on_result(self, result) -> None:
-        self.viewport().update()
+        if self.side == "reference" or self.options.show_mesh or not (result is None or result.ok) \
+                or self._drawn_error:
+            self._drawn_error = result is not None and not result.ok
+            self.viewport().update()
 
     def _on_photos(self, side) -> None:
         photo = self.model.photos.get(self.side)
@@ -570,7 +646,9 @@ class PhotoView(QGraphicsView):
         self.fit()
 
     def paintEvent(self, event) -> None:
+        t0 = time.perf_counter()
         super().paintEvent(event)
+        self.last_paint_ms = (time.perf_counter() - t0) * 1e3
         self.painted.emit(self.overlay_item.drawn_request_id if self.overlay_item is not None else -1)
 
     def wheelEvent(self, event) -> None:

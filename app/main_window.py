@@ -647,7 +647,7 @@ class MainWindow(QMainWindow):
         self.worker.submit(SolveRequest(
             request_id=self._request_id, generation=self._generation, session=m.session,
             moving_size=(mov.width, mov.height), reference_size=(ref.width, ref.height),
-            moving_display=mov.display, preview_pixels=self.preview_pixels,
+            moving_display=mov.bgra if mov.bgra is not None else mov.display, preview_pixels=self.preview_pixels,
         ))
         return self._request_id
 
@@ -807,10 +807,30 @@ class MainWindow(QMainWindow):
         for side in ("reference", "moving"):
             self.model.set_photo(side, None)
         self.model.open(session, path)
-        self._apply_view_state(session.view if isinstance(session.view, dict) else {})
+        self._apply_view_state(session.view)
         self.stack.setCurrentWidget(self.splitter)
-        self._load_photo("reference", session.reference_path)
-        self._load_photo("moving", session.moving_path)
+        for warning in getattr(session, "warnings", ()):
+            self.statusBar().showMessage(str(warning), 10000)
+        missing = dict(getattr(session, "missing", {}))
+        for side in ("reference", "moving"):
+            if side in missing:
+                self._offer_relink(side, missing[side])
+            else:
+                self._load_photo(side, str(session.reference_path if side == "reference" else session.moving_path))
+
+    def _offer_relink(self, side: str, path) -> None:
+        """A photo of the session is not where the session says: ask for it (the pairs are kept)."""
+        what = "reference (vintage)" if side == "reference" else "moving (modern)"
+        if self.ask_locate(side, f"The {what} photo of this session is not at\n{path}\n\n"
+                                 "Would you like to locate it? Your line pairs are kept either way; you can also "
+                                 f"do it later with File \u2192 Relink {side.capitalize()} Photo."):
+            self.relink(side)
+
+    def ask_locate(self, side: str, text: str) -> bool:
+        """Yes/no: locate a missing photo now? (tests replace it)."""
+        answer = QMessageBox.question(self, "Photo not found", text,
+                                      QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No)
+        return answer == QMessageBox.StandardButton.Yes
 
     def _apply_view_state(self, view: dict) -> None:
         for name in ("mode", "opacity", "swipe", "show_mesh", "show_residuals"):
@@ -982,11 +1002,10 @@ class MainWindow(QMainWindow):
 
     # =================================================================== misc
     def about(self) -> None:
-        shim = ", ".join(core.SHIMMED)
-        extra = f"<p><i>Using temporary stand-ins for asapcore: {shim}.</i></p>" if shim else ""
         QMessageBox.about(self, "About Rephoto",
                           "<h3>Rephoto</h3><p>Re-photography with generalized As-Similar-As-Possible (AAAP) "
-                          "warping of a square grid.</p>" + extra)
+                          "warping of a square grid.</p><p>The vintage photo is the reference and stays fixed; "
+                          "the modern photo is warped onto it.</p>")
 
     def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None) -> None:
         """Save a picture of the window once the first solve and render are on screen."""

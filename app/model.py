@@ -37,11 +37,15 @@ class LoadedPhoto:
     path : the file it was read from.
     photo : the core's Photo (``.pixels`` at full depth, ``.icc_profile``, ``.exif``).
     display : ndarray of shape (h, w, 3), uint8, read-only.
+    bgra : ndarray of shape (h, w, 4), uint8, read-only, or None: the display copy as B, G, R, 255.
+        Rendered through a warp it is directly a premultiplied overlay (the render leaves 0 where
+        nothing maps, alpha included), which saves a conversion per live update.
     """
 
     path: str
     photo: Any
     display: np.ndarray
+    bgra: np.ndarray | None = None
 
     @property
     def width(self) -> int:

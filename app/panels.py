@@ -85,7 +85,7 @@ class PairTable(QTableWidget):
         if structure != self._structure:
             self._rebuild(pairs)
             self._structure = structure
-        self._update_residuals()
+            self._update_residuals()
 
     def _rebuild(self, pairs) -> None:
         self._syncing = True
@@ -210,6 +210,7 @@ class MethodPanel(QWidget):
         self.commit = commit
         self._syncing = False
         self._drag_before = None
+        self._shown = None
         form = QFormLayout(self)
         self.method = QComboBox()
         self.method.setObjectName("method_combo")
@@ -261,6 +262,9 @@ class MethodPanel(QWidget):
         if session is None:
             return
         m = session.method
+        if m == self._shown:
+            return
+        self._shown = m
         self._syncing = True
         try:
             i = self.method.findData(m.name)

@@ -35,10 +35,17 @@ def display_copy(pixels: np.ndarray) -> np.ndarray:
     return a
 
 
-def load_photo(path: str) -> LoadedPhoto:
+def load_photo(path: str, with_bgra: bool = True) -> LoadedPhoto:
     """Read ``path`` (raises the core's PhotoError with a plain-words message)."""
+    import cv2
+
     photo = core.read_image(path)
-    return LoadedPhoto(str(path), photo, display_copy(photo.pixels))
+    display = display_copy(photo.pixels)
+    bgra = None
+    if with_bgra:
+        bgra = cv2.cvtColor(display, cv2.COLOR_RGB2BGRA)
+        bgra.setflags(write=False)
+    return LoadedPhoto(str(path), photo, display, bgra)
 
 
 def detect_segments(display: np.ndarray, min_length: float = 20.0, cancelled=None) -> np.ndarray:

@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from asapcore import Grid, Warper
+from asapcore import Warper
 from asapcore.errors import RephotoError
 
 from . import core
@@ -44,7 +44,8 @@ class SolveRequest:
     generation : changes when another session is opened (results of older ones are dropped).
     session : the (immutable) Session value.
     moving_size, reference_size : (width, height) of the two photos.
-    moving_display : ndarray of shape (h, w, 3), uint8, read-only, or None to skip the render.
+    moving_display : ndarray of shape (h, w, 3) RGB or (h, w, 4) B, G, R, 255; uint8, read-only; or
+        None to skip the render.
     preview_pixels : pixel budget of the overlay.
     submitted_at : ``time.perf_counter()`` when the edit happened (for latency figures).
     """
@@ -130,12 +131,9 @@ class Solver:
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
         key = warper_key(session, moving_size)
         if key != self._key:
-            m = session.method
             self._warper = None
             self._key = None
-            grid = Grid.for_image(int(moving_size[0]), int(moving_size[1]), cells=int(m.cells))
-            self._warper = Warper(grid, float(m.alpha), float(m.beta), border=str(m.border),
-                                  samples_per_cell=float(m.samples_per_cell))
+            self._warper = session.warper()  # the session knows its grid (from the photo's header)
             self._key = key
             self.rebuilds += 1
             return self._warper, True
@@ -178,7 +176,10 @@ class Solver:
                 return SolveResult(**base, warp=warp, solve_ms=(t1 - t0) * 1e3, rebuilt=rebuilt,
                                    error=f"could not draw the preview: {exc}", finished_at=time.perf_counter())
             if image is not None:
-                overlay = to_premultiplied_bgra(image, mask)
+                if image.ndim == 3 and image.shape[2] == 4:
+                    overlay = image  # BGRA source: the render is already premultiplied (0 outside)
+                else:
+                    overlay = to_premultiplied_bgra(image, mask)
         t2 = time.perf_counter()
         return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=scale, solve_ms=(t1 - t0) * 1e3,
                            render_ms=(t2 - t1) * 1e3 if request.moving_display is not None else math.nan,

@@ -1,0 +1,240 @@
+"""``python -m app.bench``: replay a scripted drag and measure the live loop as a user sees it.
+
+A drag of ``--moves`` real mouse moves (QMouseEvents on the reference view's viewport, one every
+``--interval-ms``, driven by a timer so the event loop runs between them as with a real mouse)
+pulls one endpoint of the demo session in a circle.  For every move the latency is measured from
+the event to the end of the first repaint of the reference view that shows an overlay solved
+from that state or a later one.  A 1 ms heartbeat timer measures how long the GUI thread was
+ever unable to run; the worker reports how many intermediate snapshots it skipped.
+
+Runs offscreen unless ``QT_QPA_PLATFORM`` says otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["run", "main"]
+
+#: period of the timer that detects GUI-thread blocks (a gap longer than this is a block)
+HEARTBEAT_MS = 5
+
+
+def _percentile(values, q):
+    if not values:
+        return math.nan
+    v = sorted(values)
+    k = (len(v) - 1) * q
+    lo, hi = math.floor(k), math.ceil(k)
+    return v[lo] + (v[hi] - v[lo]) * (k - lo)
+
+
+def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 8.0,
+        preview_pixels: int | None = None, radius: float = 25.0, window_size=(1500, 900), app=None) -> dict:
+    """Run the bench; returns the figures as a dict (see :func:`main` for their meaning)."""
+    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    from PySide6.QtCore import QElapsedTimer, QEvent, QPointF, QSettings, Qt, QTimer
+    from PySide6.QtGui import QMouseEvent
+    from PySide6.QtWidgets import QApplication
+
+    from . import edits
+    from .gui import make_application
+    from .main_window import MainWindow, demo_session_path
+    from .solving import PREVIEW_PIXELS, preview_scale
+
+    app = app or make_application()
+    session_path = session_path or str(demo_session_path())
+    if not Path(session_path).exists():
+        raise FileNotFoundError(f"no session at {session_path} (give one with --session)")
+    tmp = tempfile.TemporaryDirectory()
+    settings = QSettings(os.path.join(tmp.name, "bench.ini"), QSettings.Format.IniFormat)
+    win = MainWindow(settings=settings, preview_pixels=preview_pixels or PREVIEW_PIXELS)
+    win.ask_unsaved = lambda: "discard"
+    errors = []
+    win.show_error = lambda title, text: errors.append(f"{title}: {text}")
+    win.resize(*window_size)
+    win.show()
+
+    def pump_until(cond, timeout_s):
+        t_end = time.perf_counter() + timeout_s
+        while not cond():
+            if time.perf_counter() > t_end:
+                return False
+            app.processEvents()
+            time.sleep(0.001)
+        return True
+
+    try:
+        if not win.open_session(session_path):
+            raise RuntimeError(f"cannot open {session_path}: {errors}")
+        view = win.reference_view
+        if not pump_until(lambda: win.model.good_result is not None and view.overlay_item.drawn_request_id >= 1, 60):
+            raise RuntimeError(f"no first solve on screen: {errors or win.error_label.text()}")
+        session = win.model.session
+        target = None
+        for pair in edits.all_pairs(session):
+            pts = edits.pair_points(pair, "reference")
+            if pts and pair.enabled:
+                target = (pair.id, pts[0])
+                break
+        if target is None:
+            raise RuntimeError("the session has no pair with a reference endpoint to drag")
+        pid, start = target
+        ref = win.model.photos["reference"]
+        s = preview_scale(ref.width, ref.height, win.preview_pixels)
+        preview = (round(ref.width * s), round(ref.height * s))
+        vp = view.viewport()
+
+        def send(kind, xy):
+            pos = view.viewportTransform().map(QPointF(*xy))
+            etype = {"press": QEvent.Type.MouseButtonPress, "move": QEvent.Type.MouseMove,
+                     "release": QEvent.Type.MouseButtonRelease}[kind]
+            button = Qt.MouseButton.NoButton if kind == "move" else Qt.MouseButton.LeftButton
+            buttons = Qt.MouseButton.NoButton if kind == "release" else Qt.MouseButton.LeftButton
+            QApplication.sendEvent(vp, QMouseEvent(etype, pos, QPointF(vp.mapToGlobal(pos.toPoint())), button, buttons,
+                                                   Qt.KeyboardModifier.NoModifier))
+
+        events = []  # (t_event, request_id)
+        paints = []  # (t_end_of_paint, drawn_request_id)
+        handler_ms = []
+        paint_ms = []
+        view.painted.connect(lambda rid: (paints.append((time.perf_counter(), rid)), paint_ms.append(view.last_paint_ms)))
+        # heartbeat: the longest gap between two 1 ms timer ticks is the longest GUI-thread block
+        beat = {"last": None, "max": 0.0}
+        clock = QElapsedTimer()
+
+        def tick():
+            now = time.perf_counter()
+            if beat["last"] is not None:
+                beat["max"] = max(beat["max"], now - beat["last"])
+            beat["last"] = now
+
+        heart = QTimer()
+        heart.setTimerType(Qt.TimerType.PreciseTimer)
+        heart.timeout.connect(tick)
+        superseded0 = win.worker.superseded_total
+        shown = []
+        received = {}
+        win.resultShown.connect(lambda r: (shown.append(r), received.__setitem__(r.request_id, time.perf_counter())))
+
+        send("press", start)
+        app.processEvents()
+        path = []
+        for k in range(1, moves + 1):
+            a = 2 * math.pi * k / moves
+            path.append((start[0] + radius * math.sin(a), start[1] - radius * (1 - math.cos(a)) * 0.5))
+        state = {"i": 0}
+
+        def step():
+            i = state["i"]
+            if i >= len(path):
+                driver.stop()
+                return
+            t0 = time.perf_counter()
+            send("move", path[i])
+            t1 = time.perf_counter()
+            handler_ms.append((t1 - t0) * 1e3)
+            events.append((t0, win.last_request_id))
+            state["i"] = i + 1
+
+        driver = QTimer()
+        driver.setTimerType(Qt.TimerType.PreciseTimer)
+        driver.timeout.connect(step)
+        clock.start()
+        heart.start(HEARTBEAT_MS)
+        driver.start(max(1, int(round(interval_ms))))
+        pump_until(lambda: state["i"] >= len(path), moves * interval_ms / 1000 * 20 + 30)
+        last_id = win.last_request_id
+        pump_until(lambda: any(rid >= last_id for _, rid in paints), 30)
+        heart.stop()
+        send("release", path[-1])
+        final_id = win.last_request_id
+        pump_until(lambda: win.model.result is not None and win.model.result.request_id >= final_id, 30)
+
+        latencies = []
+        unseen = 0
+        for t_ev, rid in events:
+            t_show = next((t for t, drawn in paints if drawn >= rid and t >= t_ev), None)
+            if t_show is None:
+                unseen += 1
+            else:
+                latencies.append((t_show - t_ev) * 1e3)
+        in_drag = [r for r in shown if r.request_id <= last_id]
+        ids_shown = {r.request_id for r in in_drag}
+        requested = {rid for _, rid in events}
+        stages = [((r.finished_at - r.submitted_at) * 1e3, (received[r.request_id] - r.finished_at) * 1e3)
+                  for r in in_drag if r.request_id in received]
+        figures = {
+            "submit_to_finish_median_ms": statistics.median([a for a, _ in stages]) if stages else math.nan,
+            "finish_to_gui_median_ms": statistics.median([b for _, b in stages]) if stages else math.nan,
+            "session": session_path,
+            "reference_size": (ref.width, ref.height),
+            "preview_size": preview,
+            "preview_mp": preview[0] * preview[1] / 1e6,
+            "moves": len(events),
+            "interval_ms": interval_ms,
+            "latency_median_ms": statistics.median(latencies) if latencies else math.nan,
+            "latency_p95_ms": _percentile(latencies, 0.95),
+            "latency_max_ms": max(latencies) if latencies else math.nan,
+            "never_shown": unseen,
+            "gui_block_max_ms": max(0.0, beat["max"] * 1e3 - HEARTBEAT_MS),
+            "handler_max_ms": max(handler_ms) if handler_ms else math.nan,
+            "handler_median_ms": statistics.median(handler_ms) if handler_ms else math.nan,
+            "paint_median_ms": statistics.median(paint_ms) if paint_ms else math.nan,
+            "paints": len(paint_ms),
+            "results_shown": len(in_drag),
+            "skipped_superseded": win.worker.superseded_total - superseded0,
+            "skipped_states": len(requested - ids_shown),
+            "solve_median_ms": statistics.median([r.solve_ms for r in in_drag]) if in_drag else math.nan,
+            "render_median_ms": statistics.median([r.render_ms for r in in_drag if r.overlay is not None])
+            if in_drag else math.nan,
+            "errors": errors + ([win.error_label.text()] if win.error_label.text() else []),
+        }
+        return figures
+    finally:
+        win.model._saved = win.model.session
+        win.close()
+        win.shutdown()
+        app.processEvents()
+        tmp.cleanup()
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m app.bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--session", help="session to drag in (default: the demo session)")
+    p.add_argument("--moves", type=int, default=300)
+    p.add_argument("--interval-ms", type=float, default=8.0, help="time between mouse moves (default 8 ms)")
+    p.add_argument("--preview-pixels", type=int, default=None, help="overlay pixel budget (default 1000000)")
+    args = p.parse_args(argv)
+    try:
+        f = run(args.session, args.moves, args.interval_ms, args.preview_pixels)
+    except (FileNotFoundError, RuntimeError) as exc:
+        print(f"bench: {exc}", file=sys.stderr)
+        return 2
+    ok = lambda good: "ok" if good else "MISSED"  # noqa: E731
+    print(f"Rephoto GUI bench: {f['session']}")
+    print(f"  reference {f['reference_size'][0]}x{f['reference_size'][1]}, live preview "
+          f"{f['preview_size'][0]}x{f['preview_size'][1]} ({f['preview_mp']:.2f} MP)")
+    print(f"  {f['moves']} mouse moves, one every {f['interval_ms']:g} ms, dragging a reference endpoint")
+    print(f"  latency event -> overlay on screen: median {f['latency_median_ms']:.1f} ms "
+          f"[{ok(f['latency_median_ms'] <= 16)} <= 16], p95 {f['latency_p95_ms']:.1f} ms "
+          f"[{ok(f['latency_p95_ms'] <= 33)} <= 33], max {f['latency_max_ms']:.1f} ms")
+    print(f"  longest GUI-thread block: {f['gui_block_max_ms']:.1f} ms [{ok(f['gui_block_max_ms'] <= 50)} <= 50]; "
+          f"mouse-move handler median {f['handler_median_ms']:.1f} ms, max {f['handler_max_ms']:.1f} ms; "
+          f"reference view repaint median {f['paint_median_ms']:.1f} ms ({f['paints']} repaints)")
+    print(f"  results shown during the drag: {f['results_shown']}; intermediate snapshots skipped by the worker: "
+          f"{f['skipped_superseded']}; states never drawn: {f['skipped_states']}")
+    print(f"  worker: solve median {f['solve_median_ms']:.1f} ms, preview render median {f['render_median_ms']:.1f} ms")
+    if f["errors"]:
+        print(f"  errors: {f['errors']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
