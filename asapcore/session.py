@@ -1,0 +1,819 @@
+"""Session files: the two photos, the line and point pairs and the warp method, as UTF-8 JSON.
+
+A session is what a photographer saves and reopens: which photo is the *reference* (the vintage
+photo, which stays fixed) and which is *moving* (the modern photo, which is warped), the pairs
+that tie them together, and how to solve.  Example::
+
+    {
+      "format": "rephoto-session",
+      "version": 1,
+      "reference": {"path": "1890/market.jpg"},
+      "moving": {"path": "2024/market.jpg"},
+      "lines": [
+        {"id": 1, "kind": "flexible", "moving": [[10, 20], [300, 25]],
+         "reference": [[12, 18], [290, 30]], "enabled": true},
+        {"id": 2, "kind": "vertical", "moving": [[50, 10], [52, 400]], "reference": null,
+         "enabled": true},
+        {"id": 3, "kind": "angle", "moving": [[0, 0], [100, 40]], "reference": null,
+         "angle": 22.5, "enabled": true, "samples_per_cell": 2.0}
+      ],
+      "points": [{"id": 4, "moving": [200, 150], "reference": [190, 160], "enabled": true}],
+      "method": {"name": "aaap", "alpha": 1.0, "beta": 0.001, "cells": 60,
+                 "samples_per_cell": 1.0, "border": "free"},
+      "view": {"zoom": 1.5}
+    }
+
+Fields
+------
+``format`` (required)
+    Always ``"rephoto-session"``.
+``version`` (required)
+    Whole number; this code writes and fully reads 1.  A file of a *newer* version is read as
+    far as it is understood: line or point objects this version cannot read are kept aside
+    (written back on save, not used to solve) and :attr:`Session.warnings` says so.
+``reference.path``, ``moving.path`` (required)
+    File names, relative to the folder of the session file (absolute names are accepted on
+    load; relative ones are written, with ``/``).  A missing photo does not stop loading: it is
+    listed in :attr:`Session.missing` so that the user can be asked to find it.
+``lines`` (optional, default ``[]``), each:
+    ``id`` (required): a text or a whole number, unique among lines *and* points.
+    ``kind``: ``flexible`` (default), ``linear``, ``vertical``, ``horizontal`` or ``angle``.
+    ``moving``: ``[[x0, y0], [x1, y1]]`` in moving-photo pixels (0-based, pixel centres at
+    integers).  ``reference``: ``[[u0, v0], [u1, v1]]`` in reference pixels; required for
+    flexible and linear, ``null`` (or absent) for vertical, horizontal and angle.
+    ``angle``: degrees counter-clockwise from +x as seen on screen, required for ``angle``.
+    ``enabled``: true (default) or false.  ``samples_per_cell``: positive number or ``null``.
+``points`` (optional), each: ``id``, ``moving`` ``[x, y]``, ``reference`` ``[u, v]``, ``enabled``.
+``method`` (optional; each key has a default)
+    ``name`` (``"aaap"``; a preset of :func:`asapcore.energy.preset` or any label),
+    ``alpha`` and ``beta`` (positive; default: the preset's values), ``cells`` (whole number
+    1-1000, cells along the long side of the moving photo, 60), ``samples_per_cell`` (positive,
+    1.0), ``border`` (``free``, ``fixed`` or ``sliding``; ``free``).
+``view`` (optional)
+    Any JSON object, for the user interface (zoom, scroll, ...); kept as it is.
+
+Anything else is kept: unknown top-level keys, unknown keys inside ``reference``, ``moving``,
+``method`` and inside each line and point object are written back on save (see :class:`Extra`).
+
+Problems are reported one at a time, the first one found, as :class:`SessionError` naming its
+place in the file (``lines[3].moving[1]: expected two numbers``) in :attr:`SessionError.json_path`.
+Saving is atomic: an interrupted save leaves the previous file as it was.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Iterable, Mapping
+
+from .constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
+from .energy import PRESETS, preset
+from .errors import ConstraintError, RephotoError
+from .grid import Grid
+from .photo_io import atomic_write, image_size
+from .solver import Warper
+from .warp import Warp
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "Method",
+    "Extra",
+    "Session",
+    "SessionError",
+    "load",
+    "save",
+    "to_dict",
+    "from_dict",
+]
+
+FORMAT = "rephoto-session"
+FORMAT_VERSION = 1
+#: a session file larger than this is not a session (refused before parsing)
+MAX_FILE_BYTES = 64 * 1024 * 1024
+MAX_CELLS = 1000
+
+_LINE_KEYS = ("id", "kind", "moving", "reference", "angle", "enabled", "samples_per_cell")
+_POINT_KEYS = ("id", "moving", "reference", "enabled")
+_METHOD_KEYS = ("name", "alpha", "beta", "cells", "samples_per_cell", "border")
+_IMAGE_KEYS = ("path",)
+_TOP_KEYS = ("format", "version", "reference", "moving", "lines", "points", "method", "view")
+
+
+class SessionError(RephotoError, ValueError):
+    """A session cannot be read, saved or built.
+
+    Attributes
+    ----------
+    json_path : str, where in the file the problem is (``"lines[3].moving[1]"``; ``""`` for the
+        whole file).
+    path : Path or None, the session file.
+    line, column : int or None, position of a JSON syntax error.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        json_path: str = "",
+        path: os.PathLike | str | None = None,
+        line: int | None = None,
+        column: int | None = None,
+    ):
+        super().__init__(message)
+        self.json_path = json_path
+        self.path = Path(path) if path is not None else None
+        self.line = line
+        self.column = column
+
+
+def _problem(json_path: str, text: str) -> SessionError:
+    return SessionError(f"{json_path}: {text}" if json_path else text, json_path)
+
+
+def _show(value: Any) -> str:
+    """A short JSON rendering of a bad value, for messages."""
+    try:
+        text = json.dumps(value, ensure_ascii=False)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _frozen(mapping: Mapping | None) -> Mapping:
+    return MappingProxyType(copy.deepcopy(dict(mapping or {})))
+
+
+# --- checks of single values, each naming its place ----------------------------------------
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _number(value: Any, where: str, *, positive: bool = False) -> float:
+    if not _is_number(value) or (positive and not value > 0):
+        kind = "a positive number" if positive else "a number"
+        raise _problem(where, f"expected {kind}, got {_show(value)}")
+    return float(value)
+
+
+def _whole(value: Any, where: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise _problem(where, f"expected a whole number from {low} to {high}, got {_show(value)}")
+    return int(value)
+
+
+def _text(value: Any, where: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise _problem(where, f"expected a text, got {_show(value)}")
+    return value
+
+
+def _choice(value: Any, where: str, options: Iterable[str]) -> str:
+    options = tuple(options)
+    if value not in options:
+        raise _problem(where, f"expected one of {', '.join(options)}, got {_show(value)}")
+    return value
+
+
+def _flag(value: Any, where: str) -> bool:
+    if not isinstance(value, bool):
+        raise _problem(where, f"expected true or false, got {_show(value)}")
+    return value
+
+
+def _object(value: Any, where: str) -> dict:
+    if not isinstance(value, dict):
+        raise _problem(where, f"expected an object {{...}}, got {_show(value)}")
+    return value
+
+
+def _list(value: Any, where: str) -> list:
+    if not isinstance(value, list):
+        raise _problem(where, f"expected a list [...], got {_show(value)}")
+    return value
+
+
+def _point(value: Any, where: str) -> tuple[float, float]:
+    if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(_is_number(v) for v in value)):
+        raise _problem(where, f"expected two numbers, got {_show(value)}")
+    return float(value[0]), float(value[1])
+
+
+def _segment(value: Any, where: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    if not (isinstance(value, (list, tuple)) and len(value) == 2):
+        raise _problem(where, f"expected two points [[x, y], [x, y]], got {_show(value)}")
+    return _point(value[0], f"{where}[0]"), _point(value[1], f"{where}[1]")
+
+
+def _pair_id(value: Any, where: str):
+    if isinstance(value, bool) or not isinstance(value, (int, str)) or value == "":
+        raise _problem(where, f"expected a text or a whole number, got {_show(value)}")
+    return value
+
+
+def _required(obj: dict, key: str, where: str) -> Any:
+    if key not in obj:
+        raise _problem(f"{where}.{key}" if where else key, "missing")
+    return obj[key]
+
+
+# --- values ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Method:
+    """How to solve: the energy (alpha, beta), the grid density and the border condition.
+
+    Attributes
+    ----------
+    name : label; a preset name ("aaap", "asap", "two-triangle", "bilinear", "mean-value") when
+        alpha and beta come from it.
+    alpha, beta : positive weights of the square-cell energy.
+    cells : cells along the long side of the moving photo (1-1000).
+    samples_per_cell : default sampling density of line constraints.
+    border : "free", "fixed" or "sliding".
+
+    Raises
+    ------
+    SessionError : a value is out of range; ``json_path`` is ``method.<field>``.
+    """
+
+    name: str = "aaap"
+    alpha: float = 1.0
+    beta: float = 1e-3
+    cells: int = 60
+    samples_per_cell: float = 1.0
+    border: str = "free"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "name", _text(self.name, "method.name"))
+        object.__setattr__(self, "alpha", _number(self.alpha, "method.alpha", positive=True))
+        object.__setattr__(self, "beta", _number(self.beta, "method.beta", positive=True))
+        object.__setattr__(self, "cells", _whole(self.cells, "method.cells", 1, MAX_CELLS))
+        spc = _number(self.samples_per_cell, "method.samples_per_cell", positive=True)
+        object.__setattr__(self, "samples_per_cell", spc)
+        object.__setattr__(self, "border", _choice(self.border, "method.border", BORDER_CONDITIONS))
+
+    @classmethod
+    def from_preset(cls, name: str, **changes) -> "Method":
+        """The method of a named energy preset, with other fields changed as given."""
+        try:
+            energy = preset(name)
+        except ValueError as exc:
+            raise _problem("method.name", str(exc)) from None
+        return cls(name=name, alpha=energy.alpha, beta=energy.beta, **changes)
+
+
+@dataclass(frozen=True)
+class Extra:
+    """What a session file holds that this version does not understand, to be written back.
+
+    Attributes
+    ----------
+    top : unknown top-level keys and their values.
+    reference, moving, method : unknown keys inside those objects.
+    lines, points : unknown keys inside each line / point object, by pair id.
+    unread_lines, unread_points : whole objects a newer version wrote that this one cannot read
+        (e.g. a new kind of line); written back after the others, never solved with.
+    """
+
+    top: Mapping[str, Any] = field(default_factory=dict)
+    reference: Mapping[str, Any] = field(default_factory=dict)
+    moving: Mapping[str, Any] = field(default_factory=dict)
+    method: Mapping[str, Any] = field(default_factory=dict)
+    lines: Mapping[Any, Mapping[str, Any]] = field(default_factory=dict)
+    points: Mapping[Any, Mapping[str, Any]] = field(default_factory=dict)
+    unread_lines: tuple = ()
+    unread_points: tuple = ()
+
+    def __post_init__(self) -> None:
+        for name in ("top", "reference", "moving", "method"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        for name in ("lines", "points"):
+            per_id = {k: _frozen(v) for k, v in dict(getattr(self, name)).items() if v}
+            object.__setattr__(self, name, MappingProxyType(per_id))
+        for name in ("unread_lines", "unread_points"):
+            object.__setattr__(self, name, tuple(_frozen(v) for v in getattr(self, name)))
+
+
+def _absolute(path: os.PathLike | str, where: str) -> Path:
+    text = os.fspath(path) if isinstance(path, (str, os.PathLike)) else None
+    if not isinstance(text, str) or not text.strip() or "\x00" in text:
+        raise _problem(where, f"expected a file name, got {_show(text)}")
+    return Path(os.path.abspath(text))
+
+
+@dataclass(frozen=True)
+class Session:
+    """One re-photography job, as a value: change it by making modified copies.
+
+    Attributes
+    ----------
+    reference_path : absolute Path of the reference (vintage) photo, which stays fixed.
+    moving_path : absolute Path of the moving (modern) photo, which is warped.
+    line_pairs : tuple of LinePair.
+    point_pairs : tuple of PointPair.  Ids are unique among lines and points together.
+    method : Method.
+    view : read-only mapping, free-form user-interface state.
+    extra : Extra, fields from the file that this version does not understand.
+    version : format version of the file it came from (kept when a newer file is re-saved).
+    warnings : sentences about the loading (e.g. a newer format); not part of equality.
+
+    Notes
+    -----
+    ``dataclasses.replace`` works; :meth:`with_line`, :meth:`without_line` and the others are
+    shorthands.  Relative paths given here are made absolute against the current folder.
+    """
+
+    reference_path: Path
+    moving_path: Path
+    line_pairs: tuple = ()
+    point_pairs: tuple = ()
+    method: Method = field(default_factory=Method)
+    view: Mapping[str, Any] = field(default_factory=dict)
+    extra: Extra = field(default_factory=Extra)
+    version: int = FORMAT_VERSION
+    warnings: tuple = field(default=(), compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reference_path", _absolute(self.reference_path, "reference.path"))
+        object.__setattr__(self, "moving_path", _absolute(self.moving_path, "moving.path"))
+        lines, points = tuple(self.line_pairs), tuple(self.point_pairs)
+        seen: dict = {}
+        for group, items, kind in (("lines", lines, LinePair), ("points", points, PointPair)):
+            for k, pair in enumerate(items):
+                where = f"{group}[{k}]"
+                if not isinstance(pair, kind):
+                    raise _problem(where, f"expected a {kind.__name__}, got {type(pair).__name__}")
+                key = (type(pair.id), pair.id)  # 1 and "1" are different ids, as in JSON
+                if key in seen:
+                    raise _problem(f"{where}.id", f"the id {_show(pair.id)} is already used by {seen[key]}")
+                seen[key] = where
+        object.__setattr__(self, "line_pairs", lines)
+        object.__setattr__(self, "point_pairs", points)
+        if not isinstance(self.method, Method):
+            raise _problem("method", f"expected a Method, got {type(self.method).__name__}")
+        if not isinstance(self.view, Mapping):
+            raise _problem("view", f"expected an object {{...}}, got {_show(self.view)}")
+        object.__setattr__(self, "view", _frozen(self.view))
+        # unknown per-pair keys live only as long as their pair
+        extra = self.extra
+        line_ids = {p.id for p in lines}
+        point_ids = {p.id for p in points}
+        if set(extra.lines) - line_ids or set(extra.points) - point_ids:
+            extra = replace(
+                extra,
+                lines={k: v for k, v in extra.lines.items() if k in line_ids},
+                points={k: v for k, v in extra.points.items() if k in point_ids},
+            )
+        object.__setattr__(self, "extra", extra)
+        if isinstance(self.version, bool) or not isinstance(self.version, int) or self.version < 1:
+            raise _problem("version", f"expected a whole number, 1 or more, got {_show(self.version)}")
+        object.__setattr__(self, "warnings", tuple(self.warnings))
+
+    # --- making sessions -----------------------------------------------------------------------
+    @classmethod
+    def new(cls, reference_path: os.PathLike | str, moving_path: os.PathLike | str, method: Method | None = None):
+        """A session without pairs: AAAP (beta 1e-3), 60 cells, free border."""
+        return cls(reference_path, moving_path, method=method if method is not None else Method())
+
+    def with_line(self, line: LinePair) -> "Session":
+        """This session with ``line`` added, or replacing the line of the same id (in place)."""
+        if any(p.id == line.id for p in self.line_pairs):
+            lines = tuple(line if p.id == line.id else p for p in self.line_pairs)
+        else:
+            lines = (*self.line_pairs, line)
+        return replace(self, line_pairs=lines)
+
+    def without_line(self, line_id) -> "Session":
+        """This session without the line ``line_id`` (KeyError if there is none)."""
+        if not any(p.id == line_id for p in self.line_pairs):
+            raise KeyError(f"no line with id {line_id!r}")
+        return replace(self, line_pairs=tuple(p for p in self.line_pairs if p.id != line_id))
+
+    def with_point(self, point: PointPair) -> "Session":
+        """This session with ``point`` added, or replacing the point of the same id (in place)."""
+        if any(p.id == point.id for p in self.point_pairs):
+            points = tuple(point if p.id == point.id else p for p in self.point_pairs)
+        else:
+            points = (*self.point_pairs, point)
+        return replace(self, point_pairs=points)
+
+    def without_point(self, point_id) -> "Session":
+        """This session without the point ``point_id`` (KeyError if there is none)."""
+        if not any(p.id == point_id for p in self.point_pairs):
+            raise KeyError(f"no point with id {point_id!r}")
+        return replace(self, point_pairs=tuple(p for p in self.point_pairs if p.id != point_id))
+
+    def with_method(self, **changes) -> "Session":
+        """This session with some method fields changed, e.g. ``with_method(beta=1e-2)``."""
+        return replace(self, method=replace(self.method, **changes))
+
+    def with_view(self, view: Mapping[str, Any]) -> "Session":
+        return replace(self, view=view)
+
+    def with_images(self, reference: os.PathLike | str | None = None, moving: os.PathLike | str | None = None):
+        """This session with one or both photos relinked (e.g. after they were moved)."""
+        return replace(
+            self,
+            reference_path=self.reference_path if reference is None else reference,
+            moving_path=self.moving_path if moving is None else moving,
+        )
+
+    # --- reading it ----------------------------------------------------------------------------
+    @property
+    def pairs(self) -> tuple:
+        """All line pairs, then all point pairs."""
+        return (*self.line_pairs, *self.point_pairs)
+
+    def enabled_pairs(self) -> tuple:
+        return tuple(p for p in self.pairs if p.enabled)
+
+    def find(self, pair_id):
+        """The line or point pair with this id, or None."""
+        return next((p for p in self.pairs if p.id == pair_id), None)
+
+    @property
+    def missing(self) -> dict[str, Path]:
+        """The photos not found at their paths right now: ``{"reference" | "moving": path}``."""
+        out = {}
+        for role, path in (("reference", self.reference_path), ("moving", self.moving_path)):
+            if not path.is_file():
+                out[role] = path
+        return out
+
+    # --- solving -------------------------------------------------------------------------------
+    def grid(self) -> Grid:
+        """The grid over the moving photo (its size read from the header, nothing decoded).
+
+        Raises
+        ------
+        PhotoError : the moving photo is missing or unreadable.
+        """
+        width, height = image_size(self.moving_path)
+        return Grid.for_image(width, height, cells=self.method.cells)
+
+    def warper(self, reuse: Warper | None = None) -> Warper:
+        """A Warper for this session's grid and method: ``reuse`` if it fits, else a new one.
+
+        Building a Warper factors the energy (the slow part); keep the one returned and pass it
+        back as ``reuse`` while only pairs change.
+        """
+        grid = self.grid()
+        m = self.method
+        if reuse is not None and (
+            reuse.grid == grid
+            and reuse.alpha == m.alpha
+            and reuse.beta == m.beta
+            and reuse.border == m.border
+            and reuse.samples_per_cell == m.samples_per_cell
+        ):
+            return reuse
+        return Warper(grid, m.alpha, m.beta, border=m.border, samples_per_cell=m.samples_per_cell)
+
+    def solve(self, warper: Warper | None = None) -> Warp:
+        """Warp of the moving photo that satisfies the enabled pairs.
+
+        Parameters
+        ----------
+        warper : a Warper to reuse when it matches (see :meth:`warper`); otherwise one is built.
+
+        Raises
+        ------
+        PhotoError : the moving photo cannot be found or read.
+        ConstraintError, ConstraintConflict : from the solver, naming the pairs concerned.
+        """
+        return self.warper(reuse=warper).solve(self.enabled_pairs())
+
+
+# --- from and to JSON ------------------------------------------------------------------------
+
+
+def _line_from(obj: dict, where: str) -> LinePair:
+    pair_id = _pair_id(_required(obj, "id", where), f"{where}.id")
+    kind = _choice(obj.get("kind", "flexible"), f"{where}.kind", LINE_KINDS)
+    moving = _segment(_required(obj, "moving", where), f"{where}.moving")
+    ref_value = obj.get("reference")
+    if kind in DIRECTION_KINDS:
+        reference = None if ref_value is None else _segment(ref_value, f"{where}.reference")
+    else:
+        if ref_value is None:
+            raise _problem(f"{where}.reference", f"a {kind} line needs a reference segment [[u, v], [u, v]]")
+        reference = _segment(ref_value, f"{where}.reference")
+    angle = obj.get("angle")
+    if kind == "angle" and angle is None:
+        raise _problem(f"{where}.angle", "an angle line needs its angle in degrees")
+    angle = None if angle is None else _number(angle, f"{where}.angle")
+    enabled = _flag(obj.get("enabled", True), f"{where}.enabled")
+    spc = obj.get("samples_per_cell")
+    spc = None if spc is None else _number(spc, f"{where}.samples_per_cell", positive=True)
+    try:
+        return LinePair(moving, reference, kind, pair_id, angle, spc, enabled)
+    except ConstraintError as exc:  # checked above; kept so that no check can slip through
+        raise _problem(where, str(exc)) from None
+
+
+def _point_from(obj: dict, where: str) -> PointPair:
+    pair_id = _pair_id(_required(obj, "id", where), f"{where}.id")
+    moving = _point(_required(obj, "moving", where), f"{where}.moving")
+    reference = _point(_required(obj, "reference", where), f"{where}.reference")
+    enabled = _flag(obj.get("enabled", True), f"{where}.enabled")
+    try:
+        return PointPair(moving, reference, pair_id, enabled)
+    except ConstraintError as exc:
+        raise _problem(where, str(exc)) from None
+
+
+def _method_from(value: Any) -> Method:
+    obj = _object(value, "method")
+    name = _text(obj.get("name", "aaap"), "method.name")
+    alpha, beta = obj.get("alpha"), obj.get("beta")
+    if alpha is None or beta is None:
+        if name != "mean-value" and name not in PRESETS:
+            raise _problem(f"method.{'alpha' if alpha is None else 'beta'}", f"missing, and {name!r} is not a preset")
+        energy = preset(name)
+        alpha = energy.alpha if alpha is None else alpha
+        beta = energy.beta if beta is None else beta
+    return Method(
+        name=name,
+        alpha=alpha,
+        beta=beta,
+        cells=obj.get("cells", 60),
+        samples_per_cell=obj.get("samples_per_cell", 1.0),
+        border=obj.get("border", "free"),
+    )
+
+
+def _image_from(data: dict, role: str, folder: Path) -> tuple[Path, dict]:
+    obj = _object(_required(data, role, ""), role)
+    text = _text(_required(obj, "path", role), f"{role}.path")
+    if "\x00" in text:
+        raise _problem(f"{role}.path", "expected a file name")
+    path = Path(text)
+    full = path if path.is_absolute() else folder / path
+    return Path(os.path.normpath(full)), {k: v for k, v in obj.items() if k not in _IMAGE_KEYS}
+
+
+def _unknown(obj: dict, known: Iterable[str]) -> dict:
+    known = set(known)
+    return {k: v for k, v in obj.items() if k not in known}
+
+
+def from_dict(data: Any, folder: os.PathLike | str) -> Session:
+    """The Session a parsed session file describes; relative paths resolve against ``folder``.
+
+    Raises
+    ------
+    SessionError : the first problem found, with its ``json_path``.
+    """
+    folder = Path(folder)
+    data = _object(data, "")  # "": the whole file
+    fmt = data.get("format")
+    if fmt != FORMAT:
+        got = "missing" if "format" not in data else f"expected {_show(FORMAT)}, got {_show(fmt)}"
+        raise _problem("format", f"{got}; this is not a Rephoto session file")
+    version = data.get("version")
+    if "version" not in data:
+        raise _problem("version", "missing")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise _problem("version", f"expected a whole number, 1 or more, got {_show(version)}")
+    newer = version > FORMAT_VERSION
+    warnings: list[str] = []
+    if newer:
+        warnings.append(
+            f"This session was saved by a newer Rephoto (format version {version}; this one reads "
+            f"version {FORMAT_VERSION}). What it does not understand is kept when you save, but not used."
+        )
+
+    reference_path, reference_extra = _image_from(data, "reference", folder)
+    moving_path, moving_extra = _image_from(data, "moving", folder)
+
+    def pairs(key: str, build, known_keys):
+        items, extras, unread = [], {}, []
+        for k, item in enumerate(_list(data.get(key, []), key)):
+            where = f"{key}[{k}]"
+            obj = _object(item, where)
+            try:
+                pair = build(obj, where)
+            except SessionError as exc:
+                if not newer:
+                    raise
+                unread.append(obj)
+                warnings.append(f"{where} is kept but not used: {exc}.")
+                continue
+            items.append(pair)
+            extras[pair.id] = _unknown(obj, known_keys)
+        return tuple(items), extras, tuple(unread)
+
+    lines, line_extra, unread_lines = pairs("lines", _line_from, _LINE_KEYS)
+    points, point_extra, unread_points = pairs("points", _point_from, _POINT_KEYS)
+    seen = {}
+    for where, pair in [(f"lines[{k}]", p) for k, p in enumerate(lines)] + [
+        (f"points[{k}]", p) for k, p in enumerate(points)
+    ]:
+        key = (type(pair.id), pair.id)
+        if key in seen:
+            raise _problem(f"{where}.id", f"the id {_show(pair.id)} is already used by {seen[key]}")
+        seen[key] = where
+
+    method_value = data.get("method", {})
+    method = _method_from(method_value)
+    view = _object(data.get("view", {}), "view")
+    extra = Extra(
+        top=_unknown(data, _TOP_KEYS),
+        reference=reference_extra,
+        moving=moving_extra,
+        method=_unknown(method_value, _METHOD_KEYS),
+        lines=line_extra,
+        points=point_extra,
+        unread_lines=unread_lines,
+        unread_points=unread_points,
+    )
+    return Session(
+        reference_path, moving_path, lines, points, method, view, extra, version=version, warnings=tuple(warnings)
+    )
+
+
+def _relative(path: Path, folder: Path) -> str:
+    """``path`` relative to ``folder`` with ``/``; absolute when there is no relative way (drives)."""
+    try:
+        return Path(os.path.relpath(path, folder)).as_posix()
+    except ValueError:
+        return Path(path).as_posix()
+
+
+def _json_id(pair_id, where: str):
+    if isinstance(pair_id, bool) or not isinstance(pair_id, (int, str)) or pair_id == "":
+        raise _problem(f"{where}.id", f"cannot be saved: an id must be a text or a whole number, not {pair_id!r}")
+    return pair_id
+
+
+def _with_unknown(known: dict, unknown: Mapping) -> dict:
+    out = dict(known)
+    for key, value in unknown.items():
+        if key not in out:  # an unknown key can never override a known one
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def to_dict(session: Session, folder: os.PathLike | str) -> dict:
+    """The JSON object of ``session`` as saved in ``folder`` (paths made relative to it)."""
+    folder = Path(folder)
+    extra = session.extra
+    lines = []
+    for k, p in enumerate(session.line_pairs):
+        obj = {
+            "id": _json_id(p.id, f"lines[{k}]"),
+            "kind": p.kind,
+            "moving": [list(p.moving[0]), list(p.moving[1])],
+            "reference": None if p.reference is None else [list(p.reference[0]), list(p.reference[1])],
+        }
+        if p.angle is not None:
+            obj["angle"] = p.angle
+        obj["enabled"] = p.enabled
+        if p.samples_per_cell is not None:
+            obj["samples_per_cell"] = p.samples_per_cell
+        lines.append(_with_unknown(obj, extra.lines.get(p.id, {})))
+    lines += [copy.deepcopy(dict(obj)) for obj in extra.unread_lines]
+    points = []
+    for k, p in enumerate(session.point_pairs):
+        obj = {
+            "id": _json_id(p.id, f"points[{k}]"),
+            "moving": list(p.moving),
+            "reference": list(p.reference),
+            "enabled": p.enabled,
+        }
+        points.append(_with_unknown(obj, extra.points.get(p.id, {})))
+    points += [copy.deepcopy(dict(obj)) for obj in extra.unread_points]
+    m = session.method
+    method = {
+        "name": m.name,
+        "alpha": m.alpha,
+        "beta": m.beta,
+        "cells": m.cells,
+        "samples_per_cell": m.samples_per_cell,
+        "border": m.border,
+    }
+    known = {
+        "format": FORMAT,
+        # a newer file keeps its number, so that older versions keep warning about it
+        "version": max(session.version, FORMAT_VERSION),
+        "reference": _with_unknown({"path": _relative(session.reference_path, folder)}, extra.reference),
+        "moving": _with_unknown({"path": _relative(session.moving_path, folder)}, extra.moving),
+        "lines": lines,
+        "points": points,
+        "method": _with_unknown(method, extra.method),
+        "view": copy.deepcopy(dict(session.view)),
+    }
+    return _with_unknown(known, extra.top)
+
+
+# --- files -------------------------------------------------------------------------------------
+
+
+def _name(path: Path) -> str:
+    return f"'{path.name or path}'"
+
+
+def _dumps(data: dict) -> str:
+    """JSON text with one line or point per line: readable, and diffs show what moved."""
+
+    def dump(value, indent=None):
+        return json.dumps(value, ensure_ascii=False, allow_nan=False, indent=indent)
+
+    parts = []
+    for key, value in data.items():
+        if key in ("lines", "points") and isinstance(value, list) and value:
+            items = ",\n".join("    " + dump(item) for item in value)
+            parts.append(f"  {dump(key)}: [\n{items}\n  ]")
+        else:
+            parts.append(f"  {dump(key)}: " + dump(value, 2).replace("\n", "\n  "))
+    return "{\n" + ",\n".join(parts) + "\n}\n"
+
+
+def load(path: os.PathLike | str) -> Session:
+    """Read a session file.
+
+    Photos that are not where the file says do not stop loading: see :attr:`Session.missing`.
+
+    Raises
+    ------
+    SessionError : unreadable file, broken JSON (with ``line`` and ``column``), or the first
+        invalid field (with ``json_path``); the message is one sentence naming the file.
+    """
+    path = Path(path)
+    head = f"Cannot open the session {_name(path)}"
+    try:
+        size = os.path.getsize(path)
+        if size > MAX_FILE_BYTES:
+            raise SessionError(f"{head}: at {size / 1e6:.0f} MB it is too large to be a session file.", path=path)
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise SessionError(f"{head}: there is no such file in {path.parent}.", path=path) from None
+    except IsADirectoryError:
+        raise SessionError(f"{head}: it is a folder.", path=path) from None
+    except PermissionError:
+        raise SessionError(f"{head}: no permission to read it.", path=path) from None
+    except OSError as exc:
+        raise SessionError(f"{head}: {exc.strerror or exc}.", path=path) from None
+    try:
+        text = raw.decode("utf-8-sig")  # a byte order mark, as some editors add, is fine
+    except UnicodeDecodeError as exc:
+        raise SessionError(f"{head}: it is not UTF-8 text (byte {exc.start}).", path=path) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SessionError(
+            f"{head}: it is not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno}).",
+            path=path,
+            line=exc.lineno,
+            column=exc.colno,
+        ) from None
+    except RecursionError:
+        raise SessionError(f"{head}: it is nested too deeply to be a session file.", path=path) from None
+    folder = Path(os.path.realpath(path)).parent
+    try:
+        return from_dict(data, folder)
+    except SessionError as exc:
+        raise SessionError(f"{head}: {exc}.", exc.json_path, path) from None
+
+
+def save(session: Session, path: os.PathLike | str) -> None:
+    """Write ``session`` to ``path`` atomically, photo paths relative to its folder.
+
+    The text is complete in memory before the file is touched; it goes to a temporary file in
+    the same folder, is flushed and fsync'ed, then renamed over ``path``.  If anything fails the
+    previous file is intact and no temporary file remains.
+
+    Raises
+    ------
+    SessionError : the session holds something JSON cannot store, or the write failed.
+    """
+    path = Path(path)
+    head = f"Cannot save the session {_name(path)}"
+    if not isinstance(session, Session):
+        raise TypeError(f"expected a Session, got {type(session).__name__}")
+    folder = Path(os.path.realpath(path)).parent
+    try:
+        data = to_dict(session, folder)
+    except SessionError as exc:
+        raise SessionError(f"{head}: {exc}.", exc.json_path, path) from None
+    try:
+        text = _dumps(data)
+    except (TypeError, ValueError) as exc:
+        raise SessionError(f"{head}: the view or kept fields hold a value JSON cannot store ({exc}).", path=path) from None
+    if not folder.is_dir():
+        raise SessionError(f"{head}: the folder {folder} does not exist.", path=path)
+    try:
+        atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+    except IsADirectoryError:
+        raise SessionError(f"{head}: a folder has that name.", path=path) from None
+    except PermissionError:
+        raise SessionError(f"{head}: no permission to write in {folder}.", path=path) from None
+    except OSError as exc:
+        raise SessionError(f"{head}: {exc.strerror or exc}.", path=path) from None
