@@ -1,33 +1,344 @@
-"""The Qt-free command line: ``rephoto <command> ...``."""
+"""The Qt-free command line: ``rephoto <command> ...``.
+
+Every command exits 0 on success and 2 with a one-line message on bad input; none imports Qt
+(the GUI commands are dispatched by :mod:`app.launcher` before this module is reached).
+"""
 from __future__ import annotations
 
 import argparse
+import csv
+import dataclasses
+import json
 import sys
+import time
+from pathlib import Path
+from typing import Callable, TextIO
+
+import numpy as np
 
 from .errors import RephotoError
 
+__all__ = ["main", "build_parser"]
+
+#: outputs above this many pixels show a progress bar on an interactive terminal
+PROGRESS_PIXELS = 4_000_000
+
+
+class CliError(RephotoError):
+    """A bad argument: printed as one line, exit status 2."""
+
+
+def _progress_bar(stream: TextIO, label: str) -> Callable[[float], None]:
+    last = [-1]
+
+    def report(fraction: float) -> None:
+        pct = int(fraction * 100)
+        if pct == last[0]:
+            return
+        last[0] = pct
+        filled = pct // 4
+        stream.write(f"\r{label} [{'#' * filled}{'.' * (25 - filled)}] {pct:3d}%")
+        if fraction >= 1.0:
+            stream.write("\n")
+        stream.flush()
+
+    return report
+
+
+def _load(path: str, method: str | None = None, beta: float | None = None):
+    from . import session as sessions
+
+    s = sessions.load(path)
+    if s.missing:
+        names = ", ".join(f"the {role} photo {p}" for role, p in s.missing.items())
+        raise CliError(f"cannot find {names} (open the session in the app to relink it)")
+    if method is not None:
+        s = dataclasses.replace(
+            s,
+            method=sessions.Method.from_preset(
+                method, cells=s.method.cells, samples_per_cell=s.method.samples_per_cell, border=s.method.border
+            ),
+        )
+    if beta is not None:
+        s = dataclasses.replace(s, method=dataclasses.replace(s.method, beta=beta))
+    return s
+
+
+def _check_output(out: Path, overwrite: bool, inputs) -> None:
+    for original in inputs:
+        try:
+            if out.resolve() == Path(original).resolve():
+                raise CliError(f"refusing to write {out}: it is one of the session's photos")
+        except OSError:
+            pass
+    if out.exists() and not overwrite:
+        raise CliError(f"{out} exists; choose another name or pass --overwrite")
+    if not out.parent.exists():
+        raise CliError(f"the folder {out.parent} does not exist")
+
+
+def _warped(s, args, stream) -> tuple:
+    """Solve the session and render its moving photo in the reference frame."""
+    from .photo_io import image_size, read_image
+    from .render import render
+
+    warp = s.solve()
+    moving = read_image(s.moving_path)
+    width, height = image_size(s.reference_path)
+    progress = None
+    if stream.isatty() and width * height > PROGRESS_PIXELS:
+        progress = _progress_bar(stream, "rendering")
+    quality = "preview" if getattr(args, "preview", False) else "exact"
+    interpolation = getattr(args, "interpolation", "bilinear")
+    image, mask = render(moving.pixels, warp, (height, width), quality=quality, interpolation=interpolation, progress=progress)
+    return warp, moving, image, mask
+
+
+def cmd_warp(args, out_stream, err_stream) -> int:
+    from .photo_io import write_image
+
+    s = _load(args.session, args.method, args.beta)
+    out = Path(args.output)
+    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    warp, moving, image, mask = _warped(s, args, err_stream)
+    if out.suffix.lower() in (".jpg", ".jpeg") and image.dtype == np.uint16:
+        image = (image // 257).astype(np.uint8)  # JPEG is 8-bit; say so
+        print("rephoto: JPEG holds 8 bits per channel; the 16-bit render was reduced", file=err_stream)
+    if out.suffix.lower() in (".jpg", ".jpeg") and image.ndim == 3 and image.shape[2] == 4:
+        image = np.ascontiguousarray(image[:, :, :3])
+    if image.ndim == 3 and image.shape[2] == 3 and out.suffix.lower() in (".png", ".tif", ".tiff"):
+        # keep the uncovered area transparent, as the mask says
+        alpha = np.where(mask, np.iinfo(image.dtype).max, 0).astype(image.dtype)
+        image = np.concatenate([image, alpha[..., None]], axis=2)
+    write_image(
+        out,
+        image,
+        quality=args.quality,
+        icc_profile=moving.icc_profile,
+        exif=moving.exif,
+        protected=(s.reference_path, s.moving_path),
+    )
+    print(f"wrote {out} ({image.shape[1]} x {image.shape[0]}, {len(warp.folded_cells)} folded cells)", file=out_stream)
+    return 0
+
+
+def cmd_composite(args, out_stream, err_stream) -> int:
+    from .composite import composite
+    from .photo_io import read_image, to_uint8, write_image
+
+    s = _load(args.session, args.method, args.beta)
+    out = Path(args.output)
+    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    if not 0.0 <= args.opacity <= 1.0:
+        raise CliError("--opacity must be between 0 and 1")
+    _, _, image, mask = _warped(s, args, err_stream)
+    reference = read_image(s.reference_path)
+    picture = composite(reference.pixels, image, mask, mode=args.mode, opacity=args.opacity, size=args.checker_size)
+    if out.suffix.lower() in (".jpg", ".jpeg"):
+        picture = to_uint8(picture)
+    write_image(out, picture, quality=args.quality, icc_profile=reference.icc_profile,
+                protected=(s.reference_path, s.moving_path))
+    print(f"wrote {out} ({args.mode}, {picture.shape[1]} x {picture.shape[0]})", file=out_stream)
+    return 0
+
+
+def _read_points(source: TextIO, name: str) -> np.ndarray:
+    pts = []
+    for k, row in enumerate(csv.reader(source), start=1):
+        cells = [c.strip() for c in row if c.strip() != ""]
+        if not cells or cells[0].startswith("#"):
+            continue
+        if len(cells) != 2:
+            raise CliError(f"{name}, line {k}: expected two numbers x,y, got {','.join(row)!r}")
+        try:
+            x, y = float(cells[0]), float(cells[1])
+        except ValueError:
+            if not pts and k == 1:  # a header line such as "x,y"
+                continue
+            raise CliError(f"{name}, line {k}: expected two numbers x,y, got {','.join(row)!r}") from None
+        if not (np.isfinite(x) and np.isfinite(y)):
+            raise CliError(f"{name}, line {k}: coordinates must be finite")
+        pts.append((x, y))
+    return np.array(pts, dtype=float).reshape(-1, 2)
+
+
+def cmd_map(args, out_stream, err_stream, in_stream) -> int:
+    s = _load(args.session, args.method, args.beta)
+    if args.points in (None, "-"):
+        pts = _read_points(in_stream, "standard input")
+    else:
+        try:
+            with open(args.points, newline="", encoding="utf-8") as f:
+                pts = _read_points(f, args.points)
+        except OSError as exc:
+            raise CliError(f"cannot read {args.points}: {exc.strerror or exc}") from None
+    warp = s.solve()
+    mapped = warp.inverse(pts) if args.inverse else warp(pts)
+    for x, y in mapped:
+        out_stream.write("nan,nan\n" if not np.isfinite(x) else f"{x:.4f},{y:.4f}\n")
+    return 0
+
+
+def cmd_info(args, out_stream, err_stream) -> int:
+    s = _load(args.session, args.method, args.beta)
+    t0 = time.perf_counter()
+    warper = s.warper()
+    build_ms = (time.perf_counter() - t0) * 1e3
+    warp = warper.solve(s.enabled_pairs())
+    m = s.method
+    w = out_stream.write
+    w(f"session    {args.session}\n")
+    w(f"reference  {s.reference_path}\n")
+    w(f"moving     {s.moving_path}\n")
+    w(f"method     {m.name} (alpha {m.alpha:g}, beta {m.beta:g}), {m.cells} cells, "
+      f"{m.samples_per_cell:g} samples/cell, {m.border} border\n")
+    g = warper.grid
+    w(f"grid       {g.nx} x {g.ny} cells of {g.cell_size:.2f} px ({g.n_vertices} vertices)\n")
+    w(f"timing     factor {warper.assembly_ms + warper.factor_ms:.1f} ms, solve {warp.solve_time_ms:.1f} ms "
+      f"(warper built in {build_ms:.1f} ms)\n")
+    w(f"energy     {warp.energy:.6g}\n")
+    folded = len(warp.folded_cells)
+    w(f"folded     {folded} cell{'s' if folded != 1 else ''}{'  <- the warp folds over' if folded else ''}\n")
+    w(f"constraints ({len(s.enabled_pairs())} enabled of {len(s.pairs)}):\n")
+    w(f"  {'id':>6}  {'kind':<10} {'enabled':<7} {'residual px':>12}\n")
+    for p in s.pairs:
+        kind = getattr(p, "kind", "point")
+        res = warp.residuals.get(p.id)
+        w(f"  {str(p.id):>6}  {kind:<10} {'yes' if p.enabled else 'no':<7} "
+          f"{'-' if res is None else f'{res:.2e}':>12}\n")
+    w(f"largest residual {warp.max_residual:.2e} px\n")
+    return 0
+
+
+def cmd_export_mesh(args, out_stream, err_stream) -> int:
+    from .photo_io import atomic_write, image_size
+    from .render import sample_map
+
+    s = _load(args.session, args.method, args.beta)
+    out = Path(args.output)
+    if out.suffix.lower() not in (".json", ".npz"):
+        raise CliError(f"cannot write {out.name}: use a name ending in .json or .npz")
+    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    warp = s.solve()
+    g = warp.grid
+    mesh = {
+        "format": "rephoto-mesh",
+        "version": 1,
+        "coordinates": "pixels; x right, y down, origin at the top-left pixel's centre",
+        "grid": {"nx": g.nx, "ny": g.ny, "cell_size": g.cell_size, "origin": list(g.origin)},
+        "cells": "vertex (i, j) has index j * (nx + 1) + i; cell corners TL, TR, BR, BL",
+        "source_vertices": g.vertices.tolist(),
+        "deformed_vertices": warp.vertices.tolist(),
+        "folded_cells": warp.folded_cells.tolist(),
+        "energy": warp.energy,
+    }
+    if out.suffix.lower() == ".json":
+        text = json.dumps(mesh, indent=1).encode("utf-8")
+        atomic_write(out, lambda f: f.write(text))
+        print(f"wrote {out} ({g.n_vertices} vertices)", file=out_stream)
+        return 0
+    width, height = image_size(s.reference_path)
+    mw, mh = image_size(s.moving_path)
+    map_x, map_y, mask = sample_map(warp, (height, width), "exact", image_shape=(mh, mw))
+    yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
+
+    def write(f):
+        np.savez_compressed(
+            f,
+            source_vertices=g.vertices,
+            deformed_vertices=warp.vertices,
+            cells=g.cells,
+            grid=np.array([g.nx, g.ny, g.cell_size, g.origin[0], g.origin[1]]),
+            # per reference pixel: where to sample the moving photo (cv2.remap maps), and the
+            # displacement from the reference pixel to it; NaN where nothing covers the pixel
+            map_x=np.where(mask, map_x, np.nan).astype(np.float32),
+            map_y=np.where(mask, map_y, np.nan).astype(np.float32),
+            displacement=np.stack([np.where(mask, map_x - xx, np.nan), np.where(mask, map_y - yy, np.nan)], -1).astype(np.float32),
+            mask=mask,
+        )
+
+    atomic_write(out, write)
+    print(f"wrote {out} ({g.n_vertices} vertices, {width} x {height} displacement map)", file=out_stream)
+    return 0
+
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rephoto", description="Re-photography with AAAP warping.")
-    sub = parser.add_subparsers(dest="command")
+    parser = argparse.ArgumentParser(
+        prog="rephoto",
+        description="Re-photography with AAAP warping. Without a command (or with 'gui'), opens the app.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    def with_session(p):
+        p.add_argument("session", help="a .rephoto.json session file")
+        p.add_argument("--method", help="energy preset instead of the session's: aaap, asap, two-triangle, bilinear, mean-value")
+        p.add_argument("--beta", type=float, help="beta instead of the session's")
+        return p
+
+    def with_output(p, default_quality=95):
+        p.add_argument("-o", "--output", required=True, help="output file (.png, .jpg or .tif)")
+        p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+        p.add_argument("--quality", type=int, default=default_quality, help="JPEG quality 1-100 (default 95)")
+        p.add_argument("--preview", action="store_true", help="fast preview sampling instead of the exact render")
+        p.add_argument("--interpolation", choices=("bilinear", "bicubic"), default="bilinear")
+        return p
+
+    with_output(with_session(sub.add_parser("warp", help="render the warped moving photo in the reference frame")))
+    comp = with_output(with_session(sub.add_parser("composite", help="a comparison picture of the two photos")))
+    comp.add_argument("--mode", choices=("blend", "side-by-side", "difference", "checker"), default="blend")
+    comp.add_argument("--opacity", type=float, default=0.5, help="blend: weight of the warped photo (0-1)")
+    comp.add_argument("--checker-size", type=int, default=64, help="checker: square size in px")
+    mp = with_session(sub.add_parser("map", help="map x,y points from the moving photo to the reference frame"))
+    mp.add_argument("points", nargs="?", help="CSV file of x,y lines (default: standard input)")
+    mp.add_argument("--inverse", action="store_true", help="map from the reference frame back to the moving photo")
+    with_session(sub.add_parser("info", help="constraints, residuals, energy, folded cells, timing"))
+    em = with_session(sub.add_parser("export-mesh", help="the deformed grid (.json) and a displacement map (.npz)"))
+    em.add_argument("-o", "--output", required=True, help="mesh.json or mesh.npz")
+    em.add_argument("--overwrite", action="store_true")
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_stream: TextIO | None = None,
+         in_stream: TextIO | None = None) -> int:
+    out_stream = out_stream or sys.stdout
+    err_stream = err_stream or sys.stderr
+    in_stream = in_stream or sys.stdin
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its one-line usage error
+        return 0 if exc.code == 0 else 2
+    try:
+        if args.command == "warp":
+            return cmd_warp(args, out_stream, err_stream)
+        if args.command == "composite":
+            return cmd_composite(args, out_stream, err_stream)
+        if args.command == "map":
+            return cmd_map(args, out_stream, err_stream, in_stream)
+        if args.command == "info":
+            return cmd_info(args, out_stream, err_stream)
+        if args.command == "export-mesh":
+            return cmd_export_mesh(args, out_stream, err_stream)
         if args.command == "demo":
             from . import demo
 
-            return demo.main([ "-o", args.output])
-        parser.print_help()
+            return demo.main(["-o", args.output])
+        parser.print_help(out_stream)
         return 0
     except RephotoError as exc:
-        print(f"rephoto: {exc}", file=sys.stderr)
+        print(f"rephoto: {exc}", file=err_stream)
         return 2
+    except BrokenPipeError:  # `rephoto info ... | head`: the reader left, nothing to report
+        return 0
+    except (ValueError, OSError) as exc:
+        # bad values the parsers let through (a negative checker size, a full disk, ...)
+        print(f"rephoto: {exc}", file=err_stream)
+        return 2
+    except KeyboardInterrupt:
+        print("rephoto: interrupted", file=err_stream)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

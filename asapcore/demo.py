@@ -13,7 +13,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .fig6 import CELLS, FIG6_CASES, SIDE, apply_homography, fig6_setup, run_fig6
+from .fig6 import CELL_PX, CELLS, FIG6_CASES, SIDE, apply_homography, fig6_setup, run_fig6
+from .grid import Grid
+from .render import render
+from .warp import Warp
 
 PAD = 20
 CHECK = 80  # px per checkerboard square: 8 x 8 squares over the 640 px square
@@ -26,17 +29,11 @@ def checkerboard(size: int = int(SIDE), square: int = CHECK) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
-def _render(texture: np.ndarray, inverse_map, shape: tuple[int, int], offset: float) -> np.ndarray:
-    h, w = shape
-    yy, xx = np.mgrid[0:h, 0:w].astype(float)
-    pts = np.stack([xx.ravel() - offset, yy.ravel() - offset], axis=1)
-    src = inverse_map(pts)
-    mx = src[:, 0].reshape(h, w).astype(np.float32)
-    my = src[:, 1].reshape(h, w).astype(np.float32)
-    bad = ~np.isfinite(mx) | ~np.isfinite(my)
-    mx[bad], my[bad] = -10, -10
-    out = cv2.remap(texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(255, 255, 255))
-    return out
+def _render(texture: np.ndarray, warp: Warp, shape: tuple[int, int], offset: float) -> np.ndarray:
+    """The exact render, shifted by ``offset`` px so the figure has a white margin."""
+    shifted = Warp.from_vertices(warp.grid, warp.vertices + offset)
+    image, mask = render(texture, shifted, shape)
+    return np.where(mask[..., None], image, 255).astype(np.uint8)
 
 
 def _draw_truth(img: np.ndarray, H: np.ndarray, offset: float) -> None:
@@ -52,25 +49,24 @@ def render_figure() -> tuple[np.ndarray, list]:
     tex = checkerboard()
     size = int(SIDE) + 2 * PAD
     panels, results = [], []
-    Hinv = np.linalg.inv(H)
-    truth = _render(tex, lambda p: apply_homography(Hinv, p), (size, size), PAD)
+    # the truth drawn through the same renderer: a fine mesh following the homography exactly
+    fine = Grid(CELLS * 8, CELLS * 8, CELL_PX / 8, origin=(0.0, 0.0))
+    truth = _render(tex, Warp.from_vertices(fine, apply_homography(H, fine.vertices)), (size, size), PAD)
     _draw_truth(truth, H, PAD)
     for kind, beta in FIG6_CASES:
         r = run_fig6(kind, beta)
         results.append(r)
-        img = _render(tex, r.warp.inverse, (size, size), PAD)
+        img = _render(tex, r.warp, (size, size), PAD)
         _draw_truth(img, H, PAD)
         label = f"{kind}, beta={beta:g}: RMS {r.rms_to_homography:.1f} px, bend {r.max_bend:.2f} px"
         cv2.putText(img, label, (PAD, size - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
         panels.append(img)
     cv2.putText(truth, "homography (truth)", (PAD, size - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    blank = np.full_like(truth, 255)
     src = np.full_like(truth, 255)
     src[PAD : PAD + int(SIDE), PAD : PAD + int(SIDE)] = tex
     cv2.putText(src, "source square (32 x 32 cells)", (PAD, size - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     top = np.concatenate([src, panels[0], panels[1]], axis=1)
     bottom = np.concatenate([truth, panels[2], panels[3]], axis=1)
-    del blank
     return np.concatenate([top, bottom], axis=0), results
 
 
