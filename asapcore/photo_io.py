@@ -37,6 +37,7 @@ Every failure is a :class:`PhotoError` whose message is one sentence naming the 
 """
 from __future__ import annotations
 
+import errno
 import os
 import secrets
 import stat
@@ -63,6 +64,7 @@ __all__ = [
     "apply_orientation",
     "to_uint8",
     "atomic_write",
+    "is_read_only",
     "READ_FORMATS",
     "WRITE_SUFFIXES",
 ]
@@ -119,7 +121,8 @@ class Photo:
     path : Path the photo was read from (or None).
     icc_profile : bytes or None, the embedded ICC colour profile.
     exif : bytes or None, the EXIF block as a JPEG APP1 payload (starts with ``b"Exif\\0\\0"``).
-        It still holds the file's original orientation tag.
+        It still holds the file's original orientation tag.  None when the file has none, or
+        (TIFF only) when its tags cannot be parsed.
     bit_depth : 8 or 16, bits per channel of ``pixels``.
     orientation : the EXIF orientation (1-8) that was applied to make the pixels upright.
     """
@@ -284,7 +287,8 @@ def _sniff(head: bytes) -> str | None:
 def _open(path: Path) -> BinaryIO:
     """Open a photo for reading, turning the usual failures into one-line PhotoErrors."""
     try:
-        return open(path, "rb")
+        # A small buffer: the header walks seek over the pixel data, which need not be read.
+        return open(path, "rb", buffering=1024)
     except FileNotFoundError:
         folder = path.parent if str(path.parent) not in ("", ".") else Path.cwd()
         raise PhotoError(f"Cannot find the photo {_name(path)} in {folder}.", path) from None
@@ -574,7 +578,7 @@ def _cv2_decode(buffer: np.ndarray, path: Path) -> np.ndarray:
         pixels = None
     if pixels is None:
         raise _damaged(path)
-    return _swap_rb(pixels)
+    return _normalise_channels(_swap_rb(pixels), path)
 
 
 def _read_buffer(path: Path) -> np.ndarray:
@@ -663,8 +667,8 @@ def _normalise_channels(data: np.ndarray, path: Path) -> np.ndarray:
 def _decode_tiff_cv2(path: Path, layout: _TiffLayout) -> np.ndarray:
     buffer = _read_buffer(path)
     if layout.orientation_offset is not None:
-        # cv2 cannot read orientations 5-8 of a TIFF (and rotates 2-4 itself): hand it an
-        # upright-declared copy and apply the orientation ourselves, as for every format.
+        # cv2 cannot read orientations 5-8 of a TIFF (and applies some others itself): hand it
+        # an upright-declared copy and apply the orientation ourselves, as for every format.
         order = "little" if layout.byteorder == "<" else "big"
         k = layout.orientation_offset
         buffer[k : k + 2] = np.frombuffer((1).to_bytes(2, order), dtype=np.uint8)
@@ -678,6 +682,7 @@ def _decode_tiff_pillow(path: Path, header: _Header) -> np.ndarray:
             # Our own size limit has been applied; Pillow's stricter bomb check (a warning
             # above 89 MP, an error above 179 MP) would refuse photos we accept.  Its other
             # warnings are about odd tags it skips: real damage still raises an error.
+            # (catch_warnings is process-wide before Python 3.14; this path is rare.)
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             warnings.simplefilter("ignore", UserWarning)
             im = TiffImagePlugin.TiffImageFile(f)
@@ -710,8 +715,7 @@ def _decode_tiff_pillow(path: Path, header: _Header) -> np.ndarray:
 def _tiff_exif(path: Path) -> bytes | None:
     """The EXIF of a TIFF as an APP1 payload: descriptive first-IFD tags and the sub-IFDs."""
     try:
-        with open(path, "rb") as f, warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # "possibly corrupt EXIF" and the like
+        with open(path, "rb") as f:
             im = TiffImagePlugin.TiffImageFile(f)
             source = im.getexif()
             out = Image.Exif()
@@ -725,7 +729,9 @@ def _tiff_exif(path: Path) -> bytes | None:
             if not len(out):
                 return None
             return out.tobytes()
-    except Exception:  # noqa: BLE001 - Pillow raises many types on odd TIFF metadata; pixels still load
+    except Exception:  # noqa: BLE001
+        # Pillow raises many types (and warnings, when those are errors) on odd TIFF metadata.
+        # The pixels still load; only the EXIF is lost, as the docstring of Photo.exif allows.
         return None
 
 
@@ -787,6 +793,9 @@ def atomic_write(path: os.PathLike | str, write: Callable[[BinaryIO], None]) -> 
     """
     target = Path(os.path.realpath(path))  # write through a symlink, do not replace it
     folder = target.parent
+    if is_read_only(target):
+        # os.replace would happily swap a read-only file; its owner marked it "keep".
+        raise PermissionError(errno.EACCES, "the file is read-only", str(target))
     tmp = folder / f".{target.name}.{secrets.token_hex(4)}.tmp"
     # O_EXCL: never reuse someone else's file; mode 0o666 lets the umask decide, as for any
     # new file (tempfile would make it private).  Reopened by name because tifffile wants one.
@@ -808,6 +817,14 @@ def atomic_write(path: os.PathLike | str, write: Callable[[BinaryIO], None]) -> 
             pass
         raise
     _fsync_folder(folder)
+
+
+def is_read_only(path: os.PathLike | str) -> bool:
+    """True when ``path`` exists and nobody may write it (no write bit; root included)."""
+    try:
+        return not os.stat(path).st_mode & 0o222
+    except OSError:
+        return False
 
 
 def _fsync_folder(folder: Path) -> None:
@@ -1036,6 +1053,8 @@ def write_image(
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise PhotoError(f"Cannot write {_name(target)}: the folder {folder} does not exist.", target)
+    if is_read_only(target):
+        raise PhotoError(f"Cannot write {_name(target)}: the file is read-only.", target)
     encoder = _ENCODERS[fmt]
     try:
         atomic_write(target, lambda f: encoder(f, px, icc, out_exif, int(quality)))

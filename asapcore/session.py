@@ -74,7 +74,7 @@ from .constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePai
 from .energy import PRESETS, preset
 from .errors import ConstraintError, RephotoError
 from .grid import Grid
-from .photo_io import atomic_write, image_size
+from .photo_io import atomic_write, image_size, is_read_only
 from .solver import Warper
 from .warp import Warp
 
@@ -809,6 +809,8 @@ def save(session: Session, path: os.PathLike | str) -> None:
         raise SessionError(f"{head}: the view or kept fields hold a value JSON cannot store ({exc}).", path=path) from None
     if not folder.is_dir():
         raise SessionError(f"{head}: the folder {folder} does not exist.", path=path)
+    if is_read_only(path):
+        raise SessionError(f"{head}: the file is read-only.", path=path)
     try:
         atomic_write(path, lambda f: f.write(text.encode("utf-8")))
     except IsADirectoryError:

@@ -568,6 +568,18 @@ def test_protected_original_is_refused_and_untouched(tmp_path):
     write_image(tmp_path / "new.png", gen.upright(5, 5, 3), protected=[original])  # others are fine
 
 
+def test_read_only_file_is_not_replaced(tmp_path):
+    original = tmp_path / "keep.tif"
+    write_image(original, gen.upright(4, 4, 3))
+    before = sha(original)
+    os.chmod(original, 0o444)
+    with pytest.raises(PhotoError, match=r"Cannot write 'keep\.tif': the file is read-only\."):
+        write_image(original, gen.upright(4, 4, 3, seed=2))
+    with pytest.raises(PermissionError):  # the guard of the writer itself, for every caller
+        pio.atomic_write(original, lambda f: f.write(b"x"))
+    assert sha(original) == before and leftovers(tmp_path) == []
+
+
 def test_protected_relative_path(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     write_image("orig.tif", gen.upright(4, 4, 1))

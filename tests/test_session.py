@@ -594,6 +594,14 @@ def test_ids_json_cannot_store_are_refused(tmp_path, photos):
     assert not (tmp_path / "t.rephoto").exists()
 
 
+def test_a_read_only_session_is_not_replaced(tmp_path, photos, saved):
+    path, before = saved
+    os.chmod(path, 0o444)
+    with pytest.raises(SessionError, match=r"'job\.rephoto': the file is read-only\."):
+        save(Session.new(*photos), path)
+    assert path.read_bytes() == before
+
+
 def test_save_into_a_missing_folder(tmp_path, photos):
     with pytest.raises(SessionError, match="does not exist"):
         save(Session.new(*photos), tmp_path / "no" / "where.rephoto")
