@@ -1,8 +1,6 @@
 """The asapcore entry points the app uses, gathered in one place (no Qt here)."""
 from __future__ import annotations
 
-import importlib
-
 from asapcore import photo_io, session as session_module
 from asapcore import render as render_module
 
@@ -18,10 +16,3 @@ Method = session_module.Method
 SessionError = session_module.SessionError
 load_session = session_module.load
 save_session = session_module.save
-
-try:  # optional module; app.composites uses it when present
-    composite_module = importlib.import_module("asapcore.composite")
-except ModuleNotFoundError as exc:
-    if exc.name != "asapcore.composite":
-        raise
-    composite_module = None

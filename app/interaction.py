@@ -193,9 +193,10 @@ class CanvasController:
             out = np.where(np.isfinite(out), out, fallback)
         return [self._clamp(self.other, p) for p in out]
 
-    def _snap(self, ev: Pointer, exclude=()):
+    def _snap(self, ev: Pointer, exclude=(), session=None):
+        """Snap target of ``ev``; ``session`` (default: the current one) holds the attracting endpoints."""
         detected = self._detected(self.side) if ev.ctrl else None
-        xy, what = snap_point(self.model.session, self.side, ev.xy, ev.tolerance * 1.5, exclude,
+        xy, what = snap_point(session if session is not None else self.model.session, self.side, ev.xy, ev.tolerance * 1.5, exclude,
                               endpoints=self.options.snap and not ev.alt, detected=detected)
         self.snap_marker = (xy, what) if what else None
         return self._clamp(self.side, xy)
@@ -256,9 +257,9 @@ class CanvasController:
             session = edits.translate_pair(before, d["pair_id"], self.side, delta, d["origin"])
         else:
             if d["tool"] == "point":
-                self._place_new(ev, self._snap(ev))
+                self._place_new(ev, self._snap(ev, session=before))
                 return True
-            end = self._snap(ev)
+            end = self._snap(ev, session=before)  # not the pair being drawn: it would attract itself
             if d["pair_id"] is None and _dist(end, d["start"]) < max(ev.tolerance, 2.0):
                 return True
             self._place_new(ev, end)

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from PySide6.QtCore import QEvent, QPointF, Qt
-from PySide6.QtGui import QMouseEvent
+from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
+from PySide6.QtGui import QMouseEvent, QWheelEvent
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
@@ -17,16 +17,28 @@ def to_viewport(view, scene_xy) -> QPointF:
     return view.viewportTransform().map(QPointF(float(scene_xy[0]), float(scene_xy[1])))
 
 
-def mouse(view, kind: str, scene_xy, button=LEFT, modifiers=NO_MODS) -> None:
-    """Send one real QMouseEvent ('press', 'move', 'release') to ``view``'s viewport."""
+def mouse(view, kind: str, scene_xy, button=LEFT, modifiers=NO_MODS, at=None) -> None:
+    """Send one real QMouseEvent ('press', 'move', 'release') to ``view``'s viewport.
+
+    The position is the scene point ``scene_xy``, or the viewport point ``at`` when given.
+    """
     vp = view.viewport()
-    pos = to_viewport(view, scene_xy)
+    pos = QPointF(at) if at is not None else to_viewport(view, scene_xy)
     glob = QPointF(vp.mapToGlobal(pos.toPoint()))
     etype = {"press": QEvent.Type.MouseButtonPress, "move": QEvent.Type.MouseMove,
              "release": QEvent.Type.MouseButtonRelease}[kind]
     buttons = Qt.MouseButton.NoButton if kind == "release" else button
     ev_button = Qt.MouseButton.NoButton if kind == "move" else button
     ev = QMouseEvent(etype, pos, glob, ev_button, buttons, modifiers)
+    QApplication.sendEvent(vp, ev)
+
+
+def wheel(view, scene_xy, delta: int = 120) -> None:
+    """A real wheel event over the scene point ``scene_xy``."""
+    vp = view.viewport()
+    pos = to_viewport(view, scene_xy)
+    ev = QWheelEvent(pos, QPointF(vp.mapToGlobal(pos.toPoint())), QPoint(0, 0), QPoint(0, delta),
+                     Qt.MouseButton.NoButton, NO_MODS, Qt.ScrollPhase.NoScrollPhase, False)
     QApplication.sendEvent(vp, ev)
 
 
