@@ -1,0 +1,416 @@
+"""Render the moving photo into the reference frame through a :class:`~asapcore.warp.Warp`.
+
+Each output pixel looks up the deformed cell covering it, inverts that cell's bilinear map to
+get ``(u, v)``, and samples the moving photo at the corresponding source position with
+``cv2.remap``.
+
+Conventions
+-----------
+Output pixel ``(x_o, y_o)`` shows the reference-frame point
+``((x_o + 0.5) / scale - 0.5, (y_o + 0.5) / scale - 0.5)``; with ``scale = 1`` output pixels are
+reference pixels, with ``scale < 1`` the output is a smaller view of the same frame.
+
+``mask`` is True where a cell covers the pixel *and* the source position lies in the moving
+photo's area ``[-0.5, w - 0.5] x [-0.5, h - 0.5]`` (and in the grid).  Elsewhere the image is 0.
+Interpolation replicates the photo's edge pixels, so nothing outside the photo bleeds in.
+
+Where cells overlap (a fold, or two parts of the grid sliding over each other) the cell with
+the lowest index is drawn, as in :meth:`Warp.inverse`.  :func:`render_with_info` reports the
+number of folded cells and of output pixels covered more than once.
+
+Quality
+-------
+``"exact"``: the inverse bilinear map at every pixel (see :mod:`asapcore._raster`), in bands
+of rows run on two threads; a banded render equals an unbanded one bit for bit.
+``"preview"``: the exact map on a lattice every ``PREVIEW_STEP`` output pixels, upsampled
+bilinearly.  The grid is extended by extrapolated rings of cells so the lattice has values
+just outside the grid too, which keeps the border sharp.
+"""
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import cv2
+import numpy as np
+
+from ._raster import SENTINEL, CellSet, rasterise_band
+from .errors import RephotoError
+from .warp import Warp
+
+__all__ = [
+    "render",
+    "render_with_info",
+    "sample_map",
+    "RenderCancelled",
+    "RenderInfo",
+    "Rendering",
+    "PREVIEW_STEP",
+    "QUALITIES",
+    "INTERPOLATIONS",
+]
+
+QUALITIES = ("exact", "preview")
+INTERPOLATIONS = {"bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
+#: lattice spacing (output pixels) of the preview's sample map
+PREVIEW_STEP = 8
+#: pixels per band of an exact render when ``tile`` is not given
+BAND_PIXELS = 1 << 18
+#: worker threads of an exact render (numpy and OpenCV release the GIL)
+THREADS = 2
+_DTYPES = (np.uint8, np.uint16, np.int16, np.float32)
+#: cv2.remap indexes the source with 16-bit integers
+_MAX_SOURCE_SIDE = 32767
+
+
+class RenderCancelled(RephotoError):
+    """The render was stopped because ``cancel()`` returned True."""
+
+
+@dataclass(frozen=True)
+class RenderInfo:
+    """What a render did.
+
+    Attributes
+    ----------
+    folded_cells : number of cells of the warp whose bilinear map folds over
+        (``len(warp.folded_cells)``); they are drawn, lowest cell index on top.
+    overlap_pixels : output pixels covered by more than one cell (exact quality only; the
+        preview reports the count of its lattice).
+    covered_pixels : pixels with ``mask`` True.
+    bands : number of bands of rows rendered.
+    elapsed_ms : wall time.
+    """
+
+    folded_cells: int
+    overlap_pixels: int
+    covered_pixels: int
+    bands: int
+    elapsed_ms: float
+
+
+@dataclass(frozen=True)
+class Rendering:
+    """The result of :func:`render_with_info`: ``image``, ``mask`` and ``info``."""
+
+    image: np.ndarray
+    mask: np.ndarray
+    info: RenderInfo
+
+
+# --- geometry -------------------------------------------------------------------------------
+def _output_frame(scale: float, step: float = 1.0, offset: float = 0.0):
+    """Affine map reference -> raster coordinates as ``(ref - shift) * factor``.
+
+    Raster node ``n`` sits at output pixel ``offset + step * n``; output pixel ``x_o`` shows
+    reference point ``(x_o + 0.5) / scale - 0.5``.
+    """
+    shift = (offset + 0.5) / scale - 0.5
+    factor = scale / step
+    return shift, factor
+
+
+def _cells(warp: Warp, shift: float, factor: float) -> CellSet:
+    """The warp's cells in raster coordinates; cell ``k`` keeps index ``k``."""
+    g = warp.grid
+    jj, ii = np.divmod(np.arange(g.n_cells), g.nx)
+    origin = np.asarray(g.origin) + g.cell_size * np.stack([ii, jj], axis=1)
+    return CellSet((warp.quads - shift) * factor, origin, g.cell_size)
+
+
+def _extrapolated_vertices(warp: Warp, rings: int) -> np.ndarray:
+    """The deformed vertices with ``rings`` extra rings, (ny + 1 + 2r, nx + 1 + 2r, 2).
+
+    Ring ``r`` continues each border cell's bilinear map linearly (``v0 + r (v0 - v1)``), so an
+    extra cell is the border cell's own map extended beyond the grid.
+    """
+    g = warp.grid
+    v = warp.vertices.reshape(g.ny + 1, g.nx + 1, 2)
+    r = np.arange(1, rings + 1, dtype=float)[:, None, None]
+
+    def extend(a, axis):
+        a = np.moveaxis(a, axis, 0)
+        lo = a[0] + r * (a[0] - a[1])
+        hi = a[-1] + r * (a[-1] - a[-2])
+        out = np.concatenate([lo[::-1], a, hi], axis=0)
+        return np.moveaxis(out, 0, axis)
+
+    return extend(extend(v, 0), 1)
+
+
+def _extended_cells(warp: Warp, rings: int, shift: float, factor: float) -> CellSet:
+    """The warp's cells first, then the cells of ``rings`` extrapolated rings around them."""
+    g = warp.grid
+    nx, ny = g.nx + 2 * rings, g.ny + 2 * rings
+    v = _extrapolated_vertices(warp, rings).reshape(-1, 2)
+    jj, ii = np.divmod(np.arange(nx * ny), nx)
+    tl = jj * (nx + 1) + ii
+    corners = np.stack([tl, tl + 1, tl + nx + 2, tl + nx + 1], axis=1)
+    inner = (ii >= rings) & (ii < rings + g.nx) & (jj >= rings) & (jj < rings + g.ny)
+    # original cells keep their order and come first, so they win over the extension
+    order = np.r_[np.flatnonzero(inner), np.flatnonzero(~inner)]
+    quads = v[corners[order]]
+    origin = np.asarray(g.origin) + g.cell_size * np.stack([ii[order] - rings, jj[order] - rings], axis=1)
+    return CellSet((quads - shift) * factor, origin, g.cell_size)
+
+
+def _preview_rings(warp: Warp, scale: float, step: int) -> int:
+    """Rings of extrapolated cells so every lattice node near the grid gets a value."""
+    g = warp.grid
+    v = warp.vertices.reshape(g.ny + 1, g.nx + 1, 2)
+    gaps = [
+        np.linalg.norm(v[0] - v[1], axis=-1), np.linalg.norm(v[-1] - v[-2], axis=-1),
+        np.linalg.norm(v[:, 0] - v[:, 1], axis=-1), np.linalg.norm(v[:, -1] - v[:, -2], axis=-1),
+    ]
+    thinnest = max(float(min(x.min() for x in gaps)) * scale, 1e-9)
+    # a pixel interpolates nodes up to step * sqrt(2) away; take twice that
+    return int(min(16, max(1, math.ceil(3.0 * step / thinnest))))
+
+
+def _photo_box(warp: Warp, image_shape) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Lower and upper corner of the source area: the photo's pixels and the grid."""
+    h, w = image_shape[:2]
+    x0, y0, x1, y1 = warp.grid.extent
+    lo = (max(-0.5, x0), max(-0.5, y0))
+    hi = (min(w - 0.5, x1), min(h - 0.5, y1))
+    return lo, hi
+
+
+# --- checks ---------------------------------------------------------------------------------
+def _check_args(out_shape, quality, scale, tile):
+    try:
+        height, width = (int(s) for s in out_shape)
+    except (TypeError, ValueError):
+        raise ValueError(f"out_shape must be (height, width), got {out_shape!r}") from None
+    if height < 1 or width < 1:
+        raise ValueError(f"out_shape must be positive, got {out_shape!r}")
+    if width >= _MAX_SOURCE_SIDE or height >= _MAX_SOURCE_SIDE:
+        raise RephotoError(f"the output ({width} x {height}) is too large: each side must be below {_MAX_SOURCE_SIDE} pixels")
+    if quality not in QUALITIES:
+        raise ValueError(f"quality must be one of {QUALITIES}, got {quality!r}")
+    if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale must be a positive number, got {scale!r}")
+    if tile is not None and (int(tile) != tile or tile < 1):
+        raise ValueError(f"tile must be a positive number of rows, got {tile!r}")
+    return height, width
+
+
+def _check_image(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
+        raise ValueError(f"the moving image must be (h, w) or (h, w, 1..4), got shape {image.shape}")
+    if image.dtype.type not in _DTYPES:
+        raise ValueError(f"the moving image must be uint8, uint16, int16 or float32, got {image.dtype}")
+    if max(image.shape[:2]) >= _MAX_SOURCE_SIDE:
+        raise RephotoError(f"the moving photo ({image.shape[1]} x {image.shape[0]}) is too large to render: each side must be below {_MAX_SOURCE_SIDE} pixels")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    return np.ascontiguousarray(image)
+
+
+# --- sample maps ----------------------------------------------------------------------------
+def _bands(height: int, rows: int) -> list[tuple[int, int]]:
+    return [(r, min(r + rows, height)) for r in range(0, height, rows)]
+
+
+def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: Optional[int]):
+    """Bands of rows and a function giving each band's exact map (float32 (rows, width, 2))
+    and the number of its pixels covered more than once."""
+    shift, factor = _output_frame(scale)
+    cells = _cells(warp, shift, factor)
+    rows = int(tile) if tile is not None else max(1, BAND_PIXELS // width)
+
+    def band(r0: int, r1: int):
+        maps = rasterise_band(cells, r0, r1, width)
+        return maps.map_xy, maps.overlap_pixels
+
+    return _bands(height, rows), band
+
+
+def _preview_source(warp: Warp, height: int, width: int, scale: float):
+    """As :func:`_exact_source` for the preview: the exact map on a lattice every
+    ``PREVIEW_STEP`` pixels, upsampled bilinearly one band at a time.
+
+    The band layout is fixed (a multiple of the step), so the result does not depend on
+    ``tile``; the lattice's overlap count is reported with the first band.
+    """
+    k = PREVIEW_STEP
+    offset = (k - 1) / 2 - k  # lattice node n sits at output pixel offset + k n
+    shift, factor = _output_frame(scale, k, offset)
+    cells = _extended_cells(warp, _preview_rings(warp, scale, k), shift, factor)
+    ny, nx = math.ceil(height / k) + 2, math.ceil(width / k) + 2
+    coarse = rasterise_band(cells, 0, ny, nx)
+    rows = max(k, (BAND_PIXELS // width) // k * k)
+
+    def band(r0: int, r1: int):
+        # cv2.resize puts destination pixel X at source (X + 0.5) / k - 0.5: lattice node i0 + n
+        # is output pixel offset + k (i0 + n), so destination row Y is output row Y + k (i0 - 1).
+        # The block starts one node above the band and ends two below, so no row used here
+        # is within half a step of the block's edge (where resize would clamp).
+        i0 = r0 // k
+        i1 = min(ny, -(-r1 // k) + 2)
+        block = coarse.map_xy[i0:i1]
+        fine = cv2.resize(block, (nx * k, (i1 - i0) * k), interpolation=cv2.INTER_LINEAR)
+        top = r0 - k * (i0 - 1)
+        overlap = coarse.overlap_pixels if r0 == 0 else 0
+        return fine[top : top + r1 - r0, k : k + width], overlap
+
+    return _bands(height, rows), band
+
+
+def _map_source(warp, height, width, quality, scale, tile):
+    if quality == "preview":
+        return _preview_source(warp, height, width, float(scale))
+    return _exact_source(warp, height, width, float(scale), tile)
+
+
+def _mask_of(map_xy: np.ndarray, box) -> np.ndarray:
+    """uint8 mask (rows, width): 255 where the source position lies in ``box``."""
+    lo, hi = box
+    return cv2.inRange(map_xy, lo, hi)
+
+
+def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0, image_shape=None):
+    """Where each output pixel samples the moving photo.
+
+    Parameters
+    ----------
+    warp : the warp (moving -> reference).
+    out_shape : (height, width) of the output.
+    quality : "exact" or "preview".
+    scale : output pixels per reference pixel.
+    image_shape : shape of the moving photo; by default the grid's extent is the photo.
+
+    Returns
+    -------
+    map_x, map_y : float32 ndarrays of shape (height, width), moving-photo coordinates
+        (meaningless where ``mask`` is False).
+    mask : bool ndarray of shape (height, width), as for :func:`render`.
+    """
+    height, width = _check_args(out_shape, quality, scale, None)
+    box = _photo_box(warp, image_shape) if image_shape is not None else (warp.grid.extent[:2], warp.grid.extent[2:])
+    bands, band_map = _map_source(warp, height, width, quality, scale, None)
+    map_x = np.empty((height, width), dtype=np.float32)
+    map_y = np.empty((height, width), dtype=np.float32)
+    mask = np.empty((height, width), dtype=bool)
+    for r0, r1 in bands:
+        map_xy, _ = band_map(r0, r1)
+        map_x[r0:r1] = map_xy[..., 0]
+        map_y[r0:r1] = map_xy[..., 1]
+        mask[r0:r1] = _mask_of(map_xy, box) > 0
+    return map_x, map_y, mask
+
+
+# --- rendering ------------------------------------------------------------------------------
+def _sample(image, map_xy, interpolation, box, out_image, out_mask) -> int:
+    """Remap ``image`` through ``map_xy`` into ``out_image`` (zero outside) and ``out_mask``.
+
+    Returns the number of covered pixels.
+    """
+    mask8 = _mask_of(map_xy, box)
+    sampled = cv2.remap(image, map_xy, None, interpolation, borderMode=cv2.BORDER_REPLICATE)
+    # out_image is zero-filled: copy only where the mask is set
+    cv2.copyTo(sampled, mask8, out_image)
+    np.not_equal(mask8, 0, out=out_mask)
+    return int(cv2.countNonZero(mask8))
+
+
+def render_with_info(
+    moving_image: np.ndarray,
+    warp: Warp,
+    out_shape,
+    quality: str = "exact",
+    interpolation: str = "bilinear",
+    scale: float = 1.0,
+    progress: Optional[Callable[[float], None]] = None,
+    cancel: Optional[Callable[[], bool]] = None,
+    tile: Optional[int] = None,
+) -> Rendering:
+    """:func:`render`, also returning a :class:`RenderInfo`."""
+    t0 = time.perf_counter()
+    height, width = _check_args(out_shape, quality, scale, tile)
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation must be one of {tuple(INTERPOLATIONS)}, got {interpolation!r}")
+    shape_in = np.shape(moving_image)
+    image = _check_image(moving_image)
+    flags = INTERPOLATIONS[interpolation]
+    box = _photo_box(warp, image.shape)
+    if cancel is not None and cancel():
+        raise RenderCancelled("the render was cancelled")
+    bands, band_map = _map_source(warp, height, width, quality, scale, tile)
+    out_image = np.zeros((height, width) + image.shape[2:], dtype=image.dtype)
+    out_mask = np.empty((height, width), dtype=bool)
+
+    def job(r0: int, r1: int):
+        map_xy, overlap = band_map(r0, r1)
+        covered = _sample(image, map_xy, flags, box, out_image[r0:r1], out_mask[r0:r1])
+        return overlap, covered
+
+    overlap = covered = done_rows = 0
+    with ThreadPoolExecutor(max_workers=THREADS) as pool:
+        pending: list = []
+        # at most THREADS + 1 bands in flight: bounded memory, and a prompt stop on cancel
+        for k, band in enumerate(bands):
+            if cancel is not None and cancel():
+                for _, fut in pending:
+                    fut.cancel()
+                raise RenderCancelled("the render was cancelled")
+            pending.append((band, pool.submit(job, *band)))
+            while len(pending) > THREADS or (k == len(bands) - 1 and pending):
+                (r0, r1), fut = pending.pop(0)
+                o, n = fut.result()
+                overlap += o
+                covered += n
+                done_rows += r1 - r0
+                if progress is not None:
+                    progress(done_rows / height)
+    if len(shape_in) == 3 and shape_in[2] == 1:
+        out_image = out_image[:, :, None]
+    info = RenderInfo(
+        folded_cells=int(len(warp.folded_cells)),
+        overlap_pixels=int(overlap),
+        covered_pixels=int(covered),
+        bands=len(bands),
+        elapsed_ms=(time.perf_counter() - t0) * 1e3,
+    )
+    return Rendering(out_image, out_mask, info)
+
+
+def render(
+    moving_image: np.ndarray,
+    warp: Warp,
+    out_shape,
+    quality: str = "exact",
+    interpolation: str = "bilinear",
+    scale: float = 1.0,
+    progress: Optional[Callable[[float], None]] = None,
+    cancel: Optional[Callable[[], bool]] = None,
+    tile: Optional[int] = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Warp ``moving_image`` into the reference frame.
+
+    Parameters
+    ----------
+    moving_image : ndarray of shape (h, w) or (h, w, c), c in 1..4; uint8, uint16, int16 or
+        float32.  Its pixels are the unit squares around integer centres, as OpenCV.
+    warp : Warp whose grid lies over the moving image.
+    out_shape : (height, width) of the output.
+    quality : "exact" (every pixel inverts its cell) or "preview" (lattice, for live edits).
+    interpolation : "bilinear" or "bicubic".
+    scale : output pixels per reference-frame pixel.
+    progress : called with the finished fraction (0, 1], increasing, last call 1.0.
+    cancel : polled between bands; when it returns True, :class:`RenderCancelled` is raised.
+    tile : rows per band of an exact render (None: about 256k pixels per band).  The result
+        does not depend on it.
+
+    Returns
+    -------
+    image : ndarray of shape (height, width[, c]), the moving image's dtype; 0 where ``mask``
+        is False.
+    mask : bool ndarray of shape (height, width).
+    """
+    result = render_with_info(moving_image, warp, out_shape, quality, interpolation, scale, progress, cancel, tile)
+    return result.image, result.mask
