@@ -273,7 +273,8 @@ def _mask_of(map_xy: np.ndarray, box) -> np.ndarray:
     return cv2.inRange(map_xy, lo, hi)
 
 
-def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0, image_shape=None):
+def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0, image_shape=None,
+               tile: Optional[int] = None):
     """Where each output pixel samples the moving photo.
 
     Parameters
@@ -283,6 +284,7 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
     quality : "exact" or "preview".
     scale : output pixels per reference pixel.
     image_shape : shape of the moving photo; by default the grid's extent is the photo.
+    tile : rows per band, as for :func:`render` (the result does not depend on it).
 
     Returns
     -------
@@ -290,9 +292,9 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
         (meaningless where ``mask`` is False).
     mask : bool ndarray of shape (height, width), as for :func:`render`.
     """
-    height, width = _check_args(out_shape, quality, scale, None)
+    height, width = _check_args(out_shape, quality, scale, tile)
     box = _photo_box(warp, image_shape) if image_shape is not None else (warp.grid.extent[:2], warp.grid.extent[2:])
-    bands, band_map = _map_source(warp, height, width, quality, scale, None)
+    bands, band_map = _map_source(warp, height, width, quality, scale, tile)
     map_x = np.empty((height, width), dtype=np.float32)
     map_y = np.empty((height, width), dtype=np.float32)
     mask = np.empty((height, width), dtype=bool)

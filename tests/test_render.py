@@ -254,6 +254,10 @@ def test_tiled_equals_untiled_bit_for_bit(make_warp):
         assert np.array_equal(banded[1], whole[1]), tile
     bicubic = [render(img, warp, (190, 310), interpolation="bicubic", tile=t)[0] for t in (5, 10_000)]
     assert np.array_equal(bicubic[0], bicubic[1])
+    # the sample positions themselves, not only the pixels remap rounds them to
+    maps = [sample_map(warp, (190, 310), tile=t) for t in (3, 10_000)]
+    for a, b in zip(*maps):
+        assert np.array_equal(a, b)
 
 
 def test_progress_is_monotonic_and_ends_at_one():
