@@ -651,6 +651,31 @@ class PhotoView(QGraphicsView):
         self.last_paint_ms = (time.perf_counter() - t0) * 1e3
         self.painted.emit(self.overlay_item.drawn_request_id if self.overlay_item is not None else -1)
 
+    def drawForeground(self, painter: QPainter, rect: QRectF) -> None:
+        """The swipe divider: a line across the photo with a grip in the middle."""
+        if self.side != "reference" or self.options.mode != "swipe" or not self.model.ready:
+            return
+        photo = self.photo_rect()
+        x = self.swipe_x()
+        T = painter.transform()
+        top, bottom = T.map(QPointF(x, photo.top())), T.map(QPointF(x, photo.bottom()))
+        painter.save()
+        painter.resetTransform()
+        painter.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+        painter.setPen(QPen(QColor(0, 0, 0, 160), 4))
+        painter.drawLine(top, bottom)
+        painter.setPen(QPen(QColor("white"), 2))
+        painter.drawLine(top, bottom)
+        mid = (top + bottom) / 2
+        painter.setBrush(QColor(255, 255, 255, 230))
+        painter.setPen(QPen(QColor(0, 0, 0, 180), 1.5))
+        painter.drawEllipse(mid, 9, 9)
+        painter.setPen(QPen(QColor(40, 40, 40), 1.5))
+        for sgn in (-1, 1):
+            painter.drawLine(mid + QPointF(sgn * 2, -4), mid + QPointF(sgn * 6, 0))
+            painter.drawLine(mid + QPointF(sgn * 6, 0), mid + QPointF(sgn * 2, 4))
+        painter.restore()
+
     def wheelEvent(self, event) -> None:
         delta = event.angleDelta().y() or event.angleDelta().x()
         if delta:
