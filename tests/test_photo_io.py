@@ -498,6 +498,8 @@ def test_truncated_png_is_found_from_the_header_alone(tmp_path, monkeypatch):
         image_size(tmp_path / "t.png")
 
 
+# Pillow rightly warns about the damaged tags it skips while reading a TIFF's EXIF.
+@pytest.mark.filterwarnings(r"ignore::UserWarning:PIL\.TiffImagePlugin")
 @pytest.mark.parametrize("name", ["x.jpg", "x.png", "x.tif", "lzw.tif", "x.ppm"])
 def test_damaged_bytes_give_a_photo_error_or_a_photo_never_a_traceback(tmp_path, name):
     data = _good_files(tmp_path)[name]
