@@ -4,9 +4,11 @@
 asapcore.bench``; ``python -m asapcore.bench_render`` prints them alone.
 
 Times are the best of several runs (the machine may be shared; the median is in the note).
-The 24 MP export runs in a child process so that its peak resident set size (``VmHWM``) is
-its own; the note also gives the peak of numpy allocations seen by ``tracemalloc`` (OpenCV's
-internal buffers are not counted there, RSS counts everything).
+The 24 MP export runs in a child process so that its peak resident set size (``VmHWM``, reset
+with ``/proc/self/clear_refs`` once the input photo is made) is its own; it includes the
+interpreter, the libraries and the 72 MB input photo.  The note also gives the peak of numpy
+allocations seen by ``tracemalloc`` during the render (OpenCV's internal buffers are not
+counted there; RSS counts everything).
 """
 from __future__ import annotations
 
@@ -125,6 +127,9 @@ def _export_child() -> None:
     image = textured_image(h, w, 3, np.uint8)
     warp = realistic_warp(w, h)
     base = rss_mb("VmRSS:")
+    # forget the peak of making the test image: VmHWM restarts from the current RSS
+    with open("/proc/self/clear_refs", "w") as fh:
+        fh.write("5")
     tracemalloc.start()
     calls = []
     t0 = time.perf_counter()

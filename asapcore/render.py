@@ -225,12 +225,45 @@ def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: Optio
 
     def band(r0: int, r1: int):
         maps = rasterise_band(cells, r0, r1, width)
-        return maps.map_xy, maps.overlap_pixels
+        return maps.map_xy, maps.overlap_pixels, None
 
     return _bands(height, rows), band
 
 
-def _preview_source(warp: Warp, height: int, width: int, scale: float):
+def _column_classes(block: np.ndarray, box, k: int, width: int) -> np.ndarray:
+    """Which output columns of a preview band are surely inside ``box``, surely outside, or
+    must be tested pixel by pixel.
+
+    A preview pixel interpolates the two lattice columns around it bilinearly, so it lies in
+    the (convex) box if all their nodes in the band's block do, and beyond one side of it if
+    all those nodes do.
+
+    Parameters
+    ----------
+    block : float32 (rows, nx, 2), the lattice nodes the band interpolates.
+
+    Returns
+    -------
+    int8 (width,): 1 inside, 0 outside, -1 to test.
+    """
+    lo, hi = np.asarray(box[0], dtype=np.float32), np.asarray(box[1], dtype=np.float32)
+    margin = np.float32(1e-3)  # keep rounding in the interpolation away from the edge
+    inside = np.all((block > lo + margin) & (block < hi - margin), axis=(0, 2))
+    beyond = np.concatenate([np.all(block < lo, axis=0), np.all(block > hi, axis=0)], axis=1)  # (nx, 4)
+    # output column x falls between lattice columns n and n + 1, n = floor((x + 0.5) / k + 0.5)
+    n = np.floor((np.arange(width) + 0.5) / k + 0.5).astype(np.int64)
+    sure_in = inside[n] & inside[n + 1]
+    sure_out = np.any(beyond[n] & beyond[n + 1], axis=1)
+    return np.where(sure_in, 1, np.where(sure_out, 0, -1)).astype(np.int8)
+
+
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the runs of True in a bool (n,) array."""
+    edges = np.flatnonzero(np.diff(np.r_[0, flags.astype(np.int8), 0]))
+    return list(zip(edges[0::2].tolist(), edges[1::2].tolist()))
+
+
+def _preview_source(warp: Warp, height: int, width: int, scale: float, box):
     """As :func:`_exact_source` for the preview: the exact map on a lattice every
     ``PREVIEW_STEP`` pixels, upsampled bilinearly one band at a time.
 
@@ -256,14 +289,14 @@ def _preview_source(warp: Warp, height: int, width: int, scale: float):
         fine = cv2.resize(block, (nx * k, (i1 - i0) * k), interpolation=cv2.INTER_LINEAR)
         top = r0 - k * (i0 - 1)
         overlap = coarse.overlap_pixels if r0 == 0 else 0
-        return fine[top : top + r1 - r0, k : k + width], overlap
+        return fine[top : top + r1 - r0, k : k + width], overlap, _column_classes(block, box, k, width)
 
     return _bands(height, rows), band
 
 
-def _map_source(warp, height, width, quality, scale, tile):
+def _map_source(warp, height, width, quality, scale, tile, box):
     if quality == "preview":
-        return _preview_source(warp, height, width, float(scale))
+        return _preview_source(warp, height, width, float(scale), box)
     return _exact_source(warp, height, width, float(scale), tile)
 
 
@@ -294,12 +327,12 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
     """
     height, width = _check_args(out_shape, quality, scale, tile)
     box = _photo_box(warp, image_shape) if image_shape is not None else (warp.grid.extent[:2], warp.grid.extent[2:])
-    bands, band_map = _map_source(warp, height, width, quality, scale, tile)
+    bands, band_map = _map_source(warp, height, width, quality, scale, tile, box)
     map_x = np.empty((height, width), dtype=np.float32)
     map_y = np.empty((height, width), dtype=np.float32)
     mask = np.empty((height, width), dtype=bool)
     for r0, r1 in bands:
-        map_xy, _ = band_map(r0, r1)
+        map_xy, _, _ = band_map(r0, r1)
         map_x[r0:r1] = map_xy[..., 0]
         map_y[r0:r1] = map_xy[..., 1]
         mask[r0:r1] = _mask_of(map_xy, box) > 0
@@ -307,17 +340,39 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
 
 
 # --- rendering ------------------------------------------------------------------------------
-def _sample(image, map_xy, interpolation, box, out_image, out_mask) -> int:
-    """Remap ``image`` through ``map_xy`` into ``out_image`` (zero outside) and ``out_mask``.
+def _sample(image, map_xy, interpolation, box, out_image, out_mask, columns=None) -> int:
+    """Remap ``image`` through ``map_xy`` into ``out_image`` and ``out_mask``.
 
-    Returns the number of covered pixels.
+    Parameters
+    ----------
+    image : the moving photo.
+    map_xy : float32 (rows, width, 2), source positions of the band.
+    out_image : the band of the zero-filled output image, written in place.
+    out_mask : bool (rows, width), written in place.
+    columns : int8 (width,) from :func:`_column_classes`, or None to test every pixel.
+
+    Returns
+    -------
+    The number of covered pixels of the band.
     """
-    mask8 = _mask_of(map_xy, box)
-    sampled = cv2.remap(image, map_xy, None, interpolation, borderMode=cv2.BORDER_REPLICATE)
-    # out_image is zero-filled: copy only where the mask is set
-    cv2.copyTo(sampled, mask8, out_image)
-    np.not_equal(mask8, 0, out=out_mask)
-    return int(cv2.countNonZero(mask8))
+    rows, width = map_xy.shape[:2]
+    if columns is None:
+        columns = np.full(width, -1, dtype=np.int8)
+    out_mask[:] = columns == 1
+    covered = 0
+    # interpolation replicates the photo's edge pixels, so nothing from outside bleeds in
+    for c0, c1 in _runs(columns == 1):
+        cv2.remap(image, map_xy[:, c0:c1], None, interpolation, dst=out_image[:, c0:c1],
+                  borderMode=cv2.BORDER_REPLICATE)
+        covered += rows * (c1 - c0)
+    for c0, c1 in _runs(columns == -1):
+        part = map_xy[:, c0:c1]
+        mask8 = _mask_of(part, box)
+        sampled = cv2.remap(image, part, None, interpolation, borderMode=cv2.BORDER_REPLICATE)
+        cv2.copyTo(sampled, mask8, out_image[:, c0:c1])  # the output is 0 where mask8 is
+        np.not_equal(mask8, 0, out=out_mask[:, c0:c1])
+        covered += int(cv2.countNonZero(mask8))
+    return covered
 
 
 def render_with_info(
@@ -342,13 +397,13 @@ def render_with_info(
     box = _photo_box(warp, image.shape)
     if cancel is not None and cancel():
         raise RenderCancelled("the render was cancelled")
-    bands, band_map = _map_source(warp, height, width, quality, scale, tile)
+    bands, band_map = _map_source(warp, height, width, quality, scale, tile, box)
     out_image = np.zeros((height, width) + image.shape[2:], dtype=image.dtype)
     out_mask = np.empty((height, width), dtype=bool)
 
     def job(r0: int, r1: int):
-        map_xy, overlap = band_map(r0, r1)
-        covered = _sample(image, map_xy, flags, box, out_image[r0:r1], out_mask[r0:r1])
+        map_xy, overlap, columns = band_map(r0, r1)
+        covered = _sample(image, map_xy, flags, box, out_image[r0:r1], out_mask[r0:r1], columns)
         return overlap, covered
 
     overlap = covered = done_rows = 0

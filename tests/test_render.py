@@ -158,28 +158,30 @@ def test_dtype_and_channels_are_preserved(dtype, channels):
         assert np.array_equal(out.reshape(50, 90, -1)[..., c], alone)
 
 
+@pytest.mark.parametrize("quality", ["exact", "preview"])
 @pytest.mark.parametrize("interpolation", ["bilinear", "bicubic"])
-def test_nothing_outside_the_photo_bleeds_in(interpolation):
+def test_nothing_outside_the_photo_bleeds_in(interpolation, quality):
     h, w = 50, 70
     img = np.full((h, w, 3), 200, np.uint8)
     grid = Grid(10, 10, 8.0, origin=(-5.5, -5.5))  # larger than the photo on every side
     v = grid.vertices
     warp = Warp.from_vertices(grid, v + 0.3 * np.sin(v / 9.0) + [3.3, 2.7])
-    out, mask = render(img, warp, (70, 90), interpolation=interpolation)
+    out, mask = render(img, warp, (70, 90), quality=quality, interpolation=interpolation)
     assert mask.any() and not mask.all()
     assert np.all(out[mask] == 200)  # a black border would darken the edge pixels
     assert np.all(out[~mask] == 0)
-    map_x, map_y, _ = sample_map(warp, (70, 90))
+    map_x, map_y, _ = sample_map(warp, (70, 90), quality=quality)
     inside = (map_x >= -0.5) & (map_x <= w - 0.5) & (map_y >= -0.5) & (map_y <= h - 0.5)
     assert np.array_equal(mask, inside)
 
 
-def test_mask_is_false_outside_the_deformed_grid():
+@pytest.mark.parametrize("quality", ["exact", "preview"])
+def test_mask_is_false_outside_the_deformed_grid(quality):
     grid = Grid(10, 8, 10.0)  # covers [-0.5, 99.5] x [-0.5, 79.5]
     centre = np.array([49.5, 39.5])
     warp = Warp.from_vertices(grid, centre + 0.5 * (grid.vertices - centre))  # half size, centred
     img = textured_image(80, 100, 1, np.uint8) | 1  # never 0
-    out, mask = render(img, warp, (80, 100))
+    out, mask = render(img, warp, (80, 100), quality=quality)
     pts = pixel_centres(80, 100)
     lo, hi = centre + 0.5 * (np.array([-0.5, -0.5]) - centre), centre + 0.5 * (np.array([99.5, 79.5]) - centre)
     strictly_in = np.all((pts > lo + 1e-6) & (pts < hi - 1e-6), axis=-1)
