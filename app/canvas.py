@@ -306,7 +306,7 @@ class PairsItem(_ModelItem):
                 for e, r in zip(ends, ref):
                     painter.drawLine(dev(e), dev(r))
             value = residuals.get(pair.id)
-            if value is not None:
+            if value is not None and value >= 0.05:  # hard constraints hold to ~0: say only what misses
                 mid = dev(np.mean(ends, axis=0))
                 painter.setFont(small)
                 text = f"{value:.2f} px"

@@ -783,9 +783,10 @@ class MainWindow(QMainWindow):
         if not p.exists():
             self.show_error("Demo not installed", f"The demo session {p} is not there.")
             return
-        self.open_session(str(p))
+        self.open_session(str(p), as_template=True)
 
-    def open_session(self, path: str) -> bool:
+    def open_session(self, path: str, as_template: bool = False) -> bool:
+        """Open a session file; ``as_template`` opens it untitled (Save asks where), as for the demo."""
         if not self.maybe_save():
             return False
         try:
@@ -793,12 +794,15 @@ class MainWindow(QMainWindow):
         except (core.SessionError, OSError, ValueError) as exc:
             self.show_error("Cannot open the session", f"{path} could not be opened:\n\n{exc}")
             return False
+        if as_template:
+            self.start_session(session, None, saved=True)
+            return True
         self._remember_folder(path)
         self._add_recent(path)
         self.start_session(session, os.path.abspath(path))
         return True
 
-    def start_session(self, session, path: str | None) -> None:
+    def start_session(self, session, path: str | None, saved: bool | None = None) -> None:
         self._generation += 1
         self._shown_id = -1
         self.undo_stack.clear()
@@ -806,7 +810,7 @@ class MainWindow(QMainWindow):
         self.model.photos = {"reference": None, "moving": None}
         for side in ("reference", "moving"):
             self.model.set_photo(side, None)
-        self.model.open(session, path)
+        self.model.open(session, path, saved)
         self._apply_view_state(session.view)
         self.stack.setCurrentWidget(self.splitter)
         for warning in getattr(session, "warnings", ()):

@@ -90,10 +90,14 @@ class SessionModel:
         self._dirty = False
 
     # --- the session value -----------------------------------------------------------------
-    def open(self, session, path: str | None = None) -> None:
-        """Start working on ``session`` (read from ``path``, or new when None)."""
+    def open(self, session, path: str | None = None, saved: bool | None = None) -> None:
+        """Start working on ``session`` (read from ``path``, or new when None).
+
+        ``saved`` says whether it counts as saved work (default: when it came from a file); a
+        template opened without a path (the demo) is saved=True: nothing to lose yet.
+        """
         self.session = session
-        self._saved = session if path is not None else None
+        self._saved = session if (saved if saved is not None else path is not None) else None
         self.selection = None
         self.result = None
         self.good_result = None

@@ -88,5 +88,5 @@ def test_mesh_and_residual_toggles_draw(qtbot, shown):
     win.act_mesh.trigger()
     win.act_residuals.trigger()
     res = _grab(view)
-    assert np.abs(res - base).mean() > 0.05
+    assert np.abs(res - base).mean() > 0.003  # the warped moving segments, dotted
     assert win.options.show_residuals and not win.options.show_mesh

@@ -82,3 +82,4 @@ def test_the_demo_session_opens(qtbot, window):
     wait_for_state(qtbot, window, timeout=30000)
     assert len(window.model.session.line_pairs) > 3
     assert window.model.good_result.max_residual < 1.0
+    assert window.model.path is None and not window.model.dirty  # Save will ask where: the demo stays as shipped
