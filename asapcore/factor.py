@@ -6,6 +6,9 @@ SuperLU here: 0.27 ms vs 1.05 ms for one right-hand side at 61^2 vertices, 9 ms 
 """
 from __future__ import annotations
 
+import atexit
+import weakref
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -18,6 +21,17 @@ try:  # pragma: no cover - exercised whichever way the machine is set up
     HAVE_CHOLMOD = True
 except ImportError:  # pragma: no cover
     HAVE_CHOLMOD = False
+
+
+_LIVE: "weakref.WeakSet[SPDFactor]" = weakref.WeakSet()
+
+
+@atexit.register
+def _release_all() -> None:
+    # nanobind reports every cholespy object still alive when the interpreter ends as a
+    # "leak" (objects held by threads or GUI objects until then); free them first.
+    for factor in list(_LIVE):
+        factor._solver = None
 
 
 class SPDFactor:
@@ -35,6 +49,7 @@ class SPDFactor:
             self._solver = CholeskySolverD(
                 self.n, k.row.astype(np.int32), k.col.astype(np.int32), k.data.astype(np.float64), MatrixType.COO
             )
+            _LIVE.add(self)
         elif self.backend == "superlu":
             self._lu = spla.splu(k.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
         else:
@@ -47,6 +62,8 @@ class SPDFactor:
         if b.size == 0:
             return np.zeros_like(b)
         if self.backend == "cholmod":
+            if self._solver is None:
+                raise RuntimeError("the factorisation was released at interpreter exit")
             x = np.zeros_like(b)
             self._solver.solve(b, x)
             return x
