@@ -22,12 +22,19 @@ For a strictly convex cell with corners ``p0..p3`` (TL, TR, BR, BL) write ``e = 
 ``k2 v^2 + k1 v + k0 = 0`` with ``k2 = g x f``, ``k1 = e x f + h x g``, ``k0 = h x e``; ``u`` solves
 ``m2 u^2 + m1 u + m0 = 0`` with ``m2 = e x g``, ``m1 = e x f - h x g``, ``m0 = f x h``.  For a
 point inside a positively oriented convex cell each quadratic changes sign from - to + across
-[0, 1] once, so the root is the one where its derivative is ``+sqrt(disc)``:
-``v = -2 k0 / (sqrt(disc) + k1)``, free of cancellation while ``k1 > 0`` (same for ``u``).
-``k1`` and ``m1`` are affine in ``p``, so checking them at the four corners proves the
-condition on the whole cell; cells that fail it take the general float64 path.  Along one row
-every coefficient is affine in ``col``, so a span needs nine numbers and each pixel about twenty
-float32 operations.
+[0, 1] once, so its root is where its derivative is ``+sqrt(disc)``; both derivatives equal the
+Jacobian ``J(u, v)`` of the cell's map there.  Hence ``J = sqrt(k1^2 - 4 k2 k0)``,
+``v = -2 k0 / (J + k1)`` and ``u = -2 m0 / (J + m1)``: one square root and no cancellation
+while ``k1, m1 > 0`` and ``J`` stays away from 0.  ``k1``, ``m1`` are affine in ``p`` and ``J`` is
+affine in ``(u, v)``, so checking the four corners proves these on the whole cell (:attr:`CellSet.fast`);
+other cells take the float64 path.
+
+Along a run of pixels of one cell in one row every coefficient is affine in the column.  Runs
+are cut into chunks of 16 pixels (and the rest into chunks of 4) laid out as the columns of an
+(L, n_chunks) array: each of the ~17 float32 operations per pixel then broadcasts per-chunk
+constants along a long axis, with no per-pixel gather, and the columns are measured from the
+chunk's first pixel, which keeps float32 accurate (about 1e-4 px at 6000 px).  The chunks are
+evaluated in blocks that fit in the core's cache and scattered into the band's map.
 """
 from __future__ import annotations
 
@@ -45,8 +52,8 @@ SENTINEL = -1.0e6
 #: cells whose k1, m1 or Jacobian drops below this fraction of e x f (of the largest corner
 #: Jacobian) somewhere take the float64 path
 _CONDITION_MARGIN = 0.1
-#: the per-span constants, in this order (see ``_span_constants``)
-_N_CONST = 11
+#: the per-chunk constants, in this order (see ``_cell_constants``)
+_N_CONST = 10
 
 
 def _cross(ax, ay, bx, by):
@@ -215,13 +222,13 @@ def _cell_constants(cells: CellSet):
     ``base[:, c] + row * per_row[:, c]`` then ``A += B col``, ``C += D col``, ``F += G col``:
 
     ``k1 = A + B col``, ``-2 k0 cs = C + D col``, ``Q = 2 k2 / cs``, ``E = 2 e x f`` (so that
-    ``m1 = E - k1``), ``-2 m0 cs = F + G col``, ``R = 2 m2 / cs``, ``(SX, SY)`` the source of
-    ``(u, v) = 0``; then ``J = sqrt(k1^2 + Q (C + D col))``, ``v cs = (C + D col) / (J + k1)``
-    and ``u cs = (F + G col) / (J + m1)``.
+    ``m1 = E - k1``), ``-2 m0 cs = F + G col``, ``(SX, SY)`` the source of ``(u, v) = 0``; then
+    ``J = sqrt(k1^2 + Q (C + D col))``, ``v cs = (C + D col) / (J + k1)`` and
+    ``u cs = (F + G col) / (J + m1)``.
 
     Returns
     -------
-    base : float64 (11, m) rows A, B, C, D, Q, E, F, G, R, SX, SY.
+    base : float64 (10, m) rows A, B, C, D, Q, E, F, G, SX, SY.
     per_row : float64 (3, m), the row coefficients of A, C and F.
     """
     p0, e, f, g, cef = cells._cell_terms
@@ -239,15 +246,14 @@ def _cell_constants(cells: CellSet):
     # -2 m0 = 2 ((col - px) fy - (row - py) fx)
     base[6] = -2.0 * cs * (px * f[:, 1] - py * f[:, 0])
     base[7] = 2.0 * cs * f[:, 1]
-    base[8] = 2.0 * _cross(e[:, 0], e[:, 1], g[:, 0], g[:, 1]) / cs
-    base[9] = cells.source_origin[:, 0]
-    base[10] = cells.source_origin[:, 1]
+    base[8] = cells.source_origin[:, 0]
+    base[9] = cells.source_origin[:, 1]
     per_row = np.stack([-g[:, 0], 2.0 * cs * e[:, 0], -2.0 * cs * f[:, 0]])
     return base, per_row
 
 
 def _run_constants(cells: CellSet, cell, row, col0) -> np.ndarray:
-    """Constants of runs starting at ``(col0, row)`` in ``cell``, float32 (11, n).
+    """Constants of runs starting at ``(col0, row)`` in ``cell``, float32 (10, n).
 
     Columns are then measured from the run's first pixel: the offsets stay small, which keeps
     the float32 evaluation accurate however far the cell is from the origin.
@@ -263,7 +269,7 @@ def _run_constants(cells: CellSet, cell, row, col0) -> np.ndarray:
 
 
 def _chunk_constants(run_const: np.ndarray, owner: np.ndarray, shift: np.ndarray) -> np.ndarray:
-    """Constants of chunks starting ``shift`` pixels into run ``owner``, float32 (11, n)."""
+    """Constants of chunks starting ``shift`` pixels into run ``owner``, float32 (10, n)."""
     out = np.take(run_const, owner, axis=1)
     s = shift.astype(np.float32)
     out[0] += out[1] * s
@@ -280,13 +286,13 @@ def _closed_form(const: np.ndarray, offset: np.ndarray, out_xy: np.ndarray, work
 
     Parameters
     ----------
-    const : float32 array of shape (11, n), the constants of each chunk.
+    const : float32 array of shape (10, n), the constants of each chunk.
     offset : float32 array of shape (L, 1), the pixel's column within its chunk.
     out_xy : float32 array of shape (L, n, 2), receives the source position of pixel ``j`` of
         chunk ``k`` at ``[j, k]``.
     work : float32 array of shape (4, L, n), scratch space.
     """
-    A, B, C, D, Q, E, F, G, _, SX, SY = const
+    A, B, C, D, Q, E, F, G, SX, SY = const
     k1, kv, jac, t = work
     np.multiply(B, offset, out=k1)
     k1 += A

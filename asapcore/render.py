@@ -37,7 +37,7 @@ from typing import Callable, Optional
 import cv2
 import numpy as np
 
-from ._raster import SENTINEL, CellSet, rasterise_band
+from ._raster import CellSet, rasterise_band
 from .errors import RephotoError
 from .warp import Warp
 
@@ -62,7 +62,7 @@ BAND_PIXELS = 1 << 18
 #: worker threads of an exact render (numpy and OpenCV release the GIL)
 THREADS = 2
 _DTYPES = (np.uint8, np.uint16, np.int16, np.float32)
-#: cv2.remap indexes the source with 16-bit integers
+#: cv2.remap wants its source and each destination band narrower and shorter than this
 _MAX_SOURCE_SIDE = 32767
 
 
@@ -187,11 +187,15 @@ def _check_args(out_shape, quality, scale, tile):
         raise ValueError(f"out_shape must be (height, width), got {out_shape!r}") from None
     if height < 1 or width < 1:
         raise ValueError(f"out_shape must be positive, got {out_shape!r}")
-    if width >= _MAX_SOURCE_SIDE or height >= _MAX_SOURCE_SIDE:
-        raise RephotoError(f"the output ({width} x {height}) is too large: each side must be below {_MAX_SOURCE_SIDE} pixels")
+    if width >= _MAX_SOURCE_SIDE:
+        raise RephotoError(f"the output is {width} pixels wide: it must be narrower than {_MAX_SOURCE_SIDE} pixels")
     if quality not in QUALITIES:
         raise ValueError(f"quality must be one of {QUALITIES}, got {quality!r}")
-    if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise ValueError(f"scale must be a positive number, got {scale!r}") from None
+    if not (math.isfinite(scale) and scale > 0):
         raise ValueError(f"scale must be a positive number, got {scale!r}")
     if tile is not None and (int(tile) != tile or tile < 1):
         raise ValueError(f"tile must be a positive number of rows, got {tile!r}")
@@ -213,6 +217,8 @@ def _check_image(image: np.ndarray) -> np.ndarray:
 
 # --- sample maps ----------------------------------------------------------------------------
 def _bands(height: int, rows: int) -> list[tuple[int, int]]:
+    """``(first, stop)`` rows of consecutive bands of at most ``rows`` rows."""
+    rows = min(rows, _MAX_SOURCE_SIDE - 1)
     return [(r, min(r + rows, height)) for r in range(0, height, rows)]
 
 
@@ -375,6 +381,47 @@ def _sample(image, map_xy, interpolation, box, out_image, out_mask, columns=None
     return covered
 
 
+def _run_bands(bands, job, threads: int, height: int, progress, cancel) -> tuple[int, int]:
+    """Run ``job(r0, r1) -> (overlap, covered)`` on every band; returns the sums.
+
+    Bands finish in order, so ``progress`` sees an increasing fraction; ``cancel`` is polled
+    before each band is started.  At most ``threads + 1`` bands are in flight, which bounds the
+    memory and makes a cancel take effect within a band or two.
+    """
+    def cancelled():
+        if cancel is not None and cancel():
+            raise RenderCancelled("the render was cancelled")
+
+    totals = np.zeros(2, dtype=np.int64)
+    done_rows = 0
+
+    def finish(band, result):
+        nonlocal done_rows
+        totals[:] += result
+        done_rows += band[1] - band[0]
+        if progress is not None:
+            progress(done_rows / height)
+
+    if threads <= 1:
+        for band in bands:
+            cancelled()
+            finish(band, job(*band))
+        return int(totals[0]), int(totals[1])
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        pending: list = []
+        try:
+            for i, band in enumerate(bands):
+                cancelled()
+                pending.append((band, pool.submit(job, *band)))
+                while len(pending) > threads or (i == len(bands) - 1 and pending):
+                    done, fut = pending.pop(0)
+                    finish(done, fut.result())
+        finally:
+            for _, fut in pending:
+                fut.cancel()
+    return int(totals[0]), int(totals[1])
+
+
 def render_with_info(
     moving_image: np.ndarray,
     warp: Warp,
@@ -406,24 +453,9 @@ def render_with_info(
         covered = _sample(image, map_xy, flags, box, out_image[r0:r1], out_mask[r0:r1], columns)
         return overlap, covered
 
-    overlap = covered = done_rows = 0
-    with ThreadPoolExecutor(max_workers=THREADS) as pool:
-        pending: list = []
-        # at most THREADS + 1 bands in flight: bounded memory, and a prompt stop on cancel
-        for k, band in enumerate(bands):
-            if cancel is not None and cancel():
-                for _, fut in pending:
-                    fut.cancel()
-                raise RenderCancelled("the render was cancelled")
-            pending.append((band, pool.submit(job, *band)))
-            while len(pending) > THREADS or (k == len(bands) - 1 and pending):
-                (r0, r1), fut = pending.pop(0)
-                o, n = fut.result()
-                overlap += o
-                covered += n
-                done_rows += r1 - r0
-                if progress is not None:
-                    progress(done_rows / height)
+    # the preview's work is in OpenCV, which runs on all cores by itself
+    threads = THREADS if quality == "exact" else 1
+    overlap, covered = _run_bands(bands, job, threads, height, progress, cancel)
     if len(shape_in) == 3 and shape_in[2] == 1:
         out_image = out_image[:, :, None]
     info = RenderInfo(
@@ -461,7 +493,7 @@ def render(
     progress : called with the finished fraction (0, 1], increasing, last call 1.0.
     cancel : polled between bands; when it returns True, :class:`RenderCancelled` is raised.
     tile : rows per band of an exact render (None: about 256k pixels per band).  The result
-        does not depend on it.
+        does not depend on it.  The preview always uses its own bands.
 
     Returns
     -------
