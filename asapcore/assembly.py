@@ -64,3 +64,27 @@ def grid_energy(grid, vertices: np.ndarray, alpha: float, beta: float) -> float:
     z = vertices[:, 0] + 1j * vertices[:, 1]
     q = z[grid.cells]
     return float(alpha * np.sum(np.abs(q @ FOURIER_A.conj()) ** 2) + beta * np.sum(np.abs(q @ FOURIER_B.conj()) ** 2))
+
+
+def grid_triangles(grid, diagonal: str = "TR-BL") -> np.ndarray:
+    """The grid's cells split into two counter-clockwise triangles each, shape (2 n_cells, 3).
+
+    ``"TR-BL"`` cuts along the diagonal from the top-right to the bottom-left corner (the
+    Appendix's split: triangles (0, 1, i) and (1, 1+i, i)); ``"TL-BR"`` along the other one.
+    """
+    c = grid.cells  # TL, TR, BR, BL
+    if diagonal == "TR-BL":
+        tris = np.concatenate([c[:, [0, 1, 3]], c[:, [1, 2, 3]]])
+    elif diagonal == "TL-BR":
+        tris = np.concatenate([c[:, [0, 1, 2]], c[:, [0, 2, 3]]])
+    else:
+        raise ValueError("diagonal must be 'TR-BL' or 'TL-BR'")
+    return tris
+
+
+def assemble_triangles(vertices: np.ndarray, triangles: np.ndarray) -> sp.csr_matrix:
+    """``L`` of a triangle mesh from the section 3.4 matrices (the classical ASAP/LSCM energy)."""
+    from .energy import triangle_matrices
+
+    z = vertices[:, 0] + 1j * vertices[:, 1]
+    return assemble(triangles, triangle_matrices(z[triangles]), len(vertices))

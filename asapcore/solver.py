@@ -150,6 +150,10 @@ class Warper:
         AAAP limit is approached with beta in [1e-4, 1e-2]).
     border : {"free", "fixed", "sliding"}
     samples_per_cell : default sampling density of line constraints.
+    matrix : optional Hermitian ``L`` over the grid's vertices to use instead of the square-cell
+        energy (e.g. :func:`asapcore.assembly.assemble_triangles` on the grid's triangulation,
+        the triangle ASAP the paper compares with).  Its null space must be the similarity
+        motions; alpha and beta are then only labels.
 
     Notes
     -----
@@ -170,6 +174,7 @@ class Warper:
         border: str = "free",
         samples_per_cell: float = 1.0,
         backend: str | None = None,
+        matrix=None,
     ):
         t0 = time.perf_counter()
         if not (np.isfinite(alpha) and alpha > 0):
@@ -188,7 +193,12 @@ class Warper:
         self.samples_per_cell = float(samples_per_cell)
         n = grid.n_vertices
         self._n = n
-        self.M = real_form(assemble_grid(grid, self.alpha, self.beta))
+        if matrix is None:
+            self.M = real_form(assemble_grid(grid, self.alpha, self.beta))
+        else:
+            if matrix.shape != (n, n):
+                raise ValueError(f"matrix must be {n} x {n} (the grid's vertices), got {matrix.shape}")
+            self.M = real_form(sp.csr_matrix(matrix))
         self._g = np.concatenate([grid.vertices[:, 0], grid.vertices[:, 1]])
         fixed = fixed_dofs(grid, border)
         is_free = np.ones(2 * n, dtype=bool)

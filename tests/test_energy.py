@@ -240,3 +240,40 @@ def test_real_form_energy_and_symmetry():
     n = grid.n_vertices
     J = np.block([[np.zeros((n, n)), -np.eye(n)], [np.eye(n), np.zeros((n, n))]])
     np.testing.assert_allclose(M.toarray() @ J, J @ M.toarray(), atol=1e-14)
+
+
+def test_triangulated_grid_energy_is_the_two_triangle_preset():
+    from asapcore.assembly import assemble_triangles, grid_triangles
+
+    grid = Grid(7, 5, 3.0)
+    # either diagonal: S_tri is invariant under the quarter turn of the square (circulant)
+    for diagonal in ("TR-BL", "TL-BR"):
+        L_tri = assemble_triangles(grid.vertices, grid_triangles(grid, diagonal)).toarray()
+        np.testing.assert_allclose(L_tri, assemble_grid(grid, 0.25, 0.25).toarray(), atol=1e-12)
+
+
+def test_warper_accepts_any_energy_matrix():
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from asapcore import LinePair, Warper
+    from asapcore.constraints import check_ids, compile_constraint
+    from asapcore.solver import constraint_rows
+
+    # per-cell weights (the paper's "content-aware" suggestion): an energy no preset gives
+    grid = Grid(12, 10, 10.0)
+    weights = rng.uniform(0.2, 5.0, grid.n_cells)
+    L = assemble(grid.cells, weights[:, None, None] * square_matrix(1.0, 1e-2)[None], grid.n_vertices)
+    pairs = [
+        LinePair(((10.0, 10.0), (100.0, 20.0)), ((15.0, 12.0), (95.0, 30.0)), id=1),
+        LinePair(((20.0, 80.0), (90.0, 60.0)), ((22.0, 85.0), (99.0, 70.0)), id=2),
+    ]
+    warp = Warper(grid, matrix=L).solve(pairs)
+    assert warp.max_residual < 1e-6
+    M = real_form(L)
+    C, d, _ = constraint_rows(grid, [compile_constraint(c, grid.extent, grid.cell_size) for c in check_ids(pairs)])
+    x = spla.spsolve(sp.bmat([[M, C.T], [C, None]], format="csc"), np.r_[np.zeros(M.shape[0]), d])
+    n = grid.n_vertices
+    assert np.abs(warp.vertices - np.stack([x[:n], x[n : 2 * n]], 1)).max() < 1e-6
+    uniform = Warper(grid, 1.0, 1e-2).solve(pairs)
+    assert np.abs(warp.vertices - uniform.vertices).max() > 0.1  # the weights matter
