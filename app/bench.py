@@ -194,6 +194,10 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             "solve_median_ms": statistics.median([r.solve_ms for r in in_drag]) if in_drag else math.nan,
             "render_median_ms": statistics.median([r.render_ms for r in in_drag if r.overlay is not None])
             if in_drag else math.nan,
+            "solve_cpu_median_ms": statistics.median([r.cpu_ms[0] for r in in_drag]) if in_drag else math.nan,
+            "render_cpu_median_ms": statistics.median([r.cpu_ms[1] for r in in_drag]) if in_drag else math.nan,
+            "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan,
+            "cpus": os.cpu_count(),
             "errors": errors + ([win.error_label.text()] if win.error_label.text() else []),
         }
         return figures
@@ -230,7 +234,10 @@ def main(argv=None) -> int:
           f"reference view repaint median {f['paint_median_ms']:.1f} ms ({f['paints']} repaints)")
     print(f"  results shown during the drag: {f['results_shown']}; intermediate snapshots skipped by the worker: "
           f"{f['skipped_superseded']}; states never drawn: {f['skipped_states']}")
-    print(f"  worker: solve median {f['solve_median_ms']:.1f} ms, preview render median {f['render_median_ms']:.1f} ms")
+    print(f"  worker: solve median {f['solve_median_ms']:.1f} ms, preview render median {f['render_median_ms']:.1f} ms "
+          f"(thread CPU time {f['solve_cpu_median_ms']:.1f} + {f['render_cpu_median_ms']:.1f} ms)")
+    print(f"  machine: {f['cpus']} CPUs, load average {f['load_average']:.2f} during the run"
+          + ("  -- other processes were busy: figures are pessimistic" if f['load_average'] > 1.2 else ""))
     if f["errors"]:
         print(f"  errors: {f['errors']}")
     return 0

@@ -180,6 +180,57 @@ class PairsItem(_ModelItem):
 
     HANDLE = 4.5
     _text_paths: dict = {}
+    _labels: dict = {}
+
+    _handles: dict = {}
+
+    @classmethod
+    def handle_pixmap(cls, fill_rgba: int, active: bool, point: bool) -> tuple[QPixmap, float]:
+        """An endpoint handle (circle; square with a cross for point pairs) and its half size."""
+        key = (fill_rgba, active, point)
+        hit = cls._handles.get(key)
+        if hit is None:
+            r = cls.HANDLE + (1.5 if active else 0.0)
+            half = r + (6.0 if point else 2.0)
+            size = int(math.ceil(2 * half))
+            pm = QPixmap(size, size)
+            pm.fill(Qt.GlobalColor.transparent)
+            p = QPainter(pm)
+            p.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+            c = QPointF(half, half)
+            p.setPen(QPen(QColor("white") if active else QColor(0, 0, 0, 200), 1.5))
+            p.setBrush(QColor.fromRgba(fill_rgba))
+            if point:
+                p.drawRect(QRectF(half - r, half - r, 2 * r, 2 * r))
+                p.drawLine(QPointF(half - r - 4, half), QPointF(half + r + 4, half))
+                p.drawLine(QPointF(half, half - r - 4), QPointF(half, half + r + 4))
+            else:
+                p.drawEllipse(c, r, r)
+            p.end()
+            hit = cls._handles[key] = (pm, half)
+        return hit
+
+    @classmethod
+    def label_pixmap(cls, text: str, font: QFont, fill: QColor) -> tuple[QPixmap, QPointF]:
+        """A pair number drawn once (outlined text) and its baseline origin inside the pixmap."""
+        key = (text, font.pixelSize(), font.bold(), fill.rgba())
+        hit = cls._labels.get(key)
+        if hit is None:
+            if len(cls._labels) > 2048:
+                cls._labels.clear()
+            path = cls.text_path(text, font)
+            box = path.boundingRect().adjusted(-3, -3, 3, 3)
+            pm = QPixmap(int(math.ceil(box.width())) + 1, int(math.ceil(box.height())) + 1)
+            pm.fill(Qt.GlobalColor.transparent)
+            p = QPainter(pm)
+            p.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+            p.translate(-box.left(), -box.top())
+            p.strokePath(path, QPen(QColor(0, 0, 0, 190), 3))
+            p.fillPath(path, fill)
+            p.end()
+            hit = (pm, QPointF(-box.left(), -box.top()))
+            cls._labels[key] = hit
+        return hit
 
     @classmethod
     def text_path(cls, text: str, font: QFont) -> QPainterPath:
@@ -219,6 +270,15 @@ class PairsItem(_ModelItem):
         if side == "reference" and opts.show_residuals and warp is not None:
             self._paint_residuals(painter, dev, session, warp)
 
+        pens = {}
+
+        def pen(rgba: int, width: float, style=Qt.PenStyle.SolidLine):
+            key = (rgba, width, style)
+            p = pens.get(key)
+            if p is None:
+                p = pens[key] = QPen(QColor.fromRgba(rgba), width, style, Qt.PenCapStyle.RoundCap)
+            return p
+
         for pair in edits.all_pairs(session):
             colour = pair_colour(pair.id)
             pts = edits.pair_points(pair, side)
@@ -232,32 +292,23 @@ class PairsItem(_ModelItem):
             dpts = [dev(p) for p in pts]
             if len(dpts) == 2:
                 if selected:
-                    painter.setPen(QPen(QColor(255, 255, 255, 220), 6, Qt.PenStyle.SolidLine, Qt.PenCapStyle.RoundCap))
+                    painter.setPen(pen(0xDCFFFFFF, 6.0))
                     painter.drawLine(dpts[0], dpts[1])
-                pen = QPen(colour, 2.5 if selected else 2.0)
-                if not pair.enabled or ghost:
-                    pen.setStyle(Qt.PenStyle.DashLine)
-                if not pair.enabled:
-                    pen.setColor(QColor(colour.red(), colour.green(), colour.blue(), 120))
-                painter.setPen(pen)
+                rgba = colour.rgba() if pair.enabled else (colour.rgba() & 0x00FFFFFF) | (120 << 24)
+                style = Qt.PenStyle.DashLine if (not pair.enabled or ghost) else Qt.PenStyle.SolidLine
+                painter.setPen(pen(rgba, 2.5 if selected else 2.0, style))
                 painter.drawLine(dpts[0], dpts[1])
             if pair.id in error_ids:
-                painter.setPen(QPen(QColor("red"), 2, Qt.PenStyle.DotLine))
+                painter.setPen(pen(0xFFFF0000, 2.0, Qt.PenStyle.DotLine))
                 painter.setBrush(Qt.BrushStyle.NoBrush)
                 for d in dpts:
                     painter.drawEllipse(d, 11, 11)
             if not ghost:
+                fill = colour.rgba() if pair.enabled else 0xFF808080
                 for k, d in enumerate(dpts):
                     active = selected and sel.side == side and sel.part in (k, None)
-                    r = self.HANDLE + (1.5 if active else 0)
-                    painter.setPen(QPen(QColor("white") if active else QColor(0, 0, 0, 200), 1.5))
-                    painter.setBrush(colour if pair.enabled else QColor(128, 128, 128))
-                    if isinstance(pair, PointPair):
-                        painter.drawRect(QRectF(d.x() - r, d.y() - r, 2 * r, 2 * r))
-                        painter.drawLine(QPointF(d.x() - r - 4, d.y()), QPointF(d.x() + r + 4, d.y()))
-                        painter.drawLine(QPointF(d.x(), d.y() - r - 4), QPointF(d.x(), d.y() + r + 4))
-                    else:
-                        painter.drawEllipse(d, r, r)
+                    pm, half = self.handle_pixmap(fill, active, isinstance(pair, PointPair))
+                    painter.drawPixmap(QPointF(d.x() - half, d.y() - half), pm)
             label = str(pair.id)
             if isinstance(pair, LinePair) and KIND_MARK.get(pair.kind):
                 label += " " + KIND_MARK[pair.kind]
@@ -269,9 +320,8 @@ class PairsItem(_ModelItem):
                 anchor = QPointF(dpts[0].x() + 12 * dx / n - 6, dpts[0].y() + 12 * dy / n + 5)
             else:
                 anchor = QPointF(anchor.x() + 8, anchor.y() - 8)
-            path = self.text_path(label, font).translated(anchor)
-            painter.strokePath(path, QPen(QColor(0, 0, 0, 190), 3))
-            painter.fillPath(path, QColor("white") if selected else colour)
+            pm, origin = self.label_pixmap(label, font, QColor("white") if selected else colour)
+            painter.drawPixmap(QPointF(anchor.x() - origin.x(), anchor.y() - origin.y()), pm)
         marker = self.view.controller.snap_marker
         if marker is not None:
             d = dev(marker[0])
@@ -410,6 +460,8 @@ class PhotoView(QGraphicsView):
     viewChanged = Signal()
     painted = Signal(int)
     filesDropped = Signal(list)
+    #: shortest time between two repaints caused by mouse moves alone
+    REPAINT_MS = 14.0
 
     def __init__(self, model: SessionModel, options: ViewOptions, side: str, commit, detected_lines=None,
                  parent=None):
@@ -449,6 +501,11 @@ class PhotoView(QGraphicsView):
                 z += 1
         self.loupe = Loupe(self)
         self.last_paint_ms = 0.0
+        self._last_paint_at = 0.0
+        self._repaint_timer = QTimer(self)
+        self._repaint_timer.setSingleShot(True)
+        self._repaint_timer.setTimerType(Qt.TimerType.PreciseTimer)
+        self._repaint_timer.timeout.connect(self.viewport().update)
         self._drawn_state = None
         self._drawn_error = False
         self._pan = None  # (start viewport pos, h value, v value)
@@ -472,6 +529,7 @@ class PhotoView(QGraphicsView):
         self.model.events.photos.disconnect(self._on_photos)
         self.options.events.changed.disconnect(self._on_option)
         self._flicker.stop()
+        self._repaint_timer.stop()
 
     # --- model events ----------------------------------------------------------------------
     def _side_state(self, session):
@@ -490,7 +548,7 @@ class PhotoView(QGraphicsView):
         self._drawn_state = state
         if phase == "changed" or self._bounds_stale(session):
             self._update_bounds()
-        self.viewport().update()
+        self.request_repaint(urgent=phase == "changed")
 
     def _bounds_stale(self, session) -> bool:
         if session is None:
@@ -501,6 +559,15 @@ class PhotoView(QGraphicsView):
                 if not r.contains(QPointF(p[0], p[1])):
                     return True
         return False
+
+    def request_repaint(self, urgent: bool = True) -> None:
+        """Repaint now, or (not urgent: a mouse move) at most about 60 times a second."""
+        wait = self.REPAINT_MS - (time.perf_counter() - self._last_paint_at) * 1e3
+        if urgent or wait <= 0:
+            self._repaint_timer.stop()
+            self.viewport().update()
+        elif not self._repaint_timer.isActive():
+            self._repaint_timer.start(max(1, int(wait)))
 
     def _on_any(self, *args) -> None:
         self.viewport().update()
@@ -646,7 +713,7 @@ class PhotoView(QGraphicsView):
         self.fit()
 
     def paintEvent(self, event) -> None:
-        t0 = time.perf_counter()
+        t0 = self._last_paint_at = time.perf_counter()
         super().paintEvent(event)
         self.last_paint_ms = (time.perf_counter() - t0) * 1e3
         self.painted.emit(self.overlay_item.drawn_request_id if self.overlay_item is not None else -1)

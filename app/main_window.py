@@ -648,6 +648,7 @@ class MainWindow(QMainWindow):
             request_id=self._request_id, generation=self._generation, session=m.session,
             moving_size=(mov.width, mov.height), reference_size=(ref.width, ref.height),
             moving_display=mov.bgra if mov.bgra is not None else mov.display, preview_pixels=self.preview_pixels,
+            moving_factor=mov.bgra_factor if mov.bgra is not None else 1.0,
         ))
         return self._request_id
 

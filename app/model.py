@@ -37,15 +37,19 @@ class LoadedPhoto:
     path : the file it was read from.
     photo : the core's Photo (``.pixels`` at full depth, ``.icc_profile``, ``.exif``).
     display : ndarray of shape (h, w, 3), uint8, read-only.
-    bgra : ndarray of shape (h, w, 4), uint8, read-only, or None: the display copy as B, G, R, 255.
-        Rendered through a warp it is directly a premultiplied overlay (the render leaves 0 where
-        nothing maps, alpha included), which saves a conversion per live update.
+    bgra : ndarray of shape (h', w', 4), uint8, read-only, or None: the display copy as B, G, R, 255,
+        shrunk by ``bgra_factor`` for a large photo.  Rendered through a warp it is directly a
+        premultiplied overlay (the render leaves 0 where nothing maps, alpha included), which
+        saves a conversion per live update; the smaller copy keeps the live render's reads
+        local and free of aliasing.
+    bgra_factor : ``w' / w`` (1.0: full size).
     """
 
     path: str
     photo: Any
     display: np.ndarray
     bgra: np.ndarray | None = None
+    bgra_factor: float = 1.0
 
     @property
     def width(self) -> int:

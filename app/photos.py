@@ -14,6 +14,8 @@ __all__ = ["load_photo", "display_copy", "detect_segments"]
 
 #: line detection runs on a copy of at most this many pixels
 DETECT_PIXELS = 1_500_000
+#: the live overlay reads a copy of the moving photo of at most this many pixels
+PREVIEW_SOURCE_PIXELS = 2_000_000
 
 
 def display_copy(pixels: np.ndarray) -> np.ndarray:
@@ -41,11 +43,17 @@ def load_photo(path: str, with_bgra: bool = True) -> LoadedPhoto:
 
     photo = core.read_image(path)
     display = display_copy(photo.pixels)
-    bgra = None
+    bgra, factor = None, 1.0
     if with_bgra:
-        bgra = cv2.cvtColor(display, cv2.COLOR_RGB2BGRA)
+        h, w = display.shape[:2]
+        small = display
+        if w * h > PREVIEW_SOURCE_PIXELS:
+            sw = max(1, round(w * np.sqrt(PREVIEW_SOURCE_PIXELS / (w * h))))
+            factor = sw / w
+            small = cv2.resize(display, (sw, max(1, round(h * factor))), interpolation=cv2.INTER_AREA)
+        bgra = cv2.cvtColor(small, cv2.COLOR_RGB2BGRA)
         bgra.setflags(write=False)
-    return LoadedPhoto(str(path), photo, display, bgra)
+    return LoadedPhoto(str(path), photo, display, bgra, factor)
 
 
 def detect_segments(display: np.ndarray, min_length: float = 20.0, cancelled=None) -> np.ndarray:

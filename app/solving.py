@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from asapcore import Warper
+from asapcore import Grid, Warp, Warper
 from asapcore.errors import RephotoError
 
 from . import core
@@ -46,6 +46,8 @@ class SolveRequest:
     moving_size, reference_size : (width, height) of the two photos.
     moving_display : ndarray of shape (h, w, 3) RGB or (h, w, 4) B, G, R, 255; uint8, read-only; or
         None to skip the render.
+    moving_factor : size of ``moving_display`` relative to the moving photo (a shrunk copy of a
+        large photo renders through the same warp expressed on a grid shrunk alike).
     preview_pixels : pixel budget of the overlay.
     submitted_at : ``time.perf_counter()`` when the edit happened (for latency figures).
     """
@@ -58,6 +60,7 @@ class SolveRequest:
     moving_display: np.ndarray | None = None
     preview_pixels: int = PREVIEW_PIXELS
     submitted_at: float = field(default_factory=time.perf_counter)
+    moving_factor: float = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +86,7 @@ class SolveResult:
     solve_ms: float = math.nan
     render_ms: float = math.nan
     rebuilt: bool = False
+    cpu_ms: tuple = (math.nan, math.nan)  # thread CPU time of the solve and of the render
     skipped: int = 0
     error: str | None = None
     error_ids: tuple = ()
@@ -106,6 +110,16 @@ class SolveResult:
 def warper_key(session, moving_size) -> tuple:
     m = session.method
     return (tuple(moving_size), int(m.cells), float(m.alpha), float(m.beta), str(m.border), float(m.samples_per_cell))
+
+
+def scaled_warp(warp, factor: float):
+    """The same deformation, for the moving photo resized by ``factor`` (pixel centres kept)."""
+    if factor == 1.0:
+        return warp
+    g = warp.grid
+    grid = Grid(g.nx, g.ny, g.cell_size * factor,
+                ((g.origin[0] + 0.5) * factor - 0.5, (g.origin[1] + 0.5) * factor - 0.5))
+    return Warp(grid, warp.vertices)
 
 
 def to_premultiplied_bgra(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -143,7 +157,7 @@ class Solver:
         base = dict(request_id=request.request_id, generation=request.generation, session=request.session,
                     skipped=skipped, submitted_at=request.submitted_at)
         session = request.session
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             warper, rebuilt = self.warper_for(session, request.moving_size)
             warp = warper.solve([*session.line_pairs, *session.point_pairs])
@@ -156,15 +170,15 @@ class Solver:
         except Exception as exc:  # a bug: keep the worker alive, say what happened
             _log.error("solve failed:\n%s", traceback.format_exc())
             return SolveResult(**base, error=f"internal error while solving: {exc!r}", finished_at=time.perf_counter())
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         overlay, scale = None, 1.0
         if request.moving_display is not None:
             rw, rh = request.reference_size
             scale = preview_scale(rw, rh, request.preview_pixels)
             out_shape = (max(1, round(rh * scale)), max(1, round(rw * scale)))
             try:
-                image, mask = core.render(request.moving_display, warp, out_shape, quality="preview", scale=scale,
-                                          cancel=cancel)
+                image, mask = core.render(request.moving_display, scaled_warp(warp, request.moving_factor),
+                                          out_shape, quality="preview", scale=scale, cancel=cancel)
             except RephotoError as exc:
                 if core.RenderCancelled is not None and isinstance(exc, core.RenderCancelled):
                     image = None  # shutting down
@@ -180,7 +194,8 @@ class Solver:
                     overlay = image  # BGRA source: the render is already premultiplied (0 outside)
                 else:
                     overlay = to_premultiplied_bgra(image, mask)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.thread_time()
         return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=scale, solve_ms=(t1 - t0) * 1e3,
                            render_ms=(t2 - t1) * 1e3 if request.moving_display is not None else math.nan,
+                           cpu_ms=((c1 - c0) * 1e3, (c2 - c1) * 1e3),
                            rebuilt=rebuilt, finished_at=t2)

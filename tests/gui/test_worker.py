@@ -117,3 +117,26 @@ def test_method_panel_edits_are_commands_and_rebuild(qtbot, window, photos):
     window.undo()
     assert window.model.session.method.beta == pytest.approx(1e-3)
     wait_for_state(qtbot, window)
+
+
+def test_a_shrunk_preview_source_renders_the_same_picture(photos):
+    import cv2
+
+    from app.solving import scaled_warp
+
+    ref, mov = photos
+    session = core.Session.new(ref, mov)
+    for p in _pairs():
+        session = session.with_line(p)
+    warp = session.solve()
+    full = load_photo(mov)
+    h, w = full.display.shape[:2]
+    factor = 0.5
+    small = cv2.resize(full.display, (round(w * factor), round(h * factor)), interpolation=cv2.INTER_AREA)
+    out = (360, 480)
+    a, ma = core.render(full.display, warp, out, quality="preview")
+    b, mb = core.render(small, scaled_warp(warp, factor), out, quality="preview")
+    assert np.mean(ma != mb) < 0.01
+    both = ma & mb
+    a_blur = cv2.GaussianBlur(a, (5, 5), 1.0).astype(float)
+    assert np.abs(a_blur[both] - b.astype(float)[both]).mean() < 6.0
