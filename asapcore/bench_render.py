@@ -152,6 +152,7 @@ def render_benchmarks(quick: bool = False) -> list[tuple[str, float, str, str]]:
     warp = realistic_warp(w, h)
     rgb8 = textured_image(h, w, 3, np.uint8)
     rgba16 = textured_image(h, w, 4, np.uint16)
+    bgra8 = textured_image(h, w, 4, np.uint8)  # what the GUI's preview passes
     rows = []
     info = render_with_info(rgb8, warp, (h, w)).info
     shape = f"{w}x{h} out"
@@ -160,15 +161,17 @@ def render_benchmarks(quick: bool = False) -> list[tuple[str, float, str, str]]:
         ("render.exact_1mp_rgb8_bicubic", rgb8, "exact", "bicubic"),
         ("render.exact_1mp_rgba16_bilinear", rgba16, "exact", "bilinear"),
         ("render.preview_1mp_rgb8_bilinear", rgb8, "preview", "bilinear"),
+        ("render.preview_1mp_bgra8_bilinear", bgra8, "preview", "bilinear"),
     ]:
         best, median = _best_of(lambda: render(img, warp, (h, w), quality=quality, interpolation=interp), repeat)
-        target = {"exact": " (target <= 40 ms)", "preview": " (target <= 8 ms)"}[quality] if interp == "bilinear" and img is rgb8 else ""
+        target = {"exact": " (target <= 40 ms)", "preview": " (target <= 8 ms)"}[quality] if interp == "bilinear" and img is not rgba16 else ""
         rows.append((name + "_ms", best, "ms", f"best of {repeat}, median {median:.1f}; {shape}{target}"))
     p999, worst, mismatch = preview_error(warp, (h, w))
     rows.append(("render.preview_position_error_p99.9", p999, "px",
-                 f"max {worst:.3f} px, masks differ on {100 * mismatch:.3f} % of pixels (target <= 0.25 px)"))
-    p999, worst, _ = preview_error(warp, (h // 2, w // 2), 0.5)
-    rows.append(("render.preview_position_error_p99.9_scale0.5", p999, "px", f"max {worst:.3f} px, moving-photo px"))
+                 f"max {worst:.3f} px, masks differ on {100 * mismatch:.4f} % of pixels (target <= 0.25 px)"))
+    p999, worst, _ = preview_error(warp, (h // 4, w // 4), 0.25)
+    rows.append(("render.preview_position_error_p99.9_scale0.25", p999 * 0.25, "px",
+                 f"in output px ({p999:.3f} moving-photo px), max {worst * 0.25:.3f} output px"))
     rows.append(("render.folded_cells_1mp_warp", float(info.folded_cells), "", f"{info.overlap_pixels} overlapping px"))
     if not quick:
         res = subprocess.run([sys.executable, "-c", "from asapcore.bench_render import _export_child; _export_child()"],

@@ -231,42 +231,24 @@ def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: Optio
 
     def band(r0: int, r1: int):
         maps = rasterise_band(cells, r0, r1, width)
-        return maps.map_xy, maps.overlap_pixels, None
+        return maps.map_xy, maps.overlap_pixels, False
 
     return _bands(height, rows), band
 
 
-def _column_classes(block: np.ndarray, box, k: int, width: int) -> np.ndarray:
-    """Which output columns of a preview band are surely inside ``box``, surely outside, or
-    must be tested pixel by pixel.
+def _block_inside(block: np.ndarray, box) -> bool:
+    """True if every pixel a preview band interpolates from ``block`` lies inside ``box``.
 
-    A preview pixel interpolates the two lattice columns around it bilinearly, so it lies in
-    the (convex) box if all their nodes in the band's block do, and beyond one side of it if
-    all those nodes do.
+    Bilinear interpolation stays in the convex hull of the nodes, so it is enough that all
+    nodes do (with a margin for rounding).
 
     Parameters
     ----------
     block : float32 (rows, nx, 2), the lattice nodes the band interpolates.
-
-    Returns
-    -------
-    int8 (width,): 1 inside, 0 outside, -1 to test.
     """
-    lo, hi = np.asarray(box[0], dtype=np.float32), np.asarray(box[1], dtype=np.float32)
-    margin = np.float32(1e-3)  # keep rounding in the interpolation away from the edge
-    inside = np.all((block > lo + margin) & (block < hi - margin), axis=(0, 2))
-    beyond = np.concatenate([np.all(block < lo, axis=0), np.all(block > hi, axis=0)], axis=1)  # (nx, 4)
-    # output column x falls between lattice columns n and n + 1, n = floor((x + 0.5) / k + 0.5)
-    n = np.floor((np.arange(width) + 0.5) / k + 0.5).astype(np.int64)
-    sure_in = inside[n] & inside[n + 1]
-    sure_out = np.any(beyond[n] & beyond[n + 1], axis=1)
-    return np.where(sure_in, 1, np.where(sure_out, 0, -1)).astype(np.int8)
-
-
-def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
-    """``(start, stop)`` of the runs of True in a bool (n,) array."""
-    edges = np.flatnonzero(np.diff(np.r_[0, flags.astype(np.int8), 0]))
-    return list(zip(edges[0::2].tolist(), edges[1::2].tolist()))
+    lo = np.asarray(box[0], dtype=np.float32) + np.float32(1e-3)
+    hi = np.asarray(box[1], dtype=np.float32) - np.float32(1e-3)
+    return bool(np.all((block > lo) & (block < hi)))
 
 
 def _preview_source(warp: Warp, height: int, width: int, scale: float, box):
@@ -295,7 +277,7 @@ def _preview_source(warp: Warp, height: int, width: int, scale: float, box):
         fine = cv2.resize(block, (nx * k, (i1 - i0) * k), interpolation=cv2.INTER_LINEAR)
         top = r0 - k * (i0 - 1)
         overlap = coarse.overlap_pixels if r0 == 0 else 0
-        return fine[top : top + r1 - r0, k : k + width], overlap, _column_classes(block, box, k, width)
+        return fine[top : top + r1 - r0, k : k + width], overlap, _block_inside(block, box)
 
     return _bands(height, rows), band
 
@@ -346,7 +328,7 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
 
 
 # --- rendering ------------------------------------------------------------------------------
-def _sample(image, map_xy, interpolation, box, out_image, out_mask, columns=None) -> int:
+def _sample(image, map_xy, interpolation, box, out_image, out_mask, inside: bool = False) -> int:
     """Remap ``image`` through ``map_xy`` into ``out_image`` and ``out_mask``.
 
     Parameters
@@ -355,30 +337,22 @@ def _sample(image, map_xy, interpolation, box, out_image, out_mask, columns=None
     map_xy : float32 (rows, width, 2), source positions of the band.
     out_image : the band of the zero-filled output image, written in place.
     out_mask : bool (rows, width), written in place.
-    columns : int8 (width,) from :func:`_column_classes`, or None to test every pixel.
+    inside : True when every position is known to lie in ``box`` (no test needed).
 
     Returns
     -------
     The number of covered pixels of the band.
     """
-    rows, width = map_xy.shape[:2]
-    if columns is None:
-        columns = np.full(width, -1, dtype=np.int8)
-    out_mask[:] = columns == 1
-    covered = 0
     # interpolation replicates the photo's edge pixels, so nothing from outside bleeds in
-    for c0, c1 in _runs(columns == 1):
-        cv2.remap(image, map_xy[:, c0:c1], None, interpolation, dst=out_image[:, c0:c1],
-                  borderMode=cv2.BORDER_REPLICATE)
-        covered += rows * (c1 - c0)
-    for c0, c1 in _runs(columns == -1):
-        part = map_xy[:, c0:c1]
-        mask8 = _mask_of(part, box)
-        sampled = cv2.remap(image, part, None, interpolation, borderMode=cv2.BORDER_REPLICATE)
-        cv2.copyTo(sampled, mask8, out_image[:, c0:c1])  # the output is 0 where mask8 is
-        np.not_equal(mask8, 0, out=out_mask[:, c0:c1])
-        covered += int(cv2.countNonZero(mask8))
-    return covered
+    if inside:
+        cv2.remap(image, map_xy, None, interpolation, dst=out_image, borderMode=cv2.BORDER_REPLICATE)
+        out_mask[:] = True
+        return out_mask.size
+    mask8 = _mask_of(map_xy, box)
+    sampled = cv2.remap(image, map_xy, None, interpolation, borderMode=cv2.BORDER_REPLICATE)
+    cv2.copyTo(sampled, mask8, out_image)  # the output is 0 where mask8 is
+    np.not_equal(mask8, 0, out=out_mask)
+    return int(cv2.countNonZero(mask8))
 
 
 def _run_bands(bands, job, threads: int, height: int, progress, cancel) -> tuple[int, int]:
@@ -449,8 +423,8 @@ def render_with_info(
     out_mask = np.empty((height, width), dtype=bool)
 
     def job(r0: int, r1: int):
-        map_xy, overlap, columns = band_map(r0, r1)
-        covered = _sample(image, map_xy, flags, box, out_image[r0:r1], out_mask[r0:r1], columns)
+        map_xy, overlap, inside = band_map(r0, r1)
+        covered = _sample(image, map_xy, flags, box, out_image[r0:r1], out_mask[r0:r1], inside)
         return overlap, covered
 
     # the preview's work is in OpenCV, which runs on all cores by itself
