@@ -97,6 +97,7 @@ class MainWindow(QMainWindow):
         self._request_id = 0
         self._shown_id = -1
         self._jobs: list[Job] = []
+        self._loading: dict[str, str] = {}  # side -> path of a photo being read
         self._detected: dict[str, np.ndarray | None] = {"reference": None, "moving": None}
         self._linking = False
         self._closing = False
@@ -685,6 +686,10 @@ class MainWindow(QMainWindow):
 
     # =================================================================== photos
     def _load_photo(self, side: str, path: str) -> None:
+        path = str(path)
+        if self._loading.get(side) == path:
+            return  # already on its way
+        self._loading[side] = path
         job = Job(lambda progress, cancelled: load_photo(path), f"load-{side}", tag=(side, path))
         job.succeeded.connect(self._photo_loaded, Qt.ConnectionType.QueuedConnection)
         job.failed.connect(self._photo_failed, Qt.ConnectionType.QueuedConnection)
@@ -699,7 +704,9 @@ class MainWindow(QMainWindow):
         self._jobs = [j for j in self._jobs if not j.isFinished()]
 
     def _photo_loaded(self, job, photo) -> None:
-        side, _ = job.tag
+        side, path = job.tag
+        if self._loading.get(side) == path:
+            del self._loading[side]
         session = self.model.session
         if session is None or self._closing:
             return
@@ -724,6 +731,8 @@ class MainWindow(QMainWindow):
 
     def _photo_failed(self, job, message: str) -> None:
         side, path = job.tag
+        if self._loading.get(side) == path:
+            del self._loading[side]
         if self._closing or self.model.session is None:
             return
         what = "reference (vintage)" if side == "reference" else "moving (modern)"
@@ -744,7 +753,8 @@ class MainWindow(QMainWindow):
         field = "reference_path" if side == "reference" else "moving_path"
         after = replace(session, **{field: os.path.abspath(path)})
         self.commit(session, after, f"Relink {side} photo")
-        self._load_photo(side, os.path.abspath(path))
+        if self.model.photos.get(side) is None:  # otherwise the session change reloads it
+            self._load_photo(side, os.path.abspath(path))
 
     def _photos_dropped(self, paths: list, side: str | None = None) -> None:
         photos = [p for p in paths if _is_photo(p)]
@@ -807,6 +817,7 @@ class MainWindow(QMainWindow):
         self._generation += 1
         self._shown_id = -1
         self.undo_stack.clear()
+        self._loading = {}
         self._detected = {"reference": None, "moving": None}
         self.model.photos = {"reference": None, "moving": None}
         for side in ("reference", "moving"):

@@ -214,3 +214,52 @@ def test_settings_remember_layout_folders_and_preferences(qtbot, window, photos,
     finally:
         again.shutdown()
         again.deleteLater()
+
+
+def test_a_photo_dropped_on_a_view_replaces_that_photo_undoably(qtbot, window, photos, tmp_path):
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    copy = str(tmp_path / "modern_copy.png")
+    shutil.copy(photos[1], copy)
+    window.moving_view.filesDropped.emit([copy])
+    wait_for_state(qtbot, window)
+    assert str(window.model.session.moving_path) == copy
+    assert window.model.photos["moving"].path == copy
+    window.undo()
+    assert str(window.model.session.moving_path) == os.path.abspath(photos[1])
+    qtbot.waitUntil(lambda: window.model.photos["moving"] is not None
+                    and window.model.photos["moving"].path == os.path.abspath(photos[1]), timeout=10000)
+
+
+def test_export_dialog_choices(qtbot, tmp_path):
+    from app.dialogs import ExportDialog
+
+    dlg = ExportDialog(str(tmp_path / "out.png"), composite=False)
+    qtbot.addWidget(dlg)
+    dlg.format.setCurrentText("JPEG")
+    dlg.quality.setValue(77)
+    c = dlg.choice()
+    assert c.path.endswith("out.jpg") and c.quality == 77 and c.what == "warped" and not c.transparent
+    comp = ExportDialog(str(tmp_path / "c.tif"), composite=True)
+    qtbot.addWidget(comp)
+    assert comp.format.currentText() == "TIFF"
+    comp.what.setCurrentText("difference")
+    assert comp.choice().what == "difference"
+
+
+def test_an_unexpected_error_saves_the_work_and_says_so(qtbot, window, photos, tmp_path, monkeypatch):
+    import sys
+
+    from app import gui
+
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    shown = []
+    monkeypatch.setattr(gui, "_recovery_path", lambda: str(tmp_path / "recovered.rephoto.json"))
+    monkeypatch.setattr("PySide6.QtWidgets.QMessageBox.critical", lambda *a: shown.append(a[2]))
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)
+    gui._install_excepthook(window)
+    try:
+        raise RuntimeError("boom")
+    except RuntimeError:
+        sys.excepthook(*sys.exc_info())
+    assert shown and "boom" in shown[0] and "recovered.rephoto.json" in shown[0]
+    assert core.load_session(tmp_path / "recovered.rephoto.json").line_pairs == tuple(_pairs())
