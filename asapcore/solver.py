@@ -607,7 +607,9 @@ class Warper:
 
         Bk = B[order_kept]
         if nnull and len(Bk):
-            _, sv, vt = np.linalg.svd(Bk, full_matrices=True)
+            # full_matrices only when there are fewer rows than null-space motions: the full U
+            # of a tall B is (m x m) and cost milliseconds at 201^2
+            _, sv, vt = np.linalg.svd(Bk, full_matrices=len(Bk) < nnull)
             brank = int(np.sum(sv > 1e-9 * sv[0])) if len(sv) else 0
         else:
             brank, vt = 0, np.zeros((0, nnull))
