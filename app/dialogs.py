@@ -228,7 +228,7 @@ class WelcomePage(QWidget):
         self.recent.setObjectName("recent_list")
         self.recent.itemActivated.connect(lambda item: self.recentRequested.emit(item.data(Qt.ItemDataRole.UserRole)))
         lay.addWidget(self.recent)
-        hint = QLabel("<i>Tip: drop the vintage photo and then the modern one here (or both at once).</i>")
+        hint = QLabel("<i>Tip: drop both photos here, the vintage one first (or just one, and pick the other).</i>")
         hint.setWordWrap(True)
         lay.addWidget(hint)
         row = QHBoxLayout()

@@ -252,6 +252,9 @@ class MethodPanel(QWidget):
         self.samples.valueChanged.connect(lambda v: self._set("samples_per_cell", float(v), f"Samples per cell {v}"))
         self.border.currentTextChanged.connect(lambda v: self._set("border", v, f"Border {v}"))
         model.events.session.connect(self._on_session)
+        from .core import Method
+
+        self.show_method(Method())
         self.setEnabled(False)
 
     def disconnect_model(self) -> None:
@@ -259,9 +262,11 @@ class MethodPanel(QWidget):
 
     def _on_session(self, session, phase) -> None:
         self.setEnabled(session is not None)
-        if session is None:
-            return
-        m = session.method
+        if session is not None:
+            self.show_method(session.method)
+
+    def show_method(self, m) -> None:
+        """Put the values of a Method into the widgets (no edit results)."""
         if m == self._shown:
             return
         self._shown = m
