@@ -79,6 +79,12 @@ class CellSet:
     source_origin: np.ndarray
     cell_size: float
 
+    def prepare(self) -> "CellSet":
+        """Compute the per-cell tables now (before bands are rasterised on several threads)."""
+        for _ in (self.folded, self.fast, self._constants, self._rows, self._edges):
+            pass
+        return self
+
     @cached_property
     def _corners(self):
         """x and y of the corners TL, TR, BR, BL, float64 (4, m) each."""

@@ -15,8 +15,11 @@ photo's area ``[-0.5, w - 0.5] x [-0.5, h - 0.5]`` (and in the grid).  Elsewhere
 Interpolation replicates the photo's edge pixels, so nothing outside the photo bleeds in.
 
 Where cells overlap (a fold, or two parts of the grid sliding over each other) the cell with
-the lowest index is drawn, as in :meth:`Warp.inverse`.  :func:`render_with_info` reports the
-number of folded cells and of output pixels covered more than once.
+the lowest index is drawn, as in :meth:`Warp.inverse`; a folded cell covering a pixel twice
+shows the preimage :func:`~asapcore.warp.inverse_bilinear` returns.  A pixel centre exactly on
+an edge between two cells is drawn by one of them (a top-left rule for convex cells).
+:func:`render_with_info` returns a :class:`RenderInfo` with the number of folded cells and of
+output pixels covered more than once.
 
 Quality
 -------
@@ -226,7 +229,7 @@ def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: Optio
     """Bands of rows and a function giving each band's exact map (float32 (rows, width, 2))
     and the number of its pixels covered more than once."""
     shift, factor = _output_frame(scale)
-    cells = _cells(warp, shift, factor)
+    cells = _cells(warp, shift, factor).prepare()
     rows = int(tile) if tile is not None else max(1, BAND_PIXELS // width)
 
     def band(r0: int, r1: int):
