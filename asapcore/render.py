@@ -147,17 +147,15 @@ def _extrapolated_vertices(warp: Warp, rings: int) -> np.ndarray:
 def _extended_cells(warp: Warp, rings: int, shift: float, factor: float) -> CellSet:
     """The warp's cells first, then the cells of ``rings`` extrapolated rings around them."""
     g = warp.grid
-    nx, ny = g.nx + 2 * rings, g.ny + 2 * rings
-    v = _extrapolated_vertices(warp, rings).reshape(-1, 2)
-    jj, ii = np.divmod(np.arange(nx * ny), nx)
-    tl = jj * (nx + 1) + ii
-    corners = np.stack([tl, tl + 1, tl + nx + 2, tl + nx + 1], axis=1)
-    inner = (ii >= rings) & (ii < rings + g.nx) & (jj >= rings) & (jj < rings + g.ny)
+    v = (_extrapolated_vertices(warp, rings) - shift) * factor
+    quads = np.stack([v[:-1, :-1], v[:-1, 1:], v[1:, 1:], v[1:, :-1]], axis=2)  # (ny', nx', 4, 2)
+    jj, ii = np.mgrid[-rings : g.ny + rings, -rings : g.nx + rings]
+    inner = (ii >= 0) & (ii < g.nx) & (jj >= 0) & (jj < g.ny)
     # original cells keep their order and come first, so they win over the extension
-    order = np.r_[np.flatnonzero(inner), np.flatnonzero(~inner)]
-    quads = v[corners[order]]
-    origin = np.asarray(g.origin) + g.cell_size * np.stack([ii[order] - rings, jj[order] - rings], axis=1)
-    return CellSet((quads - shift) * factor, origin, g.cell_size)
+    order = (~inner).ravel().argsort(kind="stable")
+    quads = quads.reshape(-1, 4, 2)[order]
+    origin = np.asarray(g.origin) + g.cell_size * np.stack([ii.ravel()[order], jj.ravel()[order]], axis=1)
+    return CellSet(quads, origin, g.cell_size)
 
 
 def _preview_rings(warp: Warp, scale: float, step: int) -> int:
