@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+import zlib
 
 import numpy as np
 from PySide6.QtCore import QEvent, QPointF, QRect, QRectF, Qt, QTimer, Signal
@@ -43,7 +44,7 @@ KIND_MARK = {"flexible": "", "linear": "L", "vertical": "V", "horizontal": "H", 
 def pair_colour(pair_id) -> QColor:
     if isinstance(pair_id, int):
         return QColor(PALETTE[(pair_id - 1) % len(PALETTE)])
-    return QColor(PALETTE[hash(str(pair_id)) % len(PALETTE)])
+    return QColor(PALETTE[zlib.crc32(str(pair_id).encode()) % len(PALETTE)])  # stable between runs
 
 
 def array_to_qimage(arr: np.ndarray) -> QImage:

@@ -86,9 +86,16 @@ def replace_pair(session, pair: Pair):
 
 
 def pair_points(pair: Pair, side: str) -> list[Point] | None:
-    """The pair's points drawn on ``side``: two endpoints, one point, or None (nothing there)."""
+    """The pair's points drawn on ``side``: two endpoints, one point, or None (nothing there).
+
+    A vertical or horizontal line has nothing to edit on the reference side (a reference segment
+    it may keep from an earlier kind is unused); an angle line shows its reference segment, whose
+    direction is the angle.
+    """
     if isinstance(pair, PointPair):
         return [pair.moving if side == "moving" else pair.reference]
+    if side == "reference" and pair.kind in ("vertical", "horizontal"):
+        return None
     seg = pair.moving if side == "moving" else pair.reference
     return None if seg is None else [seg[0], seg[1]]
 

@@ -79,6 +79,12 @@ class SolverWorker(QThread):
             return self._pending is not None
 
     def run(self) -> None:
+        try:  # the mean-value preset is computed by quadrature once: do it here, not on the GUI thread
+            from asapcore.energy import preset
+
+            preset("mean-value")
+        except Exception:
+            _log.error("warming the mean-value preset:\n%s", traceback.format_exc())
         while not self.isInterruptionRequested():
             with self._cond:
                 while self._pending is None:

@@ -204,3 +204,16 @@ def test_escape_cancels_a_drag():
     assert m.session.line_pairs[0].reference[1] == (150.0, 50.0)
     assert c.cancel()
     assert m.session is s and stack.commands == []
+
+
+def test_direction_kinds_have_nothing_to_edit_on_the_reference_side():
+    s = _session([_pair(1, (10, 10), (10, 100), (12, 11), (14, 99))])
+    v = edits.set_kind(s, 1, "vertical")
+    assert edits.pair_points(v.line_pairs[0], "reference") is None
+    assert edits.pair_points(v.line_pairs[0], "moving") == [(10.0, 10.0), (10.0, 100.0)]
+    back = edits.set_kind(v, 1, "flexible")
+    assert back.line_pairs[0].reference == ((12.0, 11.0), (14.0, 99.0))  # kept while vertical
+    a = edits.set_kind(s, 1, "angle")
+    assert edits.pair_points(a.line_pairs[0], "reference") is not None
+    moved = edits.move_parts(a, [(1, "reference", 1, (100.0, 11.0))])
+    assert moved.line_pairs[0].angle == pytest.approx(0.0, abs=1e-9)  # dragging it sets the angle
