@@ -48,6 +48,14 @@ __all__ = ["Warper", "fixed_dofs", "constraint_rows"]
 
 _controller = None
 
+
+def _trsolve(U: np.ndarray, b: np.ndarray, trans: int = 0) -> np.ndarray:
+    """``U^-1 b`` (or ``U^-T b``) for upper-triangular ``U``: LAPACK directly, it is called often."""
+    if U.shape[0] == 0:
+        return np.zeros_like(b, dtype=float)
+    x, info = lapack.dtrtrs(U, b, lower=0, trans=trans)
+    return x
+
 #: largest miss (px) of a constraint row accepted without another refinement step
 ROW_TOLERANCE = 2e-6
 
@@ -237,6 +245,8 @@ class Warper:
         self._rows_cache: dict[Constraint, _Rows] = {}
         self._last_compiled = None
         self._last_changed = None
+        self._a0_keys = None
+        self._gamma_reset = False
         self._drag = None
         self.last_stats: dict = {}
 
@@ -257,6 +267,7 @@ class Warper:
             self._gamma = np.zeros((0, 0))
             self._a0_cache.clear()
             self._a0_full.clear()
+            self._gamma_reset = True
             new = [int(v) for v in np.unique(vertices)]
         n = self._n
         old = len(self._slot)
@@ -354,10 +365,13 @@ class Warper:
         compiled = [self._compile(c) for c in items]
         smps = [self._sample_data(cc) for cc in compiled]
         t_compile = time.perf_counter()
-        all_vertices = np.concatenate([s.vertices for s in smps]) if smps else np.zeros(0, dtype=np.int64)
-        new_vertices = self._ensure_vertices(all_vertices)
-        t_gamma = time.perf_counter()
         keys = tuple(cc.moving_key for cc in compiled)
+        if keys == self._a0_keys and not self._gamma_reset:
+            new_vertices = 0  # same samples as the last solve: every vertex is in Gamma already
+        else:
+            all_vertices = np.concatenate([s.vertices for s in smps]) if smps else np.zeros(0, dtype=np.int64)
+            new_vertices = self._ensure_vertices(all_vertices)
+        t_gamma = time.perf_counter()
         fresh_blocks = 0
         a0_full = self._a0_full.get(keys)
         if a0_full is None:
@@ -383,6 +397,8 @@ class Warper:
             for stale in [kk for kk in self._samples_cache if kk not in live_keys]:
                 del self._samples_cache[stale]
             self._a0_full = {keys: a0_full}  # the last geometry only: a drag keeps it
+            self._a0_keys = keys
+            self._gamma_reset = False
         live = set(items)
         for stale in [c for c in self._compiled_cache if c not in live]:
             del self._compiled_cache[stale]
@@ -394,29 +410,43 @@ class Warper:
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         m = int(offsets[-1])
         nnull = self._N.shape[1]
+        sample_off = np.concatenate([[0], np.cumsum([2 * len(cc.samples) for cc in compiled])]).astype(int)
         if m:
-            sample_off = np.concatenate([[0], np.cumsum([2 * len(cc.samples) for cc in compiled])]).astype(int)
-            T = sp.csr_matrix(
-                (
-                    np.concatenate([rw.t_val for rw in rows]),
-                    (
-                        np.concatenate([rw.t_row + offsets[k] for k, rw in enumerate(rows)]),
-                        np.concatenate([rw.t_col + sample_off[k] for k, rw in enumerate(rows)]),
-                    ),
-                ),
-                shape=(m, sample_off[-1]),
-            )
-            TA0 = T @ a0_full
-            A = np.asarray(T @ TA0.T)
             B = np.concatenate([rw.B for rw in rows])
             r = np.concatenate([rw.rhs for rw in rows])
         else:
-            A, B, r = np.zeros((0, 0)), np.zeros((0, nnull)), np.zeros(0)
+            B, r = np.zeros((0, nnull)), np.zeros(0)
+        lazy = {}
+
+        def full_A() -> np.ndarray:
+            """``T A0 T^T``: the Schur complement's dense matrix (built only when needed)."""
+            if "A" not in lazy:
+                counts = np.array([len(rw.t_val) for rw in rows])
+                # rows of each T_k come sorted from np.nonzero, so CSR can be built directly
+                per_row = np.bincount(
+                    np.concatenate([rw.t_row + offsets[k] for k, rw in enumerate(rows)]) if m else np.zeros(0, int),
+                    minlength=m,
+                )
+                T = sp.csr_matrix(
+                    (
+                        np.concatenate([rw.t_val for rw in rows]) if counts.sum() else np.zeros(0),
+                        np.concatenate([rw.t_col + sample_off[k] for k, rw in enumerate(rows)]).astype(np.int32)
+                        if counts.sum()
+                        else np.zeros(0, np.int32),
+                        np.concatenate([[0], np.cumsum(per_row)]).astype(np.int32),
+                    ),
+                    shape=(m, int(sample_off[-1])),
+                )
+                TA0 = T @ a0_full
+                lazy["T"] = T
+                lazy["A"] = np.asarray(T @ TA0.T)
+            return lazy["A"]
+
         rows_of = [rw.R for rw in rows]
         owners = np.repeat(np.arange(len(compiled)), sizes)
 
-        drag = self._drag_plan(compiled, keys, offsets, sample_off if m else None, T if m else None, a0_full, A)
-        lam, a, kept, dense_solve, conflict, free_null = self._saddle(A, B, r, owners, compiled, drag)
+        drag = self._drag_plan(compiled, keys, offsets, sample_off, a0_full, m, full_A, lazy)
+        lam, a, kept, dense_solve, conflict, free_null = self._saddle(full_A, B, r, owners, compiled, drag)
         t_dense = time.perf_counter()
 
         def back_substitute(lam, a):
@@ -446,8 +476,9 @@ class Warper:
             dlam, da = dense_solve(miss)
             delta = delta + back_substitute(dlam, da)
             refinements += 1
+        final_miss = row_residual(delta) if m else np.zeros(0)
         if m:
-            conflict(row_residual(delta))
+            conflict(final_miss)
         if nnull:
             # tie-break: null-space motion the constraints leave free moves the grid least
             Z = free_null
@@ -456,11 +487,12 @@ class Warper:
         t_back = time.perf_counter()
 
         vertices = np.stack([self._g[: self._n] + delta[: self._n], self._g[self._n :] + delta[self._n :]], axis=1)
-        residuals = {}
-        for cc, smp in zip(compiled, smps):
-            pos = np.einsum("sk,skd->sd", smp.weight, vertices[smp.index]).ravel()
-            res = cc.T @ pos - cc.d
-            residuals[cc.id] = float(np.abs(res).max()) if len(res) else 0.0
+        # r - R delta = d - T p: each row's miss in px at the final vertices
+        miss_abs = np.abs(final_miss)
+        residuals = {
+            cc.id: float(miss_abs[offsets[k] : offsets[k + 1]].max()) if sizes[k] else 0.0
+            for k, cc in enumerate(compiled)
+        }
         energy = max(0.0, float(delta @ (self.M @ delta)))  # rounding can dip below 0 by 1e-12
         t_end = time.perf_counter()
         self.last_stats = {
@@ -497,10 +529,9 @@ class Warper:
     #: below this many rows a fresh factorisation is as quick as the bookkeeping of a drag
     drag_min_rows = 64
 
-    def _drag_plan(self, compiled, keys, offsets, sample_off, T, a0_full, A):
+    def _drag_plan(self, compiled, keys, offsets, sample_off, a0_full, m, full_A, lazy):
         """Recognise a drag (the same constraint edited twice running) and prepare its factor."""
         prev, self._last_compiled = self._last_compiled, list(compiled)
-        m = A.shape[0]
         if prev is None or len(prev) != len(compiled) or m < self.drag_min_rows:
             self._drag, self._last_changed = None, None
             return None
@@ -517,51 +548,54 @@ class Warper:
         others = [c for j, c in enumerate(compiled) if j != k]
         dc = self._drag
         if dc is None or dc["k"] != k or any(a is not b for a, b in zip(dc["others"], others)):
+            A = full_A()
+            diag_max = float(np.max(np.diag(A)))
             A11 = A[np.ix_(rows_other, rows_other)]
-            c, piv, rank, info = lapack.dpstrf(A11, tol=1e-10 * float(np.max(np.diag(A))), lower=0)
+            c, piv, rank, info = lapack.dpstrf(A11, tol=1e-10 * diag_max, lower=0)
             piv = piv[: len(rows_other)] - 1
             dc = {"k": k, "others": others, "U11": np.triu(c[:rank, :rank]), "local1": piv[:rank],
-                  "local_dropped1": piv[rank:], "pkey": None, "P": None}
+                  "local_dropped1": piv[rank:], "pkey": None, "P": None, "diag_max": diag_max}
             self._drag = dc
         dc["kept1"] = rows_other[dc["local1"]]
         dc["dropped1"] = rows_other[dc["local_dropped1"]]
         sk = slice(sample_off[k], sample_off[k + 1])
-        Tk = T[rows_k][:, sk]
+        Tk = compiled[k].T  # dense (m_k, 2 s_k)
 
         def coupling(dc):
             # P = U11^-T T1 (C0 K^-1 C0^T)[others, k]: fixed while only k's reference side moves
             if dc["pkey"] != keys[k]:
-                G = np.asarray(T[dc["kept1"]] @ a0_full[:, sk])
-                dc["P"] = la.solve_triangular(dc["U11"], G, trans="T", check_finite=False)
+                full_A()
+                G = np.asarray(lazy["T"][dc["kept1"]] @ a0_full[:, sk])
+                dc["P"] = _trsolve(dc["U11"], G, trans=1)
                 dc["pkey"] = keys[k]
-            return np.asarray(Tk @ dc["P"].T).T
+            return dc["P"] @ Tk.T
 
-        return k, rows_k, rows_other, coupling
+        A22 = Tk @ a0_full[sk, sk] @ Tk.T
+        return rows_k, coupling, A22, dc["diag_max"]
 
-    def _factor_rows(self, A, r, owners, compiled, drag=None):
+    def _factor_rows(self, full_A, r, owners, compiled, drag=None):
         """Pivoted Cholesky of ``A``: the independent rows, the dependent ones, and a solver.
 
         ``drag`` (see :meth:`_drag_factor`) reuses the factor of every row but those of the
-        one constraint being dragged.
+        one constraint being dragged, and never builds the whole of ``A``.
         """
+        if drag is not None:
+            return self._drag_factor(*drag)
+        A = full_A()
         m = A.shape[0]
         diag_max = float(np.max(np.diag(A)))
         if not diag_max > 0:
             self._raise_conflict(np.arange(m), r, owners, compiled, None, None, border_only=True)
-        tol = 1e-10 * diag_max
-        if drag is not None:
-            return self._drag_factor(A, tol, *drag)
-        c, piv, rank, info = lapack.dpstrf(A, tol=tol, lower=0)
+        c, piv, rank, info = lapack.dpstrf(A, tol=1e-10 * diag_max, lower=0)
         piv = piv[:m] - 1
         U = np.triu(c[:rank, :rank])
 
         def a_solve(rhs):
-            y = la.solve_triangular(U, rhs, trans="T", lower=False, check_finite=False)
-            return la.solve_triangular(U, y, lower=False, check_finite=False)
+            return _trsolve(U, _trsolve(U, rhs, trans=1))
 
         return piv[:rank], piv[rank:], a_solve
 
-    def _drag_factor(self, A, tol, k, rows_k, rows_other, P):
+    def _drag_factor(self, rows_k, P, A22, diag_max):
         """Block factor for a drag of constraint ``k``: ``A11`` (all other rows) is kept.
 
         ``A = [[A11, A12], [A21, A22]]`` with ``A11 = U11^T U11`` cached, ``W = U11^-T A12``
@@ -570,29 +604,27 @@ class Warper:
         """
         dc = self._drag
         W = P(dc)
-        A22 = A[np.ix_(rows_k, rows_k)]
         S = A22 - W.T @ W
-        c, piv, rank, info = lapack.dpstrf(S, tol=tol, lower=0)
+        c, piv, rank, info = lapack.dpstrf(S, tol=1e-10 * diag_max, lower=0)
         piv = piv[: len(rows_k)] - 1
         U2 = np.triu(c[:rank, :rank])
         Wp = W[:, piv[:rank]]
         U11 = dc["U11"]
         r1 = U11.shape[0]
-        trsm = la.solve_triangular
 
         def a_solve(rhs):
             b1, b2 = rhs[:r1], rhs[r1:]
-            z1 = trsm(U11, b1, trans="T", check_finite=False)
-            z2 = trsm(U2, b2 - Wp.T @ z1, trans="T", check_finite=False)
-            y2 = trsm(U2, z2, check_finite=False)
-            y1 = trsm(U11, z1 - Wp @ y2, check_finite=False)
+            z1 = _trsolve(U11, b1, trans=1)
+            z2 = _trsolve(U2, b2 - Wp.T @ z1, trans=1)
+            y2 = _trsolve(U2, z2)
+            y1 = _trsolve(U11, z1 - Wp @ y2)
             return np.concatenate([y1, y2])
 
         order_kept = np.concatenate([dc["kept1"], rows_k[piv[:rank]]])
         dropped = np.concatenate([dc["dropped1"], rows_k[piv[rank:]]])
         return order_kept, dropped, a_solve
 
-    def _saddle(self, A, B, r, owners, compiled, drag=None):
+    def _saddle(self, full_A, B, r, owners, compiled, drag=None):
         """Solve ``[[A, B], [B^T, 0]] [lam; a] = [r; 0]`` exactly, dropping dependent rows.
 
         Dependent rows are allowed when consistent (two lines sharing a snapped endpoint);
@@ -602,7 +634,7 @@ class Warper:
         kept = np.zeros(m, dtype=bool)
         if m == 0:
             return np.zeros(0), np.zeros(nnull), kept, None, None, np.eye(nnull)
-        order_kept, dropped, a_solve = self._factor_rows(A, r, owners, compiled, drag)
+        order_kept, dropped, a_solve = self._factor_rows(full_A, r, owners, compiled, drag)
         kept[order_kept] = True
 
         Bk = B[order_kept]
@@ -638,7 +670,7 @@ class Warper:
             if not len(bad):
                 return
             i = dropped[bad[np.argmax(miss[bad])]]
-            w = a_solve(A[order_kept, i])
+            w = a_solve(full_A()[order_kept, i])
             involved = order_kept[np.abs(w) > 1e-6 * max(np.abs(w).max(), 1e-300)]
             self._raise_conflict(
                 np.r_[i, involved], r, owners, compiled, float(miss.max()), i, border_only=not len(involved)
