@@ -23,7 +23,7 @@ from pathlib import Path
 __all__ = ["run", "main"]
 
 #: period of the timer that detects GUI-thread blocks (a gap longer than this is a block)
-HEARTBEAT_MS = 5
+HEARTBEAT_MS = 1
 
 
 def _percentile(values, q):
@@ -39,7 +39,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         preview_pixels: int | None = None, radius: float = 25.0, window_size=(1500, 900), app=None) -> dict:
     """Run the bench; returns the figures as a dict (see :func:`main` for their meaning)."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    from PySide6.QtCore import QElapsedTimer, QEvent, QPointF, QSettings, Qt, QTimer
+    from PySide6.QtCore import QEventLoop, QElapsedTimer, QEvent, QPointF, QSettings, Qt, QTimer
     from PySide6.QtGui import QMouseEvent
     from PySide6.QtWidgets import QApplication
 
@@ -62,13 +62,31 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
     win.show()
 
     def pump_until(cond, timeout_s):
-        t_end = time.perf_counter() + timeout_s
-        while not cond():
-            if time.perf_counter() > t_end:
-                return False
-            app.processEvents()
-            time.sleep(0.001)
-        return True
+        """Run the Qt event loop (sleeping between events, as the app does) until ``cond()``.
+
+        A busy loop of processEvents() here would itself take a core and the GIL from the
+        worker, and measure the harness instead of the app.
+        """
+        if cond():
+            return True
+        loop = QEventLoop()
+        deadline = time.perf_counter() + timeout_s
+        done = {"ok": False}
+
+        def check():
+            if cond():
+                done["ok"] = True
+                loop.quit()
+            elif time.perf_counter() > deadline:
+                loop.quit()
+
+        poll = QTimer()
+        poll.setInterval(5)
+        poll.timeout.connect(check)
+        poll.start()
+        loop.exec()
+        poll.stop()
+        return done["ok"]
 
     try:
         if not win.open_session(session_path):

@@ -477,7 +477,9 @@ class PhotoView(QGraphicsView):
         self.setFrameShape(QFrame.Shape.NoFrame)
         self.setTransformationAnchor(QGraphicsView.ViewportAnchor.AnchorUnderMouse)
         self.setResizeAnchor(QGraphicsView.ViewportAnchor.AnchorViewCenter)
-        self.setViewportUpdateMode(QGraphicsView.ViewportUpdateMode.FullViewportUpdate)
+        # repaints are asked for explicitly (request_repaint, at most ~70 Hz during a drag):
+        # scene-driven updates would add a full repaint per item change on top
+        self.setViewportUpdateMode(QGraphicsView.ViewportUpdateMode.NoViewportUpdate)
         self.setDragMode(QGraphicsView.DragMode.NoDrag)
         self.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         self.setVerticalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
@@ -490,6 +492,9 @@ class PhotoView(QGraphicsView):
         self.photo_item.setOffset(-0.5, -0.5)
         self.photo_item.setTransformationMode(Qt.TransformationMode.SmoothTransformation)
         self.photo_item.setShapeMode(QGraphicsPixmapItem.ShapeMode.BoundingRectShape)
+        # the photo only changes on zoom: keep it scaled at screen resolution, so a repaint
+        # during a drag blits it instead of smooth-scaling the whole photo again
+        self.photo_item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.scene().addItem(self.photo_item)
         self.overlay_item = OverlayItem(self) if side == "reference" else None
         self.mesh_item = MeshItem(self)
@@ -577,7 +582,9 @@ class PhotoView(QGraphicsView):
         if self.side == "reference" or self.options.show_mesh or not (result is None or result.ok) \
                 or self._drawn_error:
             self._drawn_error = result is not None and not result.ok
-            self.viewport().update()
+            # through the same ~70 Hz limiter as mouse moves: results arrive faster than a
+            # screen refreshes during a drag, and each paint competes with the solver for CPU
+            self.request_repaint(urgent=False)
 
     def _on_photos(self, side) -> None:
         photo = self.model.photos.get(self.side)
