@@ -469,14 +469,12 @@ class Warper:
         refinements = 0
         # rows are promised to 1e-5 px; refine while any misses by more than ROW_TOLERANCE
         tol = ROW_TOLERANCE
-        while m and refinements < 4:
-            miss = row_residual(delta)
-            if float(np.abs(miss[kept]).max()) <= tol:
-                break
-            dlam, da = dense_solve(miss)
+        final_miss = row_residual(delta) if m else np.zeros(0)
+        while m and refinements < 4 and float(np.abs(final_miss[kept]).max()) > tol:
+            dlam, da = dense_solve(final_miss)
             delta = delta + back_substitute(dlam, da)
             refinements += 1
-        final_miss = row_residual(delta) if m else np.zeros(0)
+            final_miss = row_residual(delta)
         if m:
             conflict(final_miss)
         if nnull:
@@ -691,7 +689,10 @@ class Warper:
                 tuple(ids),
                 float("nan") if miss is None else miss,
             )
-        if len(ids) == 1:
+        if len(ids) == 1 and self.border != "free":
+            # its rows only disagree once the border's coordinates are held in place
+            msg = f"constraint {names} cannot hold together with the {self.border} border"
+        elif len(ids) == 1:
             msg = f"constraint {names} contradicts itself"
         else:
             msg = f"constraints {names} cannot all hold at once"

@@ -296,3 +296,13 @@ def test_drags_reuse_the_factor_and_stay_exact():
     with pytest.raises(ConstraintConflict) as err:
         warper.solve(pairs)
     assert set(err.value.ids) == {"a", "b"}
+
+
+def test_a_line_along_a_fixed_border_names_the_border():
+    grid = Grid(10, 10, 10.0)
+    # a linear line just inside the top border, asked to move down: its samples' rows lean on
+    # border coordinates that the fixed border holds
+    pair = LinePair(((5.0, 0.5), (90.0, 0.5)), ((5.0, 8.0), (90.0, 8.0)), kind="linear", id=9)
+    with pytest.raises(ConstraintConflict, match="border") as err:
+        Warper(grid, border="fixed", samples_per_cell=4).solve([pair])
+    assert err.value.ids == (9,)
