@@ -8,7 +8,7 @@ moving side alone, so a drag on the reference side changes only ``T`` and ``d`` 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Iterable, Union
 
 import numpy as np
@@ -53,6 +53,11 @@ def _as_segment(value, what: str, cid) -> tuple[Point, Point]:
     except (TypeError, ValueError):
         raise ConstraintError(f"constraint {cid}: {what} must be two endpoints", (cid,)) from None
     return _as_point(a, f"{what} start", cid), _as_point(b, f"{what} end", cid)
+
+
+def _cache_hash(pair) -> None:
+    values = tuple(getattr(pair, f.name) for f in fields(pair))
+    object.__setattr__(pair, "_hash", hash((type(pair).__name__, values)))
 
 
 @dataclass(frozen=True)
@@ -114,6 +119,10 @@ class LinePair:
             if not (math.isfinite(spc) and spc > 0):
                 raise ConstraintError(f"constraint {cid}: samples_per_cell must be positive", (cid,))
             object.__setattr__(self, "samples_per_cell", spc)
+        _cache_hash(self)
+
+    def __hash__(self) -> int:  # computed once: solvers look pairs up on every edit
+        return self._hash
 
 
 @dataclass(frozen=True)
@@ -128,6 +137,10 @@ class PointPair:
     def __post_init__(self) -> None:
         object.__setattr__(self, "moving", _as_point(self.moving, "moving point", self.id))
         object.__setattr__(self, "reference", _as_point(self.reference, "reference point", self.id))
+        _cache_hash(self)
+
+    def __hash__(self) -> int:
+        return self._hash
 
 
 Constraint = Union[LinePair, PointPair]
@@ -288,6 +301,6 @@ def check_ids(constraints: Iterable[Constraint]) -> list[Constraint]:
             raise ConstraintError(f"two constraints share the id {cid!r}", (cid,))
         seen.add(cid)
         if c.id is None:
-            c = type(c)(**{**c.__dict__, "id": cid})
+            c = replace(c, id=cid)
         out.append(c)
     return out

@@ -444,6 +444,7 @@ class Warper:
 
         rows_of = [rw.R for rw in rows]
         owners = np.repeat(np.arange(len(compiled)), sizes)
+        all_dofs = np.concatenate([smp.dofs for smp in smps]) if smps else np.zeros(0, dtype=np.int64)
 
         drag = self._drag_plan(compiled, keys, offsets, sample_off, a0_full, m, full_A, lazy)
         lam, a, kept, dense_solve, conflict, free_null = self._saddle(full_A, B, r, owners, compiled, drag)
@@ -452,8 +453,7 @@ class Warper:
         def back_substitute(lam, a):
             # C^T lam; lam is zero on dropped rows, so every row may take part
             parts = [rows_of[k].T @ lam[offsets[k] : offsets[k + 1]] for k in range(len(smps))]
-            dofs = np.concatenate([smp.dofs for smp in smps]) if smps else np.zeros(0, dtype=np.int64)
-            rhs = np.bincount(dofs, weights=np.concatenate(parts) if parts else None, minlength=2 * self._n)
+            rhs = np.bincount(all_dofs, weights=np.concatenate(parts) if parts else None, minlength=2 * self._n)
             return self._solve_full(rhs.astype(float)) + self._N @ a
 
         def row_residual(delta):
@@ -473,6 +473,7 @@ class Warper:
         while m and refinements < 4 and float(np.abs(final_miss[kept]).max()) > tol:
             dlam, da = dense_solve(final_miss)
             delta = delta + back_substitute(dlam, da)
+            lam = lam + dlam
             refinements += 1
             final_miss = row_residual(delta)
         if m:
@@ -491,7 +492,9 @@ class Warper:
             cc.id: float(miss_abs[offsets[k] : offsets[k + 1]].max()) if sizes[k] else 0.0
             for k, cc in enumerate(compiled)
         }
-        energy = max(0.0, float(delta @ (self.M @ delta)))  # rounding can dip below 0 by 1e-12
+        # at the minimiser M delta = C^T lam, so delta^T M delta = lam . (C delta) = lam . (r - miss):
+        # an m-vector product instead of a sparse one over the grid (rounding can dip below 0)
+        energy = max(0.0, float(lam @ (r - final_miss))) if m else 0.0
         t_end = time.perf_counter()
         self.last_stats = {
             "constraints": len(compiled),

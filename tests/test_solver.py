@@ -306,3 +306,15 @@ def test_a_line_along_a_fixed_border_names_the_border():
     with pytest.raises(ConstraintConflict, match="border") as err:
         Warper(grid, border="fixed", samples_per_cell=4).solve([pair])
     assert err.value.ids == (9,)
+
+
+@pytest.mark.parametrize("border", ["free", "fixed", "sliding"])
+def test_reported_energy_is_the_quadratic_form(border):
+    from asapcore.assembly import grid_energy
+
+    rng = np.random.default_rng(4)
+    grid = Grid(20, 20, 10.0)
+    pairs = random_lines(rng, 200, 5)
+    for beta in (1e-3, 3.0):
+        warp = Warper(grid, 1.0, beta, border=border).solve(pairs)
+        assert warp.energy == pytest.approx(grid_energy(grid, warp.vertices, 1.0, beta), rel=1e-7)
