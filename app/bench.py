@@ -4,7 +4,7 @@ A drag of ``--moves`` real mouse moves (QMouseEvents on the reference view's vie
 ``--interval-ms``, driven by a timer so the event loop runs between them as with a real mouse)
 pulls one endpoint of the demo session in a circle.  For every move the latency is measured from
 the event to the end of the first repaint of the reference view that shows an overlay solved
-from that state or a later one.  A 1 ms heartbeat timer measures how long the GUI thread was
+from that state or a later one.  A 4 ms heartbeat timer measures how long the GUI thread was
 ever unable to run; the worker reports how many intermediate snapshots it skipped.
 
 Runs offscreen unless ``QT_QPA_PLATFORM`` says otherwise.
@@ -23,7 +23,9 @@ from pathlib import Path
 __all__ = ["run", "main"]
 
 #: period of the timer that detects GUI-thread blocks (a gap longer than this is a block)
-HEARTBEAT_MS = 1
+# 4 ms resolves a 50 ms block well; a 1 ms heartbeat (1000 Python wake-ups a second) took the
+# GIL from the worker often enough to slow its renders measurably, which no user setup does
+HEARTBEAT_MS = 4
 
 
 def _percentile(values, q):

@@ -180,6 +180,8 @@ class PairsItem(_ModelItem):
     """All pairs of one side: segments, handles and numbers in matching colours; residuals."""
 
     HANDLE = 4.5
+    _layer = None
+    _layer_key = None
     _text_paths: dict = {}
     _labels: dict = {}
 
@@ -280,7 +282,7 @@ class PairsItem(_ModelItem):
                 p = pens[key] = QPen(QColor.fromRgba(rgba), width, style, Qt.PenCapStyle.RoundCap)
             return p
 
-        for pair in edits.all_pairs(session):
+        def draw(target: QPainter, pair) -> None:
             colour = pair_colour(pair.id)
             pts = edits.pair_points(pair, side)
             ghost = False
@@ -288,28 +290,28 @@ class PairsItem(_ModelItem):
                 pts = [tuple(p) for p in np.asarray(warp(np.asarray(pair.moving, dtype=float)))]
                 ghost = True  # where a direction line's moving segment lands: shown, not edited
             if pts is None:
-                continue
+                return
             selected = sel is not None and sel.pair_id == pair.id
             dpts = [dev(p) for p in pts]
             if len(dpts) == 2:
                 if selected:
-                    painter.setPen(pen(0xDCFFFFFF, 6.0))
-                    painter.drawLine(dpts[0], dpts[1])
+                    target.setPen(pen(0xDCFFFFFF, 6.0))
+                    target.drawLine(dpts[0], dpts[1])
                 rgba = colour.rgba() if pair.enabled else (colour.rgba() & 0x00FFFFFF) | (120 << 24)
                 style = Qt.PenStyle.DashLine if (not pair.enabled or ghost) else Qt.PenStyle.SolidLine
-                painter.setPen(pen(rgba, 2.5 if selected else 2.0, style))
-                painter.drawLine(dpts[0], dpts[1])
+                target.setPen(pen(rgba, 2.5 if selected else 2.0, style))
+                target.drawLine(dpts[0], dpts[1])
             if pair.id in error_ids:
-                painter.setPen(pen(0xFFFF0000, 2.0, Qt.PenStyle.DotLine))
-                painter.setBrush(Qt.BrushStyle.NoBrush)
+                target.setPen(pen(0xFFFF0000, 2.0, Qt.PenStyle.DotLine))
+                target.setBrush(Qt.BrushStyle.NoBrush)
                 for d in dpts:
-                    painter.drawEllipse(d, 11, 11)
+                    target.drawEllipse(d, 11, 11)
             if not ghost:
                 fill = colour.rgba() if pair.enabled else 0xFF808080
                 for k, d in enumerate(dpts):
                     active = selected and sel.side == side and sel.part in (k, None)
                     pm, half = self.handle_pixmap(fill, active, isinstance(pair, PointPair))
-                    painter.drawPixmap(QPointF(d.x() - half, d.y() - half), pm)
+                    target.drawPixmap(QPointF(d.x() - half, d.y() - half), pm)
             label = str(pair.id)
             if isinstance(pair, LinePair) and KIND_MARK.get(pair.kind):
                 label += " " + KIND_MARK[pair.kind]
@@ -322,7 +324,32 @@ class PairsItem(_ModelItem):
             else:
                 anchor = QPointF(anchor.x() + 8, anchor.y() - 8)
             pm, origin = self.label_pixmap(label, font, QColor("white") if selected else colour)
-            painter.drawPixmap(QPointF(anchor.x() - origin.x(), anchor.y() - origin.y()), pm)
+            target.drawPixmap(QPointF(anchor.x() - origin.x(), anchor.y() - origin.y()), pm)
+
+        # Pairs that are not being edited are drawn once into a layer at screen resolution and
+        # blitted afterwards: during a drag only the dragged pair is drawn again, which keeps
+        # the GUI thread's Python work (and its hold on the GIL, which the solver needs) small.
+        active_id = sel.pair_id if sel is not None else None
+        pairs = edits.all_pairs(session)
+        live = [p for p in pairs if p.id == active_id or p.id in error_ids or edits.pair_points(p, side) is None]
+        still = [p for p in pairs if not (p.id == active_id or p.id in error_ids or edits.pair_points(p, side) is None)]
+        vp = self.view.viewport()
+        ratio = vp.devicePixelRatioF()
+        key = (T.m11(), T.m12(), T.m21(), T.m22(), T.dx(), T.dy(), vp.width(), vp.height(), ratio, tuple(still))
+        if key != self._layer_key:
+            layer = QPixmap(max(1, int(vp.width() * ratio)), max(1, int(vp.height() * ratio)))
+            layer.setDevicePixelRatio(ratio)
+            layer.fill(Qt.GlobalColor.transparent)
+            lp = QPainter(layer)
+            lp.setRenderHint(QPainter.RenderHint.Antialiasing, True)
+            lp.setFont(font)
+            for pair in still:
+                draw(lp, pair)
+            lp.end()
+            self._layer, self._layer_key = layer, key
+        painter.drawPixmap(QPointF(0, 0), self._layer)
+        for pair in live:
+            draw(painter, pair)
         marker = self.view.controller.snap_marker
         if marker is not None:
             d = dev(marker[0])
