@@ -25,6 +25,13 @@ moving-side geometry.  A reference-side edit changes only the rows ``T`` applied
 so it costs small dense products, a dense factorisation of size (number of rows), and one
 back-substitution with the sparse factor for the final vertex positions.  A moving-side edit
 adds the solves for the vertices its new samples touch that were not touched before.
+During a drag (the same constraint edited on consecutive solves) the factor of all other rows
+is kept too, and only the dragged constraint's Schur complement is factored.
+
+Accuracy: ``K^-1`` has large entries as beta -> 0 (the nearly affine modes are soft), so the
+back-substitution may miss the rows by more than the solve's own rounding (1e-4 px at 201^2
+vertices, beta 1e-3).  Iterative refinement with the same factors (one more back-substitution
+each) runs until every row holds to ``ROW_TOLERANCE``.
 """
 from __future__ import annotations
 
@@ -33,7 +40,6 @@ from dataclasses import dataclass
 from typing import Iterable, Sequence
 
 import numpy as np
-import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
@@ -518,14 +524,6 @@ class Warper:
             solve_time_ms=(t_end - t_start) * 1e3,
             info=dict(self.last_stats, alpha=self.alpha, beta=self.beta, border=self.border),
         )
-
-    def _free_null(self, B: np.ndarray) -> np.ndarray:
-        """Orthonormal basis (columns) of the null-space motions the constraint rows ``B`` leave free."""
-        if B.shape[0] == 0:
-            return np.eye(B.shape[1])
-        _, sv, vt = np.linalg.svd(B, full_matrices=True)
-        rank = int(np.sum(sv > 1e-9 * max(sv[0], 1e-300))) if len(sv) else 0
-        return vt[rank:].T
 
     #: below this many rows a fresh factorisation is as quick as the bookkeeping of a drag
     drag_min_rows = 64
