@@ -83,8 +83,18 @@ class OverlayItem(_ModelItem):
 
     def __init__(self, view):
         super().__init__(view)
-        self.flicker_on = True
+        self._flicker_on = True
         self.drawn_request_id = -1
+
+    @property
+    def flicker_on(self) -> bool:
+        return self._flicker_on
+
+    @flicker_on.setter
+    def flicker_on(self, value: bool) -> None:
+        if value != self._flicker_on:
+            self._flicker_on = value
+            self.update()  # the item is cached at screen resolution: redraw it
 
     def paint(self, painter: QPainter, option, widget=None) -> None:
         result = self.view.model.good_result
@@ -524,6 +534,11 @@ class PhotoView(QGraphicsView):
         self.photo_item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.scene().addItem(self.photo_item)
         self.overlay_item = OverlayItem(self) if side == "reference" else None
+        if self.overlay_item is not None:
+            # PySide6 holds the GIL through QPainter calls, so a smooth-scaled megapixel overlay
+            # drawn on every repaint (2.5 ms each) stalls the solver thread: draw it once per
+            # result or option change at screen resolution, and blit that in between
+            self.overlay_item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.mesh_item = MeshItem(self)
         self.pairs_item = PairsItem(self)
         z = 1
@@ -605,7 +620,17 @@ class PhotoView(QGraphicsView):
     def _on_any(self, *args) -> None:
         self.viewport().update()
 
+    def _invalidate_overlay(self) -> None:
+        if self.overlay_item is not None:
+            # "difference" composes with the photo beneath, which an item cache cannot hold
+            mode = (QGraphicsItem.CacheMode.NoCache if self.options.mode == "difference"
+                    else QGraphicsItem.CacheMode.DeviceCoordinateCache)
+            if self.overlay_item.cacheMode() != mode:
+                self.overlay_item.setCacheMode(mode)
+            self.overlay_item.update()
+
     def _on_result(self, result) -> None:
+        self._invalidate_overlay()
         if self.side == "reference" or self.options.show_mesh or not (result is None or result.ok) \
                 or self._drawn_error:
             self._drawn_error = result is not None and not result.ok
@@ -614,6 +639,7 @@ class PhotoView(QGraphicsView):
             self.request_repaint(urgent=False)
 
     def _on_photos(self, side) -> None:
+        self._invalidate_overlay()
         photo = self.model.photos.get(self.side)
         if side != self.side:
             return
@@ -625,6 +651,7 @@ class PhotoView(QGraphicsView):
         self.fit()
 
     def _on_option(self, name, value) -> None:
+        self._invalidate_overlay()
         if name in ("mode", "flicker_hz"):
             self._sync_flicker()
         self.viewport().update()
@@ -640,6 +667,7 @@ class PhotoView(QGraphicsView):
 
     def _toggle_flicker(self) -> None:
         self.overlay_item.flicker_on = not self.overlay_item.flicker_on
+        self._invalidate_overlay()
         self.viewport().update()
 
     def _update_bounds(self) -> None:
