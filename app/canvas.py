@@ -499,7 +499,7 @@ class PhotoView(QGraphicsView):
     painted = Signal(int)
     filesDropped = Signal(list)
     #: shortest time between two repaints caused by mouse moves alone
-    REPAINT_MS = 14.0
+    REPAINT_MS = 16.0
 
     def __init__(self, model: SessionModel, options: ViewOptions, side: str, commit, detected_lines=None,
                  parent=None):
