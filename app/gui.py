@@ -112,17 +112,16 @@ def main(argv: list[str] | None = None) -> int:
         window.resize(w, h)
     else:
         _install_excepthook(window)
+    if args.screenshot:
+        # a scripted run has nobody to click a dialog away: errors go to stderr instead
+        window.show_error = lambda title, text: (window.errors_shown.append((title, text)),
+                                                 print(f"rephoto: {title}: {text}", file=sys.stderr))
     window.show()
     if args.session:
         if not window.open_session(args.session):
             if args.screenshot:
-                print(f"rephoto: could not open {args.session}: {window.errors_shown[-1][1] if window.errors_shown else ''}",
-                      file=sys.stderr)
                 window.shutdown()
-                return 1
-    if args.screenshot:
-        window.show_error = lambda title, text: (window.errors_shown.append((title, text)),
-                                                 print(f"rephoto: {title}: {text}", file=sys.stderr))
+                return 2
 
         def done(ok: bool) -> None:
             status["code"] = 0 if ok else 1

@@ -62,6 +62,19 @@ def test_screenshot_mode_waits_for_the_first_render_and_quits(photos, tmp_path):
 
 
 @pytest.mark.gui
+def test_screenshot_mode_with_a_broken_session_says_why_and_exits_2(tmp_path):
+    broken = tmp_path / "broken.rephoto.json"
+    broken.write_text('{"format": "rephoto-session", "version": 1, "lines": [')
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", XDG_CONFIG_HOME=str(tmp_path / "config"),
+               XDG_DATA_HOME=str(tmp_path / "data"))
+    run = subprocess.run([sys.executable, "-m", "app.launcher", "gui", str(broken), "--screenshot",
+                          str(tmp_path / "o.png")], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
+    assert run.returncode == 2
+    assert "not valid JSON" in run.stderr
+    assert not (tmp_path / "o.png").exists()
+
+
+@pytest.mark.gui
 def test_bench_runs_and_reports(photos, tmp_path, qapp):
     from app import bench
 
