@@ -16,8 +16,12 @@ if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = "0" ]; then
   done
   if [ -n "$missing" ]; then
     echo "setup: installing$missing" >&2
-    apt-get update -qq >/dev/null
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing >/dev/null
+    # not fatal: the offscreen tests need only the first few, which Debian images usually have;
+    # the xcb ones are for a real window
+    if ! { apt-get update -qq >/dev/null && \
+           DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing >/dev/null; }; then
+      echo "setup: warning: could not install$missing; a real window may not open" >&2
+    fi
   fi
 fi
 
