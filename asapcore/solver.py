@@ -106,6 +106,8 @@ class _Samples:
     Wd: np.ndarray  # (2s, 2V): sample coordinates as combinations of those dofs
     index: np.ndarray  # (s, 4)
     weight: np.ndarray  # (s, 4)
+    gamma_index: np.ndarray | None = None  # rows of Gamma for ``dofs``, valid for gamma_epoch
+    gamma_epoch: int = -1
 
 
 @dataclass
@@ -253,6 +255,7 @@ class Warper:
         self._last_changed = None
         self._a0_keys = None
         self._gamma_reset = False
+        self._gamma_epoch = 0
         self._drag = None
         self.last_stats: dict = {}
 
@@ -274,6 +277,7 @@ class Warper:
             self._a0_cache.clear()
             self._a0_full.clear()
             self._gamma_reset = True
+            self._gamma_epoch += 1
             new = [int(v) for v in np.unique(vertices)]
         n = self._n
         old = len(self._slot)
@@ -314,9 +318,13 @@ class Warper:
         return len(new)
 
     def _gamma_index(self, smp: _Samples) -> np.ndarray:
+        # slots only change when Gamma is rebuilt: keep the index with the samples until then
+        if smp.gamma_epoch == self._gamma_epoch:
+            return smp.gamma_index
         slots = np.array([self._slot[int(v)] for v in smp.vertices])
         out = np.empty(2 * len(slots), dtype=np.int64)
         out[0::2], out[1::2] = 2 * slots, 2 * slots + 1
+        smp.gamma_index, smp.gamma_epoch = out, self._gamma_epoch
         return out
 
     # --- compiling constraints -------------------------------------------------------------
@@ -387,11 +395,18 @@ class Warper:
             off0 = np.concatenate([[0], np.cumsum(sizes0)]).astype(int)
             a0_full = np.empty((off0[-1], off0[-1]))
             for k in range(len(compiled)):
+                missing = [l for l in range(k, len(compiled)) if (keys[k], keys[l]) not in self._a0_cache]
+                if missing:
+                    # one gather of Gamma for constraint k against every partner it lacks
+                    cols = np.concatenate([gidx[l] for l in missing])
+                    row_k = smps[k].Wd @ self._gamma[np.ix_(gidx[k], cols)]
+                    start = dict(zip(missing, np.cumsum([0] + [len(gidx[l]) for l in missing[:-1]])))
                 for l in range(k, len(compiled)):
                     key = (keys[k], keys[l])
                     blk = self._a0_cache.get(key)
                     if blk is None:
-                        blk = smps[k].Wd @ self._gamma[np.ix_(gidx[k], gidx[l])] @ smps[l].Wd.T
+                        c0 = start[l]
+                        blk = row_k[:, c0 : c0 + len(gidx[l])] @ smps[l].Wd.T
                         self._a0_cache[key] = blk
                         fresh_blocks += 1
                     a0_full[off0[k] : off0[k + 1], off0[l] : off0[l + 1]] = blk
@@ -424,35 +439,33 @@ class Warper:
             B, r = np.zeros((0, nnull)), np.zeros(0)
         lazy = {}
 
-        def full_A() -> np.ndarray:
-            """``T A0 T^T``: the Schur complement's dense matrix (built only when needed)."""
-            if "A" not in lazy:
-                counts = np.array([len(rw.t_val) for rw in rows])
+        def full_T():
+            """The sparse rows ``T`` on all sample coordinates (built only when needed)."""
+            if "T" not in lazy:
                 # rows of each T_k come sorted from np.nonzero, so CSR can be built directly
-                per_row = np.bincount(
-                    np.concatenate([rw.t_row + offsets[k] for k, rw in enumerate(rows)]) if m else np.zeros(0, int),
-                    minlength=m,
-                )
-                T = sp.csr_matrix(
+                per_row = np.bincount(np.concatenate([rw.t_row + offsets[k] for k, rw in enumerate(rows)]), minlength=m)
+                lazy["T"] = sp.csr_matrix(
                     (
-                        np.concatenate([rw.t_val for rw in rows]) if counts.sum() else np.zeros(0),
-                        np.concatenate([rw.t_col + sample_off[k] for k, rw in enumerate(rows)]).astype(np.int32)
-                        if counts.sum()
-                        else np.zeros(0, np.int32),
+                        np.concatenate([rw.t_val for rw in rows]),
+                        np.concatenate([rw.t_col + sample_off[k] for k, rw in enumerate(rows)]).astype(np.int32),
                         np.concatenate([[0], np.cumsum(per_row)]).astype(np.int32),
                     ),
                     shape=(m, int(sample_off[-1])),
                 )
-                TA0 = T @ a0_full
-                lazy["T"] = T
-                lazy["A"] = np.asarray(T @ TA0.T)
+            return lazy["T"]
+
+        def full_A() -> np.ndarray:
+            """``T A0 T^T``: the Schur complement's dense matrix (built only when needed)."""
+            if "A" not in lazy:
+                T = full_T()
+                lazy["A"] = np.asarray(T @ (T @ a0_full).T)
             return lazy["A"]
 
         rows_of = [rw.R for rw in rows]
         owners = np.repeat(np.arange(len(compiled)), sizes)
         all_dofs = np.concatenate([smp.dofs for smp in smps]) if smps else np.zeros(0, dtype=np.int64)
 
-        drag = self._drag_plan(compiled, keys, offsets, sample_off, a0_full, m, full_A, lazy)
+        drag = self._drag_plan(compiled, keys, offsets, sample_off, a0_full, m, full_A, full_T)
         lam, a, kept, dense_solve, conflict, free_null = self._saddle(full_A, B, r, owners, compiled, drag)
         t_dense = time.perf_counter()
 
@@ -528,7 +541,7 @@ class Warper:
     #: below this many rows a fresh factorisation is as quick as the bookkeeping of a drag
     drag_min_rows = 64
 
-    def _drag_plan(self, compiled, keys, offsets, sample_off, a0_full, m, full_A, lazy):
+    def _drag_plan(self, compiled, keys, offsets, sample_off, a0_full, m, full_A, full_T):
         """Recognise a drag (the same constraint edited twice running) and prepare its factor."""
         prev, self._last_compiled = self._last_compiled, list(compiled)
         if prev is None or len(prev) != len(compiled) or m < self.drag_min_rows:
@@ -563,8 +576,7 @@ class Warper:
         def coupling(dc):
             # P = U11^-T T1 (C0 K^-1 C0^T)[others, k]: fixed while only k's reference side moves
             if dc["pkey"] != keys[k]:
-                full_A()
-                G = np.asarray(lazy["T"][dc["kept1"]] @ a0_full[:, sk])
+                G = np.asarray(full_T()[dc["kept1"]] @ a0_full[:, sk])
                 dc["P"] = _trsolve(dc["U11"], G, trans=1)
                 dc["pkey"] = keys[k]
             return dc["P"] @ Tk.T

@@ -318,3 +318,18 @@ def test_reported_energy_is_the_quadratic_form(border):
     for beta in (1e-3, 3.0):
         warp = Warper(grid, 1.0, beta, border=border).solve(pairs)
         assert warp.energy == pytest.approx(grid_energy(grid, warp.vertices, 1.0, beta), rel=1e-7)
+
+
+def test_results_do_not_depend_on_the_green_function_cache():
+    rng = np.random.default_rng(3)
+    grid = Grid(40, 40, 10.0)
+    pairs = random_lines(rng, 400, 6)
+    small = Warper(grid)
+    small.max_cached_vertices = 60  # forces Gamma to be rebuilt on every new geometry
+    small.solve(pairs)
+    for step in range(3):
+        p = pairs[step]
+        pairs[step] = LinePair((p.moving[0], (p.moving[1][0] + 30, p.moving[1][1] + 20)), p.reference, id=p.id)
+        got = small.solve(pairs)
+        assert np.abs(got.vertices - Warper(grid).solve(pairs).vertices).max() < 1e-7
+    assert small._gamma_epoch >= 2
