@@ -122,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.screenshot:
                 window.shutdown()
                 return 2
+    if args.screenshot:
 
         def done(ok: bool) -> None:
             status["code"] = 0 if ok else 1

@@ -413,7 +413,12 @@ class MainWindow(QMainWindow):
         if geo is not None:
             self.restoreGeometry(geo)
         else:
-            self.resize(1400, 860)
+            # 1400 x 860, but never larger than nine tenths of the screen (a 1366 x 768 laptop)
+            screen = self.screen().availableGeometry() if self.screen() is not None else None
+            w, h = 1400, 860
+            if screen is not None and screen.width() > 0:
+                w, h = min(w, int(screen.width() * 0.9)), min(h, int(screen.height() * 0.9))
+            self.resize(w, h)
         state = self.settings.value("window/state")
         if state is not None:
             self.restoreState(state)

@@ -62,6 +62,28 @@ def test_screenshot_mode_waits_for_the_first_render_and_quits(photos, tmp_path):
 
 
 @pytest.mark.gui
+def test_opening_a_session_keeps_the_window_open(tmp_path):
+    """`rephoto SESSION` (the README's main command) opens and stays open until closed."""
+    import time
+
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen", XDG_CONFIG_HOME=str(tmp_path / "config"),
+               XDG_DATA_HOME=str(tmp_path / "data"))
+    demo = ROOT / "resources" / "demo" / "demo.rephoto.json"
+    proc = subprocess.Popen([sys.executable, "-m", "app.launcher", str(demo)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(6)
+        assert proc.poll() is None, f"the app quit by itself: {proc.communicate()[1]}"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.gui
 def test_screenshot_mode_with_a_broken_session_says_why_and_exits_2(tmp_path):
     broken = tmp_path / "broken.rephoto.json"
     broken.write_text('{"format": "rephoto-session", "version": 1, "lines": [')
