@@ -12,6 +12,7 @@ from .errors import ConstraintConflict, ConstraintError, RephotoError
 from .grid import Grid
 from .solver import Warper
 from .warp import Warp
+from . import photo_io, render, session  # noqa: E402  (render is callable: asapcore.render(...))
 
 __version__ = "0.1.0"
 
@@ -27,8 +28,11 @@ __all__ = [
     "RephotoError",
     "Warp",
     "Warper",
+    "photo_io",
     "preset",
     "quad_matrices",
+    "render",
+    "session",
     "square_matrix",
     "triangle_matrices",
 ]
