@@ -534,11 +534,6 @@ class PhotoView(QGraphicsView):
         self.photo_item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.scene().addItem(self.photo_item)
         self.overlay_item = OverlayItem(self) if side == "reference" else None
-        if self.overlay_item is not None:
-            # PySide6 holds the GIL through QPainter calls, so a smooth-scaled megapixel overlay
-            # drawn on every repaint (2.5 ms each) stalls the solver thread: draw it once per
-            # result or option change at screen resolution, and blit that in between
-            self.overlay_item.setCacheMode(QGraphicsItem.CacheMode.DeviceCoordinateCache)
         self.mesh_item = MeshItem(self)
         self.pairs_item = PairsItem(self)
         z = 1
@@ -622,11 +617,6 @@ class PhotoView(QGraphicsView):
 
     def _invalidate_overlay(self) -> None:
         if self.overlay_item is not None:
-            # "difference" composes with the photo beneath, which an item cache cannot hold
-            mode = (QGraphicsItem.CacheMode.NoCache if self.options.mode == "difference"
-                    else QGraphicsItem.CacheMode.DeviceCoordinateCache)
-            if self.overlay_item.cacheMode() != mode:
-                self.overlay_item.setCacheMode(mode)
             self.overlay_item.update()
 
     def _on_result(self, result) -> None:

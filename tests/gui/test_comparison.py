@@ -90,3 +90,35 @@ def test_mesh_and_residual_toggles_draw(qtbot, shown):
     res = _grab(view)
     assert np.abs(res - base).mean() > 0.003  # the warped moving segments, dotted
     assert win.options.show_residuals and not win.options.show_mesh
+
+
+def test_the_overlay_covers_the_whole_frame_in_every_paint(qtbot, window, photos):
+    """With no pairs the overlay is the moving photo unwarped: visibly different across the frame.
+
+    An item cache once left most of the frame without the overlay in real windows and in
+    ``--screenshot``; this offscreen grab did not show that bug, so it was checked under Xvfb,
+    but it does catch an overlay missing from part of the frame."""
+    open_new_session(qtbot, window, *photos, line_pairs=[])
+    win = window
+    view = win.reference_view
+    win.model.select(None)
+    win.options.mode = "blend"
+    win.options.opacity = 1.0
+    qtbot.waitUntil(lambda: win.model.good_result is not None and win.model.good_result.image is not None, timeout=20000)
+    win.options.show_overlay = False
+    plain = _grab(view)
+    win.options.show_overlay = True
+    shown = _grab(view)
+    ref = win.model.photos["reference"]
+    T = view.viewportTransform()
+    tl, br = T.map(QPointF(0, 0)), T.map(QPointF(ref.width - 1, ref.height - 1))
+    x0, y0 = max(0, int(tl.x()) + 2), max(0, int(tl.y()) + 2)
+    x1, y1 = min(plain.shape[1], int(br.x()) - 2), min(plain.shape[0], int(br.y()) - 2)
+    changed = np.abs(shown[y0:y1, x0:x1] - plain[y0:y1, x0:x1]).sum(axis=2) > 12
+    # the photos differ by a perspective change: most of the frame must look different
+    # measured: 42 % overall, 29-53 % per quarter (the facade has flat areas a shift leaves alike)
+    assert changed.mean() > 0.3, f"only {changed.mean():.0%} of the frame shows the overlay"
+    # and each quarter of it does, so no part of the frame is left without the overlay
+    h, w = changed.shape
+    for part in (changed[: h // 2, : w // 2], changed[: h // 2, w // 2 :], changed[h // 2 :, : w // 2], changed[h // 2 :, w // 2 :]):
+        assert part.mean() > 0.15
