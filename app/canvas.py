@@ -341,8 +341,10 @@ class PairsItem(_ModelItem):
         # the GUI thread's Python work (and its hold on the GIL, which the solver needs) small.
         active_id = sel.pair_id if sel is not None else None
         pairs = edits.all_pairs(session)
-        live = [p for p in pairs if p.id == active_id or p.id in error_ids or edits.pair_points(p, side) is None]
-        still = [p for p in pairs if not (p.id == active_id or p.id in error_ids or edits.pair_points(p, side) is None)]
+        live, still = [], []
+        for p in pairs:  # drawn live: the edited pair, pairs in error, ghosts that follow the warp
+            edited = p.id == active_id or p.id in error_ids or edits.pair_points(p, side) is None
+            (live if edited else still).append(p)
         vp = self.view.viewport()
         ratio = vp.devicePixelRatioF()
         key = (T.m11(), T.m12(), T.m21(), T.m22(), T.dx(), T.dy(), vp.width(), vp.height(), ratio, tuple(still))
