@@ -12,7 +12,17 @@ from .errors import ConstraintConflict, ConstraintError, RephotoError
 from .grid import Grid
 from .solver import Warper
 from .warp import Warp
-from . import photo_io, render, session  # noqa: E402  (render is callable: asapcore.render(...))
+
+_LAZY = ("photo_io", "render", "session")  # heavier (Pillow, tifffile): imported on first use
+
+
+def __getattr__(name):
+    # asapcore.render(...) works without importing photo and session code for every user
+    if name in _LAZY:
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __version__ = "0.1.0"
 
