@@ -60,10 +60,44 @@ def _trsolve(U: np.ndarray, b: np.ndarray, trans: int = 0) -> np.ndarray:
     if U.shape[0] == 0:
         return np.zeros_like(b, dtype=float)
     x, info = lapack.dtrtrs(U, b, lower=0, trans=trans)
+    _check_info("dtrtrs", info)
     return x
+
+
+def _check_info(routine: str, info: int) -> None:
+    """LAPACK's ``info``: < 0 is a bad argument (our bug), > 0 a singular triangle."""
+    if info < 0:
+        raise RuntimeError(f"LAPACK {routine}: argument {-info} is invalid")
+    if info > 0 and routine != "dpstrf":  # dpstrf's info = 1 only says "rank deficient"
+        raise np.linalg.LinAlgError(f"LAPACK {routine}: the matrix is singular (info {info})")
+
+
+def _pivoted_cholesky(A: np.ndarray):
+    """Rank-revealing Cholesky ``P^T A P = U^T U`` of a positive semidefinite ``A``.
+
+    The threshold is the numerical rank of ``A`` at its own rounding: a pivot below
+    ``m * eps * max(diag A)`` cannot be told from zero in double precision (LAPACK's default
+    rule, written out so that it is visible).  Returns ``(U, kept, dropped)`` (positions in A).
+    """
+    m = A.shape[0]
+    diag_max = float(np.max(np.diag(A))) if m else 0.0
+    if not diag_max > 0:
+        return np.zeros((0, 0)), np.zeros(0, dtype=np.int64), np.arange(m)
+    tol = RANK_RTOL * m * diag_max
+    c, piv, rank, info = lapack.dpstrf(A, tol=tol, lower=0)
+    _check_info("dpstrf", info)
+    piv = piv[:m] - 1
+    return np.triu(c[:rank, :rank]), piv[:rank], piv[rank:]
+
 
 #: largest miss (px) of a constraint row accepted without another refinement step
 ROW_TOLERANCE = 2e-6
+#: relative pivot (per row of A) below which a row is numerically dependent: machine epsilon
+RANK_RTOL = float(np.finfo(float).eps)
+#: a dependent row that misses by more than this (px) is a contradiction.  A hundredth of a
+#: pixel: invisible even at 8x zoom (1/12 of a screen pixel), and 10^4 times the solve's own
+#: rounding (1e-6 px), so rounding never reads as a conflict and no visible miss goes unnamed.
+VISIBLE_PX = 0.01
 
 
 def _single_thread_blas():
@@ -74,6 +108,18 @@ def _single_thread_blas():
 
         _controller = ThreadpoolController()
     return _controller.limit(limits=1, user_api="blas")
+
+
+def _check_precision(precision):
+    if precision is None:
+        return None
+    try:
+        value = float(precision)
+    except (TypeError, ValueError):
+        raise ValueError(f"precision must be None or a positive number of pixels, got {precision!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"precision must be None or a positive number of pixels, got {precision!r}")
+    return value
 
 
 def fixed_dofs(grid: Grid, border: str) -> np.ndarray:
@@ -191,8 +237,10 @@ class Warper:
         samples_per_cell: float = 1.0,
         backend: str | None = None,
         matrix=None,
+        precision: float | None = None,
     ):
         t0 = time.perf_counter()
+        self.precision = _check_precision(precision)
         if not (np.isfinite(alpha) and alpha > 0):
             raise ValueError(f"alpha must be positive, got {alpha}")
         if not (np.isfinite(beta) and beta > 0):
@@ -359,21 +407,35 @@ class Warper:
         return rw
 
     # --- the solve -------------------------------------------------------------------------
-    def solve(self, constraints: Iterable[Constraint]) -> Warp:
+    def solve(
+        self, constraints: Iterable[Constraint], *, strict: bool = False, precision: float | None | str = "warper"
+    ) -> Warp:
         """Solve problem (4) for the given constraints and return the warp.
+
+        Parameters
+        ----------
+        constraints : the complete current list.
+        strict : raise :class:`ConstraintConflict` when the constraints contradict, instead of
+            returning the least-squares warp with ``warp.conflicts`` filled in.
+        precision : None (exact rows, the paper), a positive number of px (soft rows: the
+            energy plus ``|C x - d|^2 / precision^2`` is minimised), or omitted to use the
+            Warper's own ``precision``.
 
         Raises
         ------
         ConstraintError : a constraint is malformed (message names it).
-        ConstraintConflict : the constraints cannot all hold (``ids`` names those involved).
+        ConstraintConflict : only with ``strict``: the constraints cannot all hold (``ids``
+            names those that miss visibly, largest miss first).
         """
         # The dense work is a few hundred rows: multi-threaded BLAS only adds hand-over cost
         # there, and under load (the GUI thread rendering) it was 10x slower (25 ms vs 1.8 ms
         # at 61^2), so the solve runs its BLAS on one thread.
+        prec = self.precision if isinstance(precision, str) and precision == "warper" else _check_precision(precision)
+        shift = 0.0 if prec is None else prec * prec
         with _single_thread_blas():
-            return self._solve(constraints)
+            return self._solve(constraints, strict, shift)
 
-    def _solve(self, constraints: Iterable[Constraint]) -> Warp:
+    def _solve(self, constraints: Iterable[Constraint], strict: bool = False, shift: float = 0.0) -> Warp:
         t_start = time.perf_counter()
         items = check_ids(constraints)
         compiled = [self._compile(c) for c in items]
@@ -465,8 +527,18 @@ class Warper:
         owners = np.repeat(np.arange(len(compiled)), sizes)
         all_dofs = np.concatenate([smp.dofs for smp in smps]) if smps else np.zeros(0, dtype=np.int64)
 
-        drag = self._drag_plan(compiled, keys, offsets, sample_off, a0_full, m, full_A, full_T)
-        lam, a, kept, dense_solve, conflict, free_null = self._saddle(full_A, B, r, owners, compiled, drag)
+        def A_cols(rows_i, cols_j) -> np.ndarray:
+            """``A[rows_i][:, cols_j]`` off the diagonal, without building all of ``A``."""
+            if "A" in lazy:
+                return lazy["A"][np.ix_(rows_i, cols_j)]
+            T = full_T()
+            return np.asarray(T[rows_i] @ np.asarray(T[cols_j] @ a0_full).T)
+
+        drag = self._drag_plan(compiled, keys, offsets, sample_off, a0_full, m, full_A, full_T, shift)
+        sol = self._saddle(full_A, A_cols, B, r, drag, shift)
+        lam, a = sol.lam, sol.a
+        kept = np.zeros(m, dtype=bool)
+        kept[sol.kept] = True
         t_dense = time.perf_counter()
 
         def back_substitute(lam, a):
@@ -484,22 +556,25 @@ class Warper:
         delta = back_substitute(lam, a)
         # Iterative refinement: K^-1 is applied with the rounding of an ill-conditioned factor
         # (beta -> 0), so the rows may miss by more than we accept.  Each step costs one
-        # back-substitution and is skipped when the rows already hold.
+        # back-substitution and is skipped when the rows already hold.  The kept rows aim at
+        # ``sol.target`` (their own right-hand side, moved by the least-squares share of any
+        # contradiction) and, for soft rows, at ``C delta + shift lam = target``.
         refinements = 0
-        # rows are promised to 1e-5 px; refine while any misses by more than ROW_TOLERANCE
         tol = ROW_TOLERANCE
         final_miss = row_residual(delta) if m else np.zeros(0)
-        while m and refinements < 4 and float(np.abs(final_miss[kept]).max()) > tol:
-            dlam, da = dense_solve(final_miss)
+
+        def system_residual():
+            return final_miss + (sol.target - r) - shift * lam
+
+        while m and kept.any() and refinements < 4 and float(np.abs(system_residual()[kept]).max()) > tol:
+            dlam, da = sol.dense_solve(system_residual())
             delta = delta + back_substitute(dlam, da)
             lam = lam + dlam
             refinements += 1
             final_miss = row_residual(delta)
-        if m:
-            conflict(final_miss)
         if nnull:
             # tie-break: null-space motion the constraints leave free moves the grid least
-            Z = free_null
+            Z = sol.free_null
             if Z.shape[1]:
                 delta -= self._N @ (Z @ (Z.T @ (self._N.T @ delta)))
         t_back = time.perf_counter()
@@ -511,6 +586,10 @@ class Warper:
             cc.id: float(miss_abs[offsets[k] : offsets[k + 1]].max()) if sizes[k] else 0.0
             for k, cc in enumerate(compiled)
         }
+        conflicts = {}
+        if shift == 0.0 and len(sol.dropped):
+            # only a contradiction can make a row miss visibly: the consistent part is exact
+            conflicts = {cid: miss for cid, miss in residuals.items() if miss > VISIBLE_PX}
         # at the minimiser M delta = C^T lam, so delta^T M delta = lam . (C delta) = lam . (r - miss):
         # an m-vector product instead of a sparse one over the grid (rounding can dip below 0)
         energy = max(0.0, float(lam @ (r - final_miss))) if m else 0.0
@@ -529,19 +608,23 @@ class Warper:
             "ms_back": (t_back - t_dense) * 1e3,
             "ms_total": (t_end - t_start) * 1e3,
         }
+        if conflicts and strict:
+            self._raise_conflict(conflicts, sol, owners, compiled, m)
         return Warp(
             self.grid,
             vertices,
             energy=energy,
             residuals=residuals,
             solve_time_ms=(t_end - t_start) * 1e3,
-            info=dict(self.last_stats, alpha=self.alpha, beta=self.beta, border=self.border),
+            info=dict(self.last_stats, alpha=self.alpha, beta=self.beta, border=self.border,
+                      precision=None if shift == 0.0 else float(np.sqrt(shift))),
+            conflicts=conflicts,
         )
 
     #: below this many rows a fresh factorisation is as quick as the bookkeeping of a drag
     drag_min_rows = 64
 
-    def _drag_plan(self, compiled, keys, offsets, sample_off, a0_full, m, full_A, full_T):
+    def _drag_plan(self, compiled, keys, offsets, sample_off, a0_full, m, full_A, full_T, shift=0.0):
         """Recognise a drag (the same constraint edited twice running) and prepare its factor."""
         prev, self._last_compiled = self._last_compiled, list(compiled)
         if prev is None or len(prev) != len(compiled) or m < self.drag_min_rows:
@@ -559,14 +642,14 @@ class Warper:
         rows_other = np.r_[np.arange(0, offsets[k]), np.arange(offsets[k + 1], m)]
         others = [c for j, c in enumerate(compiled) if j != k]
         dc = self._drag
-        if dc is None or dc["k"] != k or any(a is not b for a, b in zip(dc["others"], others)):
+        if (dc is None or dc["k"] != k or dc["shift"] != shift
+                or any(a is not b for a, b in zip(dc["others"], others))):
             A = full_A()
-            diag_max = float(np.max(np.diag(A)))
-            A11 = A[np.ix_(rows_other, rows_other)]
-            c, piv, rank, info = lapack.dpstrf(A11, tol=1e-10 * diag_max, lower=0)
-            piv = piv[: len(rows_other)] - 1
-            dc = {"k": k, "others": others, "U11": np.triu(c[:rank, :rank]), "local1": piv[:rank],
-                  "local_dropped1": piv[rank:], "pkey": None, "P": None, "diag_max": diag_max}
+            diag_max = float(np.max(np.diag(A))) + shift
+            A11 = A[np.ix_(rows_other, rows_other)] + shift * np.eye(len(rows_other))
+            U11, local1, local_dropped1 = _pivoted_cholesky(A11)
+            dc = {"k": k, "others": others, "U11": U11, "local1": local1, "shift": shift,
+                  "local_dropped1": local_dropped1, "pkey": None, "P": None, "diag_max": diag_max}
             self._drag = dc
         dc["kept1"] = rows_other[dc["local1"]]
         dc["dropped1"] = rows_other[dc["local_dropped1"]]
@@ -581,11 +664,11 @@ class Warper:
                 dc["pkey"] = keys[k]
             return dc["P"] @ Tk.T
 
-        A22 = Tk @ a0_full[sk, sk] @ Tk.T
+        A22 = Tk @ a0_full[sk, sk] @ Tk.T + shift * np.eye(len(rows_k))
         return rows_k, coupling, A22, dc["diag_max"]
 
-    def _factor_rows(self, full_A, r, owners, compiled, drag=None):
-        """Pivoted Cholesky of ``A``: the independent rows, the dependent ones, and a solver.
+    def _factor_rows(self, full_A, shift, drag=None):
+        """Rank-revealing factor of ``A`` (+ ``shift I``): kept rows, dependent rows, a solver.
 
         ``drag`` (see :meth:`_drag_factor`) reuses the factor of every row but those of the
         one constraint being dragged, and never builds the whole of ``A``.
@@ -593,18 +676,14 @@ class Warper:
         if drag is not None:
             return self._drag_factor(*drag)
         A = full_A()
-        m = A.shape[0]
-        diag_max = float(np.max(np.diag(A)))
-        if not diag_max > 0:
-            self._raise_conflict(np.arange(m), r, owners, compiled, None, None, border_only=True)
-        c, piv, rank, info = lapack.dpstrf(A, tol=1e-10 * diag_max, lower=0)
-        piv = piv[:m] - 1
-        U = np.triu(c[:rank, :rank])
+        if shift:
+            A = A + shift * np.eye(A.shape[0])
+        U, kept, dropped = _pivoted_cholesky(A)
 
         def a_solve(rhs):
             return _trsolve(U, _trsolve(U, rhs, trans=1))
 
-        return piv[:rank], piv[rank:], a_solve
+        return kept, dropped, a_solve
 
     def _drag_factor(self, rows_k, P, A22, diag_max):
         """Block factor for a drag of constraint ``k``: ``A11`` (all other rows) is kept.
@@ -616,7 +695,9 @@ class Warper:
         dc = self._drag
         W = P(dc)
         S = A22 - W.T @ W
-        c, piv, rank, info = lapack.dpstrf(S, tol=1e-10 * diag_max, lower=0)
+        # the same rank rule as the full factor, relative to the whole of A
+        c, piv, rank, info = lapack.dpstrf(S, tol=RANK_RTOL * (len(dc["kept1"]) + len(rows_k)) * diag_max, lower=0)
+        _check_info("dpstrf", info)
         piv = piv[: len(rows_k)] - 1
         U2 = np.triu(c[:rank, :rank])
         Wp = W[:, piv[:rank]]
@@ -635,18 +716,21 @@ class Warper:
         dropped = np.concatenate([dc["dropped1"], rows_k[piv[rank:]]])
         return order_kept, dropped, a_solve
 
-    def _saddle(self, full_A, B, r, owners, compiled, drag=None):
-        """Solve ``[[A, B], [B^T, 0]] [lam; a] = [r; 0]`` exactly, dropping dependent rows.
+    def _saddle(self, full_A, A_cols, B, r, drag=None, shift=0.0):
+        """Solve ``[[A, B], [B^T, 0]] [lam; a] = [t; 0]`` on the independent rows.
 
-        Dependent rows are allowed when consistent (two lines sharing a snapped endpoint);
-        inconsistent ones raise :class:`ConstraintConflict` naming the constraints involved.
+        The rank-revealing factor splits the rows into independent (kept) and dependent ones
+        (``C_d = W C_k`` to rounding, ``W = A_dk A_kk^-1``).  The dependent rows are met when
+        their right-hand side agrees, ``e = r_d - W r_k = 0``; otherwise the rows' misses are
+        shared in the least-squares sense: the kept rows aim at ``t = r_k + W^T y`` with
+        ``(I + W W^T) y = e``, which minimises the sum of squared misses (px) of kept and
+        dependent rows together, and everything independent is still met exactly.
         """
         m, nnull = B.shape
-        kept = np.zeros(m, dtype=bool)
         if m == 0:
-            return np.zeros(0), np.zeros(nnull), kept, None, None, np.eye(nnull)
-        order_kept, dropped, a_solve = self._factor_rows(full_A, r, owners, compiled, drag)
-        kept[order_kept] = True
+            return _Saddle(np.zeros(0), np.zeros(nnull), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                           None, np.eye(nnull), r.copy())
+        order_kept, dropped, a_solve = self._factor_rows(full_A, shift, drag)
 
         Bk = B[order_kept]
         if nnull and len(Bk):
@@ -658,57 +742,58 @@ class Warper:
             brank, vt = 0, np.zeros((0, nnull))
         Ub = vt[:brank].T  # (nnull, brank): the null-space motions the rows see
         Bt = Bk @ Ub
-        Y = a_solve(Bt)
+        Y = a_solve(Bt) if len(order_kept) else np.zeros((0, brank))
         S4 = Bt.T @ Y
 
         def dense_solve(rhs_rows):
             """(lam, a) for right-hand side ``rhs_rows`` (length m) on the kept rows."""
+            lam = np.zeros(m)
+            if not len(order_kept):
+                return lam, np.zeros(nnull)
             z = a_solve(rhs_rows[order_kept])
             at = np.linalg.solve(S4, Bt.T @ z) if brank else np.zeros(0)
-            lam = np.zeros(m)
             lam[order_kept] = z - Y @ at
             return lam, Ub @ at
 
-        lam, a = dense_solve(r)
+        target = r.copy()
+        if len(dropped):
+            if len(order_kept):
+                Wt = a_solve(A_cols(order_kept, dropped))  # (kept, dropped): W^T
+            else:
+                Wt = np.zeros((0, len(dropped)))
+            e = r[dropped] - Wt.T @ r[order_kept]
+            y = np.linalg.solve(np.eye(len(dropped)) + Wt.T @ Wt, e)
+            target[order_kept] += Wt @ y
+        lam, a = dense_solve(target)
+        free_null = vt[brank:].T if nnull else np.zeros((0, 0))
+        return _Saddle(lam, a, order_kept, dropped, dense_solve, free_null, target)
 
-        def conflict(miss_all):
-            """Raise if a dropped (dependent) row is not met by the solution: a contradiction."""
-            if not len(dropped):
-                return
-            miss = np.abs(miss_all[dropped])
-            scale = 1e-6 * max(1.0, float(np.abs(r).max()))
-            bad = np.flatnonzero(miss > scale)
-            if not len(bad):
-                return
-            i = dropped[bad[np.argmax(miss[bad])]]
-            w = a_solve(full_A()[order_kept, i])
-            involved = order_kept[np.abs(w) > 1e-6 * max(np.abs(w).max(), 1e-300)]
-            self._raise_conflict(
-                np.r_[i, involved], r, owners, compiled, float(miss.max()), i, border_only=not len(involved)
-            )
-
-        return lam, a, kept, dense_solve, conflict, vt[brank:].T if nnull else np.zeros((0, 0))
-
-    def _raise_conflict(self, rows, r, owners, compiled, miss, row, border_only=False):
-        ids = []
-        for k in rows:
-            cid = compiled[owners[k]].id
-            if cid not in ids:
-                ids.append(cid)
+    def _raise_conflict(self, conflicts, sol, owners, compiled, m):
+        ids = sorted(conflicts, key=lambda i: -conflicts[i])
+        miss = max(conflicts.values())
         names = ", ".join(str(i) for i in ids)
-        if border_only or (miss is not None and len(ids) == 1 and self.border != "free" and len(rows) == 1):
-            raise ConstraintConflict(
-                f"constraint {names} asks to move a point that the {self.border} border holds in place",
-                tuple(ids),
-                float("nan") if miss is None else miss,
-            )
-        if len(ids) == 1 and self.border != "free":
-            # its rows only disagree once the border's coordinates are held in place
-            msg = f"constraint {names} cannot hold together with the {self.border} border"
+        if self.border != "free" and len(ids) == 1:
+            if len(sol.kept) == 0:
+                msg = f"constraint {names} asks to move a point that the {self.border} border holds in place"
+            else:
+                # its rows only disagree once the border's coordinates are held in place
+                msg = f"constraint {names} cannot hold together with the {self.border} border"
         elif len(ids) == 1:
             msg = f"constraint {names} contradicts itself"
         else:
             msg = f"constraints {names} cannot all hold at once"
-        if miss is not None:
-            msg += f" (they disagree by {miss:.3g} px)"
-        raise ConstraintConflict(msg, tuple(ids), float("nan") if miss is None else miss)
+        msg += f" (they miss by up to {miss:.3g} px)"
+        raise ConstraintConflict(msg, tuple(ids), float(miss))
+
+
+@dataclass
+class _Saddle:
+    """The dense solve's outcome: multipliers, null-space motion, the row split, a re-solver."""
+
+    lam: np.ndarray
+    a: np.ndarray
+    kept: np.ndarray  # independent rows, in factor order
+    dropped: np.ndarray  # numerically dependent rows
+    dense_solve: object
+    free_null: np.ndarray  # null-space motions no row sees
+    target: np.ndarray  # right-hand side the kept rows are met to

@@ -120,6 +120,8 @@ class Warp:
     residuals : mapping constraint id -> largest distance (px) between where the constraint
         wants its samples and where they are.
     solve_time_ms : wall time of the solve that made this warp.
+    conflicts : mapping constraint id -> miss (px) of the constraints that contradict each
+        other (met in the least-squares sense instead); empty when all hold.
     """
 
     grid: Grid
@@ -128,6 +130,7 @@ class Warp:
     residuals: Mapping = field(default_factory=dict)
     solve_time_ms: float = float("nan")
     info: Mapping = field(default_factory=dict)
+    conflicts: Mapping = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         v = np.array(self.vertices, dtype=float, copy=True)
@@ -139,6 +142,7 @@ class Warp:
         object.__setattr__(self, "vertices", v)
         object.__setattr__(self, "residuals", MappingProxyType(dict(self.residuals)))
         object.__setattr__(self, "info", MappingProxyType(dict(self.info)))
+        object.__setattr__(self, "conflicts", MappingProxyType(dict(self.conflicts)))
 
     @classmethod
     def from_vertices(cls, grid: Grid, vertices: np.ndarray, **kwargs) -> "Warp":

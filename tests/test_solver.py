@@ -195,18 +195,29 @@ def test_shared_endpoint_is_fine_but_two_places_for_one_point_is_a_conflict():
     a = LinePair(((30.0, 30.0), (150.0, 40.0)), ((35.0, 35.0), (140.0, 50.0)), id="a")
     b = LinePair(((30.0, 30.0), (40.0, 160.0)), ((35.0, 35.0), (50.0, 150.0)), id="b")  # snapped common vertex
     warp = Warper(grid).solve([a, b])
-    assert warp.max_residual < 1e-6
+    assert warp.max_residual < 1e-6 and warp.conflicts == {}
     bad = LinePair(((30.0, 30.0), (40.0, 160.0)), ((38.0, 35.0), (50.0, 150.0)), id="b")
     with pytest.raises(ConstraintConflict) as err:
-        Warper(grid).solve([a, bad])
+        Warper(grid).solve([a, bad], strict=True)
     assert set(err.value.ids) == {"a", "b"}
     assert "a" in str(err.value) and "b" in str(err.value)
+    # not strict: the common vertex lands half way (least squares), both named with their miss
+    warp = Warper(grid).solve([a, bad])
+    assert set(warp.conflicts) == {"a", "b"}
+    assert warp.conflicts["a"] == pytest.approx(1.5, abs=1e-6) and warp.conflicts["b"] == pytest.approx(1.5, abs=1e-6)
+    np.testing.assert_allclose(warp(np.array([[30.0, 30.0]])), [[36.5, 35.0]], atol=1e-6)
+    assert len(warp.folded_cells) == 0
     p1 = PointPair((77.0, 66.0), (80.0, 60.0), id=1)
     p2 = PointPair((77.0, 66.0), (90.0, 60.0), id=2)
     with pytest.raises(ConstraintConflict) as err:
-        Warper(grid).solve([p1, p2, a])
+        Warper(grid).solve([p1, p2, a], strict=True)
     assert set(err.value.ids) == {1, 2}
-    assert err.value.residual == pytest.approx(10.0, rel=1e-6)
+    # the rule changed from "the first row wins, the other misses by 10 px" to least squares:
+    # each of the two misses by half the disagreement
+    assert err.value.residual == pytest.approx(5.0, rel=1e-6)
+    warp = Warper(grid).solve([p1, p2, a])
+    assert set(warp.conflicts) == {1, 2} and warp.residuals["a"] < 1e-5
+    np.testing.assert_allclose(warp(np.array([[77.0, 66.0]])), [[85.0, 60.0]], atol=1e-6)
 
 
 def test_more_rows_than_unknowns_is_reported():
@@ -214,16 +225,21 @@ def test_more_rows_than_unknowns_is_reported():
     rng = np.random.default_rng(2)
     pts = [PointPair(rng.uniform(0, 9, 2), rng.uniform(0, 9, 2), id=k) for k in range(5)]  # 10 rows
     with pytest.raises(ConstraintConflict) as err:
-        Warper(grid).solve(pts)
+        Warper(grid).solve(pts, strict=True)
     assert len(err.value.ids) >= 2
+    warp = Warper(grid).solve(pts)
+    assert len(warp.conflicts) >= 2 and np.all(np.isfinite(warp.vertices))
 
 
 def test_fixed_border_conflict_names_the_constraint():
     grid = Grid(10, 10, 10.0)
     corner = grid.vertices[0]
     with pytest.raises(ConstraintConflict, match="border") as err:
-        Warper(grid, border="fixed").solve([PointPair(corner, corner + 5, id="c")])
+        Warper(grid, border="fixed").solve([PointPair(corner, corner + 5, id="c")], strict=True)
     assert err.value.ids == ("c",)
+    warp = Warper(grid, border="fixed").solve([PointPair(corner, corner + 5, id="c")])
+    assert warp.conflicts == {"c": pytest.approx(5.0)}
+    np.testing.assert_allclose(warp.vertices, grid.vertices)
 
 
 def test_bad_input_is_refused_with_the_id():
@@ -294,8 +310,9 @@ def test_drags_reuse_the_factor_and_stay_exact():
     p = pairs[-1]
     pairs[-1] = LinePair(p.moving, ((60.0, 52.0), p.reference[1]), id=p.id)
     with pytest.raises(ConstraintConflict) as err:
-        warper.solve(pairs)
+        warper.solve(pairs, strict=True)
     assert set(err.value.ids) == {"a", "b"}
+    assert set(warper.solve(pairs).conflicts) == {"a", "b"}
 
 
 def test_a_line_along_a_fixed_border_names_the_border():
@@ -304,7 +321,7 @@ def test_a_line_along_a_fixed_border_names_the_border():
     # border coordinates that the fixed border holds
     pair = LinePair(((5.0, 0.5), (90.0, 0.5)), ((5.0, 8.0), (90.0, 8.0)), kind="linear", id=9)
     with pytest.raises(ConstraintConflict, match="border") as err:
-        Warper(grid, border="fixed", samples_per_cell=4).solve([pair])
+        Warper(grid, border="fixed", samples_per_cell=4).solve([pair], strict=True)
     assert err.value.ids == (9,)
 
 
