@@ -406,6 +406,44 @@ class Warper:
             self._rows_cache[c] = rw
         return rw
 
+    # --- no collapse ---------------------------------------------------------------------
+    def _collapses(self, compiled) -> bool:
+        """Whether the only similarities that meet every row shrink the photo to one point.
+
+        A similarity ``x(z) = t + s z`` meets the rows when ``G theta = d`` for ``theta =
+        (t, s)``.  If the photo shrunk to a point (``s = 0``) is among the solutions and no
+        solution has ``s != 0``, the least energy (zero) is only reached by collapsing: the
+        rows fix no scale (two converging ``vertical`` lines, an ``on-line`` line alone).  When
+        a non-degenerate similarity meets them (one point, one vertical line), the least-motion
+        tie-break already picks it.
+        """
+        blocks = []
+        for cc in compiled:
+            p = cc.samples
+            one, zero = np.ones(len(p)), np.zeros(len(p))
+            basis = np.stack([np.c_[one, zero], np.c_[zero, one], p, np.c_[-p[:, 1], p[:, 0]]], axis=2)  # (s, 2, 4)
+            blocks.append(cc.T @ basis.reshape(-1, 4))
+        G = np.concatenate(blocks)
+        d = np.concatenate([cc.d for cc in compiled])
+        scale = max(1.0, float(np.abs(G).max()))
+        theta, *_ = np.linalg.lstsq(G, d, rcond=None)
+        if float(np.abs(G @ theta - d).max()) > VISIBLE_PX:
+            return False  # no similarity meets the rows: they fix the shape, not only its scale
+        _, sv, vt = np.linalg.svd(G, full_matrices=True)
+        rank = int(np.sum(sv > 1e-9 * scale))
+        free = vt[rank:]  # (4 - rank, 4): similarity parameters the rows leave free
+        if free.shape[0] and float(np.abs(free[:, 2:]).max()) > 1e-9:
+            return False  # a free direction changes s: a non-degenerate solution exists
+        # every solution has the same s; collapse if that s is 0 (theta is minimum-norm)
+        return float(np.hypot(theta[2], theta[3])) <= 1e-9
+
+    def _scale_gauge(self):
+        """The scaling motion ``n_s`` (unit, orthogonal to translations) and ``K^-1 n_s``."""
+        if getattr(self, "_gauge_cache", None) is None:
+            n_s = self._N[:, 2].copy()
+            self._gauge_cache = (n_s, self._solve_full(n_s))
+        return self._gauge_cache
+
     # --- the solve -------------------------------------------------------------------------
     def solve(
         self, constraints: Iterable[Constraint], *, strict: bool = False, precision: float | None | str = "warper"
@@ -492,6 +530,7 @@ class Warper:
         sizes = [len(cc.d) for cc in compiled]
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         m = int(offsets[-1])
+        mc = m  # constraint rows; a gauge row (see _collapses) may follow them
         nnull = self._N.shape[1]
         sample_off = np.concatenate([[0], np.cumsum([2 * len(cc.samples) for cc in compiled])]).astype(int)
         if m:
@@ -505,14 +544,14 @@ class Warper:
             """The sparse rows ``T`` on all sample coordinates (built only when needed)."""
             if "T" not in lazy:
                 # rows of each T_k come sorted from np.nonzero, so CSR can be built directly
-                per_row = np.bincount(np.concatenate([rw.t_row + offsets[k] for k, rw in enumerate(rows)]), minlength=m)
+                per_row = np.bincount(np.concatenate([rw.t_row + offsets[k] for k, rw in enumerate(rows)]), minlength=mc)
                 lazy["T"] = sp.csr_matrix(
                     (
                         np.concatenate([rw.t_val for rw in rows]),
                         np.concatenate([rw.t_col + sample_off[k] for k, rw in enumerate(rows)]).astype(np.int32),
                         np.concatenate([[0], np.cumsum(per_row)]).astype(np.int32),
                     ),
-                    shape=(m, int(sample_off[-1])),
+                    shape=(mc, int(sample_off[-1])),
                 )
             return lazy["T"]
 
@@ -535,6 +574,27 @@ class Warper:
             return np.asarray(T[rows_i] @ np.asarray(T[cols_j] @ a0_full).T)
 
         drag = self._drag_plan(compiled, keys, offsets, sample_off, a0_full, m, full_A, full_T, shift)
+        if nnull and m and self._collapses(compiled):
+            # No collapse: the constraints are met by the photo shrunk to one point, so they
+            # leave its scale open and the least energy is at scale 0.  Hold the warp's
+            # component along the scaling motion at the identity's: one more row, n_s^T delta = 0.
+            n_s, y_s = self._scale_gauge()
+            cg = np.concatenate([rows_of[k] @ y_s[smp.dofs] for k, smp in enumerate(smps)])
+            base_A, base_cols = full_A, A_cols
+            drag, self._drag, self._last_changed = None, None, None
+
+            def full_A():
+                if "Ag" not in lazy:
+                    lazy["Ag"] = np.block([[base_A(), cg[:, None]], [cg[None, :], np.array([[n_s @ y_s]])]])
+                return lazy["Ag"]
+
+            def A_cols(rows_i, cols_j):
+                return full_A()[np.ix_(rows_i, cols_j)]
+
+            B = np.vstack([B, self._N.T @ n_s])
+            r = np.r_[r, 0.0]
+            m += 1
+        gauge = m > mc
         sol = self._saddle(full_A, A_cols, B, r, drag, shift)
         lam, a = sol.lam, sol.a
         kept = np.zeros(m, dtype=bool)
@@ -545,12 +605,16 @@ class Warper:
             # C^T lam; lam is zero on dropped rows, so every row may take part
             parts = [rows_of[k].T @ lam[offsets[k] : offsets[k + 1]] for k in range(len(smps))]
             rhs = np.bincount(all_dofs, weights=np.concatenate(parts) if parts else None, minlength=2 * self._n)
+            if gauge:
+                rhs = rhs + lam[mc] * n_s
             return self._solve_full(rhs.astype(float)) + self._N @ a
 
         def row_residual(delta):
             out = np.empty(m)
             for k, smp in enumerate(smps):
                 out[offsets[k] : offsets[k + 1]] = r[offsets[k] : offsets[k + 1]] - rows_of[k] @ delta[smp.dofs]
+            if gauge:
+                out[mc] = -(n_s @ delta)
             return out
 
         delta = back_substitute(lam, a)
@@ -566,12 +630,25 @@ class Warper:
         def system_residual():
             return final_miss + (sol.target - r) - shift * lam
 
-        while m and kept.any() and refinements < 4 and float(np.abs(system_residual()[kept]).max()) > tol:
-            dlam, da = sol.dense_solve(system_residual())
-            delta = delta + back_substitute(dlam, da)
-            lam = lam + dlam
-            refinements += 1
-            final_miss = row_residual(delta)
+        def refine(limit):
+            nonlocal delta, lam, final_miss, refinements
+            steps = 0
+            while m and kept.any() and steps < limit and float(np.abs(system_residual()[kept]).max()) > tol:
+                dlam, da = sol.dense_solve(system_residual())
+                delta = delta + back_substitute(dlam, da)
+                lam = lam + dlam
+                refinements += 1
+                steps += 1
+                final_miss = row_residual(delta)
+
+        refine(4)
+        if len(sol.dropped):
+            # The dependent rows' misses once the kept ones hold, measured on the refined solve
+            # (W itself carries the factor's rounding).  Beyond rounding they contradict: share.
+            e = final_miss[sol.dropped]
+            if float(np.abs(e).max()) > tol:
+                sol.target = sol.share(e)
+                refine(6)
         if nnull:
             # tie-break: null-space motion the constraints leave free moves the grid least
             Z = sol.free_null
@@ -581,7 +658,7 @@ class Warper:
 
         vertices = np.stack([self._g[: self._n] + delta[: self._n], self._g[self._n :] + delta[self._n :]], axis=1)
         # r - R delta = d - T p: each row's miss in px at the final vertices
-        miss_abs = np.abs(final_miss)
+        miss_abs = np.abs(final_miss[:mc])
         residuals = {
             cc.id: float(miss_abs[offsets[k] : offsets[k + 1]].max()) if sizes[k] else 0.0
             for k, cc in enumerate(compiled)
@@ -596,8 +673,9 @@ class Warper:
         t_end = time.perf_counter()
         self.last_stats = {
             "constraints": len(compiled),
-            "rows": m,
-            "rank": int(kept.sum()),
+            "rows": mc,
+            "rank": int(kept[:mc].sum()),
+            "scale_held": gauge,
             "new_vertices": new_vertices,
             "fresh_blocks": fresh_blocks,
             "refinements": refinements,
@@ -729,7 +807,7 @@ class Warper:
         m, nnull = B.shape
         if m == 0:
             return _Saddle(np.zeros(0), np.zeros(nnull), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                           None, np.eye(nnull), r.copy())
+                           None, np.eye(nnull), r.copy(), None)
         order_kept, dropped, a_solve = self._factor_rows(full_A, shift, drag)
 
         Bk = B[order_kept]
@@ -755,18 +833,18 @@ class Warper:
             lam[order_kept] = z - Y @ at
             return lam, Ub @ at
 
-        target = r.copy()
-        if len(dropped):
+        def share(e):
+            """Right-hand side of the kept rows that shares the dependent rows' misses ``e``."""
+            target = r.copy()
             if len(order_kept):
                 Wt = a_solve(A_cols(order_kept, dropped))  # (kept, dropped): W^T
-            else:
-                Wt = np.zeros((0, len(dropped)))
-            e = r[dropped] - Wt.T @ r[order_kept]
-            y = np.linalg.solve(np.eye(len(dropped)) + Wt.T @ Wt, e)
-            target[order_kept] += Wt @ y
-        lam, a = dense_solve(target)
+                y = np.linalg.solve(np.eye(len(dropped)) + Wt.T @ Wt, e)
+                target[order_kept] += Wt @ y
+            return target
+
+        lam, a = dense_solve(r)
         free_null = vt[brank:].T if nnull else np.zeros((0, 0))
-        return _Saddle(lam, a, order_kept, dropped, dense_solve, free_null, target)
+        return _Saddle(lam, a, order_kept, dropped, dense_solve, free_null, r.copy(), share)
 
     def _raise_conflict(self, conflicts, sol, owners, compiled, m):
         ids = sorted(conflicts, key=lambda i: -conflicts[i])
@@ -797,3 +875,4 @@ class _Saddle:
     dense_solve: object
     free_null: np.ndarray  # null-space motions no row sees
     target: np.ndarray  # right-hand side the kept rows are met to
+    share: object  # e -> target sharing the dependent rows' misses e in least squares
