@@ -338,7 +338,7 @@ def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = No
                 failures.append((index, cells, beta, sc.border, sc.kind, f"miss {worst:.3g} px"))
         else:
             counts["worst_px"] = max(counts["worst_px"], worst)
-        if progress is not None and counts["cases"] % 100 == 0:
+        if progress is not None and counts["cases"] % 50 == 0:
             progress(counts)
         if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
             break
@@ -351,13 +351,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m asapcore.robustness", description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", type=int, default=1000, help="consistent scenes to solve (default 1000)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-seconds", type=float, default=None, help="stop after this long and report what ran")
     args = parser.parse_args(argv)
 
     def progress(c):
         print(f"  {c['cases']} cases, {c['false_conflicts']} false conflicts, {c['misses']} misses > {HOLD_PX:g} px, "
               f"{c['errors']} errors", file=sys.stderr, flush=True)
 
-    counts = run(args.cases, args.seed, progress if sys.stderr.isatty() or args.cases > 500 else None)
+    counts = run(args.cases, args.seed, progress, args.max_seconds)
     print(f"{counts['cases']} consistent scenes (beta 1e-4..10, grids 10..201 cells, free/fixed/sliding borders) "
           f"in {counts['seconds']:.0f} s")
     print(f"scenes with no exact grid solution within the photo's size (oracle, not counted): {counts['inconsistent']}")
