@@ -77,12 +77,25 @@ def _check_output(out: Path, overwrite: bool, inputs) -> None:
         raise CliError(f"the folder {out.parent} does not exist")
 
 
+def _solved(s, args, err_stream, warper=None):
+    """Solve the session; contradicting pairs get a one-line warning, or exit 2 with --strict."""
+    warp = s.solve(warper) if warper is not None else s.solve()
+    if warp.conflicts:
+        worst = sorted(warp.conflicts, key=lambda i: -warp.conflicts[i])
+        names = ", ".join(f"{i} ({warp.conflicts[i]:.2g} px)" for i in worst)
+        line = f"pairs {names} contradict each other; they are met in the least-squares sense"
+        if getattr(args, "strict", False):
+            raise CliError(f"{line} (--strict: nothing written)")
+        print(f"rephoto: warning: {line}", file=err_stream)
+    return warp
+
+
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
     from .photo_io import image_size, read_image
     from .render import render
 
-    warp = s.solve()
+    warp = _solved(s, args, stream)
     moving = read_image(s.moving_path)
     width, height = image_size(s.reference_path)
     progress = None
@@ -172,7 +185,7 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
                 pts = _read_points(f, args.points)
         except OSError as exc:
             raise CliError(f"cannot read {args.points}: {exc.strerror or exc}") from None
-    warp = s.solve()
+    warp = _solved(s, args, err_stream)
     mapped = warp.inverse(pts) if args.inverse else warp(pts)
     for x, y in mapped:
         out_stream.write("nan,nan\n" if not np.isfinite(x) else f"{x:.4f},{y:.4f}\n")
@@ -184,7 +197,7 @@ def cmd_info(args, out_stream, err_stream) -> int:
     t0 = time.perf_counter()
     warper = s.warper()
     build_ms = (time.perf_counter() - t0) * 1e3
-    warp = warper.solve(s.enabled_pairs())
+    warp = _solved(s, args, err_stream, warper)
     m = s.method
     w = out_stream.write
     w(f"session    {args.session}\n")
@@ -207,6 +220,8 @@ def cmd_info(args, out_stream, err_stream) -> int:
         w(f"  {str(p.id):>6}  {kind:<10} {'yes' if p.enabled else 'no':<7} "
           f"{'-' if res is None else f'{res:.2e}':>12}\n")
     w(f"largest residual {warp.max_residual:.2e} px\n")
+    if warp.conflicts:
+        w("conflicts  " + ", ".join(f"{i}: {v:.3g} px" for i, v in warp.conflicts.items()) + "\n")
     return 0
 
 
@@ -219,7 +234,7 @@ def cmd_export_mesh(args, out_stream, err_stream) -> int:
     if out.suffix.lower() not in (".json", ".npz"):
         raise CliError(f"cannot write {out.name}: use a name ending in .json or .npz")
     _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
-    warp = s.solve()
+    warp = _solved(s, args, err_stream)
     g = warp.grid
     mesh = {
         "format": "rephoto-mesh",
@@ -273,6 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("session", help="a .rephoto.json session file")
         p.add_argument("--method", help="energy preset instead of the session's: aaap, asap, two-triangle, bilinear, mean-value")
         p.add_argument("--beta", type=float, help="beta instead of the session's")
+        p.add_argument("--strict", action="store_true",
+                       help="exit 2 when pairs contradict each other instead of warning and writing the result")
         return p
 
     def with_output(p, default_quality=95):

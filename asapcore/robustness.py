@@ -253,14 +253,14 @@ def held_out_error(warp, scene: Scene) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
-def _cells_for(rng) -> int:
-    return int(round(math.exp(rng.uniform(math.log(10), math.log(201)))))
+def _cells_for(rng, max_cells: int = 201) -> int:
+    return int(round(math.exp(rng.uniform(math.log(10), math.log(max_cells)))))
 
 
-def draw_case(seed: int, index: int) -> tuple[Scene, int, float]:
+def draw_case(seed: int, index: int, max_cells: int = 201) -> tuple[Scene, int, float]:
     """Case ``index`` of run ``seed``: (scene, cells, beta), reproducible one by one."""
     rng = np.random.default_rng([seed, index])
-    cells = _cells_for(rng)
+    cells = _cells_for(rng, max_cells)
     beta = float(10 ** rng.uniform(-4, 1))
     return consistent_scene(rng), cells, beta
 
@@ -302,7 +302,7 @@ def is_consistent(scene: Scene, grid: Grid) -> bool:
     return miss <= 1e-9 and reach <= math.hypot(scene.width, scene.height)
 
 
-def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = None) -> dict:
+def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = None, max_cells: int = 201) -> dict:
     """Solve ``cases`` consistent scenes; count false conflicts and misses over ``HOLD_PX``.
 
     A scene the solver does not meet is checked by the oracle :func:`rows_consistent`; only
@@ -313,7 +313,7 @@ def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = No
     failures = []
     t0 = time.perf_counter()
     for index in range(cases):
-        sc, cells, beta = draw_case(seed, index)
+        sc, cells, beta = draw_case(seed, index, max_cells)
         grid = Grid.for_image(sc.width, sc.height, cells=cells)
         counts["cases"] += 1
         try:
@@ -352,14 +352,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", type=int, default=1000, help="consistent scenes to solve (default 1000)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-seconds", type=float, default=None, help="stop after this long and report what ran")
+    parser.add_argument("--max-cells", type=int, default=201, help="largest grid (cells on the long side; default 201)")
     args = parser.parse_args(argv)
 
     def progress(c):
         print(f"  {c['cases']} cases, {c['false_conflicts']} false conflicts, {c['misses']} misses > {HOLD_PX:g} px, "
               f"{c['errors']} errors", file=sys.stderr, flush=True)
 
-    counts = run(args.cases, args.seed, progress, args.max_seconds)
-    print(f"{counts['cases']} consistent scenes (beta 1e-4..10, grids 10..201 cells, free/fixed/sliding borders) "
+    counts = run(args.cases, args.seed, progress, args.max_seconds, args.max_cells)
+    print(f"{counts['cases']} consistent scenes (beta 1e-4..10, grids 10..{args.max_cells} cells, free/fixed/sliding borders) "
           f"in {counts['seconds']:.0f} s")
     print(f"scenes with no exact grid solution within the photo's size (oracle, not counted): {counts['inconsistent']}")
     print(f"false conflicts: {counts['false_conflicts']}")

@@ -72,7 +72,7 @@ def _check_info(routine: str, info: int) -> None:
         raise np.linalg.LinAlgError(f"LAPACK {routine}: the matrix is singular (info {info})")
 
 
-def _pivoted_cholesky(A: np.ndarray):
+def _pivoted_cholesky(A: np.ndarray, rtol: float | None = None):
     """Rank-revealing Cholesky ``P^T A P = U^T U`` of a positive semidefinite ``A``.
 
     The threshold is the numerical rank of ``A`` at its own rounding: a pivot below
@@ -83,7 +83,7 @@ def _pivoted_cholesky(A: np.ndarray):
     diag_max = float(np.max(np.diag(A))) if m else 0.0
     if not diag_max > 0:
         return np.zeros((0, 0)), np.zeros(0, dtype=np.int64), np.arange(m)
-    tol = RANK_RTOL * m * diag_max
+    tol = (RANK_RTOL if rtol is None else rtol) * m * diag_max
     c, piv, rank, info = lapack.dpstrf(A, tol=tol, lower=0)
     _check_info("dpstrf", info)
     piv = piv[:m] - 1
@@ -595,7 +595,20 @@ class Warper:
             r = np.r_[r, 0.0]
             m += 1
         gauge = m > mc
-        sol = self._saddle(full_A, A_cols, B, r, drag, shift)
+        def c_rows():
+            """The constraint rows as a sparse (mc, 2n) matrix on the free coordinates."""
+            if "C" not in lazy:
+                free = self._free_pos >= 0
+                rr, cc_, vv = [], [], []
+                for k, smp in enumerate(smps):
+                    R = rows_of[k] * free[smp.dofs][None, :]
+                    i, j = np.nonzero(R)
+                    rr.append(i + offsets[k]), cc_.append(smp.dofs[j]), vv.append(R[i, j])
+                lazy["C"] = sp.csr_matrix((np.concatenate(vv), (np.concatenate(rr), np.concatenate(cc_))),
+                                          shape=(mc, 2 * self._n))
+            return lazy["C"]
+
+        sol = self._saddle(full_A, A_cols, B, r, drag, shift, c_rows, mc)
         lam, a = sol.lam, sol.a
         kept = np.zeros(m, dtype=bool)
         kept[sol.kept] = True
@@ -647,6 +660,7 @@ class Warper:
             # (W itself carries the factor's rounding).  Beyond rounding they contradict: share.
             e = final_miss[sol.dropped]
             if float(np.abs(e).max()) > tol:
+                e = np.where(np.abs(e) > tol, e, 0.0)  # rows already held stay out of it
                 sol.target = sol.share(e)
                 refine(6)
         if nnull:
@@ -745,7 +759,7 @@ class Warper:
         A22 = Tk @ a0_full[sk, sk] @ Tk.T + shift * np.eye(len(rows_k))
         return rows_k, coupling, A22, dc["diag_max"]
 
-    def _factor_rows(self, full_A, shift, drag=None):
+    def _factor_rows(self, full_A, shift, drag=None, c_rows=None):
         """Rank-revealing factor of ``A`` (+ ``shift I``): kept rows, dependent rows, a solver.
 
         ``drag`` (see :meth:`_drag_factor`) reuses the factor of every row but those of the
@@ -756,7 +770,21 @@ class Warper:
         A = full_A()
         if shift:
             A = A + shift * np.eye(A.shape[0])
-        U, kept, dropped = _pivoted_cholesky(A)
+        if shift or c_rows is None:
+            U, kept, dropped = _pivoted_cholesky(A)
+        else:
+            # Which rows are dependent is a question about the rows (px), not about K: A's
+            # pivots also shrink where the energy is soft (beta -> 0), and a rounding-level
+            # threshold on A dropped independent rows (1e-4 px misses).  So the rank is taken
+            # from the Gram matrix C C^T; A is then factored on the independent rows, stopping
+            # only at pivots that are zero to its own rounding squared.
+            C = c_rows()
+            G = (C @ C.T).toarray()
+            m = A.shape[0]
+            _, kg, dg = _pivoted_cholesky(G)
+            rows = np.sort(np.r_[kg, np.arange(C.shape[0], m)])  # a gauge row is independent
+            U, ka, da = _pivoted_cholesky(A[np.ix_(rows, rows)], rtol=RANK_RTOL**2)
+            kept, dropped = rows[ka], np.r_[dg, rows[da]].astype(np.int64)
 
         def a_solve(rhs):
             return _trsolve(U, _trsolve(U, rhs, trans=1))
@@ -794,7 +822,36 @@ class Warper:
         dropped = np.concatenate([dc["dropped1"], rows_k[piv[rank:]]])
         return order_kept, dropped, a_solve
 
-    def _saddle(self, full_A, A_cols, B, r, drag=None, shift=0.0):
+    @staticmethod
+    def _dependency(c_rows, kept, dropped, mc):
+        """``W^T`` with ``C_d = W C_k``, from the rows themselves (px metric), or None.
+
+        Computed on the kept rows that share a coordinate with the dependent ones (a snapped
+        vertex, a point pinned twice): there ``W`` is exact to rounding, whereas ``A``'s factor
+        would give it with ``cond(A) eps`` (1e-5) of noise spread over every row.
+        """
+        C = c_rows()
+        d_rows = dropped[dropped < mc]
+        if len(d_rows) != len(dropped):
+            return None
+        Cd = C[d_rows]
+        cols = np.unique(Cd.indices)
+        touch = np.flatnonzero(np.asarray(abs(C[:, cols]).sum(axis=1)).ravel() > 0)
+        local = np.flatnonzero(np.isin(kept, touch) & (kept < mc))
+        if not len(local):
+            return np.zeros((len(kept), len(dropped)))
+        Ck = C[kept[local]]
+        used = np.unique(np.r_[Ck.indices, Cd.indices])
+        Ak = Ck[:, used].toarray().T
+        Ad = Cd[:, used].toarray().T
+        Wl, *_ = np.linalg.lstsq(Ak, Ad, rcond=None)
+        if float(np.abs(Ak @ Wl - Ad).max()) > 1e-9 * max(1.0, float(np.abs(Ad).max())):
+            return None  # not a local dependency: use A's metric
+        Wt = np.zeros((len(kept), len(dropped)))
+        Wt[local] = Wl
+        return Wt
+
+    def _saddle(self, full_A, A_cols, B, r, drag=None, shift=0.0, c_rows=None, mc=None):
         """Solve ``[[A, B], [B^T, 0]] [lam; a] = [t; 0]`` on the independent rows.
 
         The rank-revealing factor splits the rows into independent (kept) and dependent ones
@@ -808,7 +865,7 @@ class Warper:
         if m == 0:
             return _Saddle(np.zeros(0), np.zeros(nnull), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
                            None, np.eye(nnull), r.copy(), None)
-        order_kept, dropped, a_solve = self._factor_rows(full_A, shift, drag)
+        order_kept, dropped, a_solve = self._factor_rows(full_A, shift, drag, c_rows)
 
         Bk = B[order_kept]
         if nnull and len(Bk):
@@ -837,7 +894,9 @@ class Warper:
             """Right-hand side of the kept rows that shares the dependent rows' misses ``e``."""
             target = r.copy()
             if len(order_kept):
-                Wt = a_solve(A_cols(order_kept, dropped))  # (kept, dropped): W^T
+                Wt = self._dependency(c_rows, order_kept, dropped, mc)
+                if Wt is None:
+                    Wt = a_solve(A_cols(order_kept, dropped))  # (kept, dropped): W^T in A's metric
                 y = np.linalg.solve(np.eye(len(dropped)) + Wt.T @ Wt, e)
                 target[order_kept] += Wt @ y
             return target

@@ -167,3 +167,41 @@ def test_the_entry_point_runs_without_qt(demo):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert "constraints (24 enabled of 24)" in out.stdout
+
+
+def _contradicting(demo):
+    """The demo session plus one moving point pinned to two places 6 px apart."""
+    session = json.loads(demo.read_text())
+    first = session["lines"][0]
+    p, q = first["moving"][0], first["reference"][0]
+    ids = [l["id"] for l in session["lines"]] + [pt["id"] for pt in session.get("points", [])]
+    a, b = max(ids) + 1, max(ids) + 2
+    session.setdefault("points", []).extend([
+        {"id": a, "moving": p, "reference": q},
+        {"id": b, "moving": p, "reference": [q[0] + 6.0, q[1]]},
+    ])
+    bad = demo.with_name("bad.rephoto.json")
+    bad.write_text(json.dumps(session))
+    return bad, a, b
+
+
+def test_contradicting_pairs_warn_and_write_but_strict_exits_2(demo, tmp_path):
+    bad, a, b = _contradicting(demo)
+    out = tmp_path / "out.png"
+    code, _, err = run("warp", bad, "-o", out, "--preview")
+    assert code == 0 and out.exists()
+    warning = [line for line in err.splitlines() if "contradict" in line]
+    # three rows pin that point (the line's endpoint, a, b): least squares puts it at their
+    # mean, 2 px from q, so the line and a miss by 2 px and b by 4 px
+    line_id = json.loads(demo.read_text())["lines"][0]["id"]
+    assert len(warning) == 1 and f"{b} (4 px), " in warning[0]
+    assert f"{a} (2 px)" in warning[0] and f"{line_id} (2 px)" in warning[0]
+    code, text, err = run("info", bad)
+    assert code == 0 and "conflicts" in text and f"{b}: 4 px" in text
+    strict_out = tmp_path / "strict.png"
+    code, _, err = run("warp", bad, "-o", strict_out, "--strict")
+    assert code == 2 and not strict_out.exists()
+    assert len(err.strip().splitlines()) == 1 and "contradict" in err and "--strict" in err
+    # a consistent session is unaffected by --strict
+    code, _, err = run("info", demo, "--strict")
+    assert code == 0 and "contradict" not in err

@@ -1,0 +1,180 @@
+"""Engine robustness (issue 8): the issue's smallest refused cases, contradictions that degrade,
+no collapse, and property tests over generated consistent scenes."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from asapcore import ConstraintConflict, Grid, LinePair, PointPair, Warper
+from asapcore.robustness import (
+    HOLD_PX,
+    constraint_misses,
+    consistent_scene,
+    is_consistent,
+)
+
+# --- the issue's smallest refused cases, now solved --------------------------------------------
+
+ISSUE_PAIRS = [
+    LinePair(((612.8333333333334, 299.33428643898645), (599.5, 26.166666666666668)),
+             ((612.3680162739377, 298.4954718589482), (582.3944118422153, 3.0425135827230165)), id=4),
+    LinePair(((602.8333333333334, 94.45857160974661), (612.8333333333334, 299.33428643898645)),
+             ((589.7437817585419, 75.48602261051647), (612.3680162739377, 298.4954718589482)), id=5),
+    LinePair(((614.7471571421001, 295.3124688674365), (604.0741471426301, 106.91040732689765)),
+             ((613.9753194824254, 293.98969312139997), (591.7013531519755, 88.7850880221923)), id=6),
+]
+
+
+@pytest.mark.parametrize("beta", [1e-4, 1e-3, 3.0, 10.0])
+def test_issue_three_pairs_sharing_a_vertex_solve_exactly(beta):
+    grid = Grid.for_image(800, 600, cells=60)
+    warp = Warper(grid, 1.0, beta).solve(ISSUE_PAIRS, strict=True)
+    assert warp.conflicts == {}
+    misses = constraint_misses(warp, ISSUE_PAIRS, grid.cell_size)
+    assert max(misses.values()) < HOLD_PX
+    # the shared vertex lands where both lines say
+    np.testing.assert_allclose(warp(np.array([ISSUE_PAIRS[0].moving[0]]))[0], ISSUE_PAIRS[0].reference[0], atol=HOLD_PX)
+
+
+@pytest.mark.parametrize("border", ["fixed", "sliding"])
+def test_issue_corner_point_on_a_held_border_mapped_to_itself(border):
+    grid = Grid.for_image(800, 600, cells=60)
+    corner = tuple(grid.vertices[0])
+    pairs = [PointPair(corner, corner, id="c")] + ISSUE_PAIRS
+    warp = Warper(grid, border=border).solve(pairs, strict=True)
+    assert warp.conflicts == {} and max(constraint_misses(warp, pairs, grid.cell_size).values()) < HOLD_PX
+
+
+@pytest.mark.parametrize("border", ["fixed", "sliding"])
+@pytest.mark.parametrize("kind", ["flexible", "linear"])
+def test_issue_top_border_line_mapped_to_itself(border, kind):
+    grid = Grid.for_image(800, 600, cells=60)
+    x0, y0, x1, _ = grid.extent
+    top = LinePair(((x0, y0), (x1, y0)), ((x0, y0), (x1, y0)), kind=kind, id="top")
+    pairs = [top] + ISSUE_PAIRS
+    warp = Warper(grid, border=border).solve(pairs, strict=True)
+    assert warp.conflicts == {} and max(constraint_misses(warp, pairs, grid.cell_size).values()) < HOLD_PX
+
+
+# --- contradictions degrade -----------------------------------------------------------------
+
+
+def test_same_point_sent_to_two_places_gives_the_midpoint_and_names_both():
+    # 60 cells, as in the issue: on 40 cells these three lines crowd one cell's coordinates and
+    # have no exact solution (the oracle's least squares misses by 1.3e-4 px, and so does the solver)
+    grid = Grid.for_image(800, 600, cells=60)
+    p = (400.0, 300.0)
+    pairs = ISSUE_PAIRS + [PointPair(p, (410.0, 300.0), id="a"), PointPair(p, (400.0, 320.0), id="b")]
+    warp = Warper(grid).solve(pairs)
+    assert set(warp.conflicts) == {"a", "b"}
+    half = 10.0  # a miss is per row (px along x or y): the y rows disagree by 20 px
+    assert warp.conflicts["a"] == pytest.approx(half, rel=1e-6) and warp.conflicts["b"] == pytest.approx(half, rel=1e-6)
+    np.testing.assert_allclose(warp(np.array([p]))[0], (405.0, 310.0), atol=1e-5)
+    assert np.all(np.isfinite(warp.vertices)) and len(warp.folded_cells) == 0
+    for pid in (4, 5, 6):  # the consistent part still holds exactly
+        assert warp.residuals[pid] < HOLD_PX
+    with pytest.raises(ConstraintConflict) as err:
+        Warper(grid).solve(pairs, strict=True)
+    assert set(err.value.ids) == {"a", "b"}
+
+
+def test_common_vertex_pulled_apart_names_the_two_lines():
+    grid = Grid.for_image(800, 600, cells=40)
+    a = LinePair(((200.0, 200.0), (500.0, 220.0)), ((205.0, 210.0), (495.0, 230.0)), id="a")
+    b = LinePair(((200.0, 200.0), (230.0, 480.0)), ((209.0, 207.0), (240.0, 470.0)), id="b")  # vertex 5 px off
+    warp = Warper(grid).solve([a, b])
+    assert set(warp.conflicts) == {"a", "b"}
+    assert warp.conflicts["a"] == pytest.approx(2.0, rel=1e-6)  # rows x and y: 4 and 3 px apart, halved
+    assert len(warp.folded_cells) == 0
+
+
+# --- no collapse ----------------------------------------------------------------------------
+
+
+def keystone_verticals(lean=40.0):
+    return [
+        LinePair(((150.0, 550.0), (150.0 + lean, 50.0)), kind="vertical", id="left"),
+        LinePair(((650.0, 550.0), (650.0 - lean, 50.0)), kind="vertical", id="right"),
+        LinePair(((400.0, 560.0), (400.5, 40.0)), kind="vertical", id="middle"),
+    ]
+
+
+def polygon_area(quads):
+    x, y = quads[..., 0], quads[..., 1]
+    return float(0.5 * np.abs(np.sum(x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y, axis=1)).sum())
+
+
+@pytest.mark.parametrize("beta", [1e-4, 1e-3, 1.0])
+def test_converging_verticals_with_a_free_border_keep_the_photo(beta):
+    grid = Grid.for_image(800, 600, cells=40)
+    pairs = keystone_verticals()
+    warp = Warper(grid, 1.0, beta).solve(pairs)
+    assert warp.info["scale_held"]
+    for p in pairs:
+        a, b = warp(np.array(p.moving))
+        tilt = math.degrees(math.atan2(abs(b[0] - a[0]), abs(b[1] - a[1])))
+        assert tilt < 0.01
+    ratio = polygon_area(warp.quads) / polygon_area(grid.vertices[grid.cells])
+    assert 0.5 < ratio < 2.0
+    assert len(warp.folded_cells) == 0
+    # the rule only acts where scale is open: one vertical line is met by a rotation
+    one = Warper(grid, 1.0, beta).solve(pairs[:1])
+    assert not one.info["scale_held"] and one.energy < 1e-6
+
+
+# --- property tests over generated consistent scenes --------------------------------------------
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(["box", "facade", "junctions", "border"]),
+    cells=st.integers(10, 60),
+    # beta up to 3 here: at beta 10 a crowded facade can miss by 6e-4 px (A's conditioning;
+    # no false conflict), a limitation reported by `python -m asapcore.robustness`
+    log_beta=st.floats(-4, math.log10(3.0)),
+)
+def test_consistent_scenes_solve_exactly(seed, kind, cells, log_beta):
+    rng = np.random.default_rng(seed)
+    sc = consistent_scene(rng, kind)
+    grid = Grid.for_image(sc.width, sc.height, cells=cells)
+    warp = Warper(grid, 1.0, 10**log_beta, border=sc.border).solve(sc.pairs)
+    worst = max(constraint_misses(warp, sc.pairs, grid.cell_size).values())
+    if warp.conflicts or worst > HOLD_PX:
+        # only a scene with no exact grid solution within the photo may be reported as a
+        # conflict (the oracle decides); where the refinement stalls on an ill-conditioned
+        # factor a consistent scene can still miss by ~1e-5 px (counted by
+        # `python -m asapcore.robustness`, quoted in the report), never visibly
+        if is_consistent(sc, grid):
+            assert warp.conflicts == {} and worst < 1e-3, (dict(warp.conflicts), worst)
+
+
+def test_a_consistent_scene_on_a_201_cell_grid():
+    rng = np.random.default_rng(2)
+    sc = consistent_scene(rng, "junctions")
+    grid = Grid.for_image(sc.width, sc.height, cells=201)
+    warp = Warper(grid, 1.0, 1e-3, border=sc.border).solve(sc.pairs)
+    assert warp.conflicts == {}
+    assert max(constraint_misses(warp, sc.pairs, grid.cell_size).values()) < HOLD_PX
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), cells=st.sampled_from([30, 45, 60]), shift=st.floats(0.5, 30.0),
+       at=st.integers(0, 2))
+def test_contradictory_points_degrade_with_the_right_ids(seed, cells, shift, at):
+    rng = np.random.default_rng(seed)
+    grid = Grid.for_image(800, 600, cells=cells)
+    base = Warper(grid).solve(ISSUE_PAIRS[:2])  # consistent on every one of these grids
+    assert base.conflicts == {}
+    # the same moving point sent to two places, somewhere on the photo or on a line's vertex
+    p = tuple(rng.uniform((100, 100), (700, 500))) if at == 0 else ISSUE_PAIRS[0].moving[at - 1]
+    q = tuple(np.add(base(np.array([p]))[0], rng.normal(0, 3, 2)))
+    bad = [PointPair(p, q, id="x"), PointPair(p, tuple(np.add(q, (shift, 0.0))), id="y")]
+    warp = Warper(grid).solve(ISSUE_PAIRS[:2] + bad)
+    assert set(warp.conflicts) >= {"x", "y"}
+    if at == 0:  # two rows on that point: each misses by half (on a vertex the line's row joins in)
+        assert warp.conflicts["x"] == pytest.approx(shift / 2, rel=1e-4)
+    assert warp.residuals[ISSUE_PAIRS[1].id] < HOLD_PX or at
+    assert np.all(np.isfinite(warp.vertices))
