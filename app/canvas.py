@@ -273,7 +273,7 @@ class PairsItem(_ModelItem):
         font.setBold(True)
         painter.setFont(font)
         sel = model.selection
-        error_ids = set(model.result.error_ids) if model.result is not None and not model.result.ok else set()
+        error_ids = model.result.conflict_ids if model.result is not None else set()
         warp = model.warp
         opts = self.view.options
 

@@ -684,6 +684,11 @@ class MainWindow(QMainWindow):
             self.fold_label.setVisible(folds > 0)
         if result is not None and not result.ok:
             self.error_label.setText(f"Cannot solve: {result.error}. Showing the last warp that worked.")
+        elif result is not None and result.warp is not None and result.warp.conflicts:
+            c = result.warp.conflicts
+            names = ", ".join(str(i) for i in sorted(c, key=lambda i: -c[i]))
+            self.error_label.setText(f"Pairs {names} contradict each other (up to {max(c.values()):.2g} px): "
+                                     "met as closely as they allow.")
         else:
             self.error_label.setText("")
         self.reference_view._update_bounds()

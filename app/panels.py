@@ -121,7 +121,7 @@ class PairTable(QTableWidget):
     def _update_residuals(self) -> None:
         warp = self.model.warp
         result = self.model.result
-        bad = set(result.error_ids) if result is not None and not result.ok else set()
+        bad = result.conflict_ids if result is not None else set()
         self._syncing = True
         try:
             for row, pid in enumerate(self._ids):

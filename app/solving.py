@@ -99,6 +99,14 @@ class SolveResult:
         return self.error is None
 
     @property
+    def conflict_ids(self) -> set:
+        """Pairs to mark: those a failed solve names, or those the warp meets only in least squares."""
+        ids = set(self.error_ids) if not self.ok else set()
+        if self.warp is not None:
+            ids |= set(getattr(self.warp, "conflicts", {}))
+        return ids
+
+    @property
     def max_residual(self) -> float:
         return self.warp.max_residual if self.warp is not None else math.nan
 

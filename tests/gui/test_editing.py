@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from PySide6.QtWidgets import QTableWidget
 from PySide6.QtCore import QPointF, Qt
 from PySide6.QtTest import QTest
 
@@ -273,10 +274,17 @@ def test_status_bar_folds_and_conflicts(qtbot, aligned):
     conflict = replace(before, point_pairs=(PointPair(p, (250, 200), id=8), PointPair(p, (270, 210), id=9)))
     win.commit(before, conflict, "conflict")
     qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.session is conflict, timeout=10000)
-    assert not win.model.result.ok
-    assert set(win.model.result.error_ids) >= {8, 9}
-    assert "Cannot solve" in win.error_label.text()
-    assert win.model.good_result is good  # the last warp that worked stays on screen
+    # a contradiction no longer blanks the warp: it is solved in least squares, the pairs marked
+    result = win.model.result
+    assert result.ok and result.warp is not None
+    assert set(result.warp.conflicts) == {8, 9} and result.conflict_ids >= {8, 9}
+    assert win.model.good_result is result  # the least-squares warp is what the overlay shows
+    assert "contradict" in win.error_label.text() and "8" in win.error_label.text()
+    table = win.findChild(QTableWidget)
+    if table is not None:
+        texts = [table.item(r, 2).text() for r in range(table.rowCount()) if table.item(r, 2) is not None]
+        assert texts.count("conflict") == 2
+    assert good is not None
     win.undo()
     wait_for_state(qtbot, win)
     assert win.error_label.text() == ""
