@@ -38,7 +38,7 @@ PALETTE = [
     "#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6", "#bfef45",
     "#fabed4", "#469990", "#ffe119", "#9a6324", "#800000", "#aaffc3", "#808000", "#000075",
 ]
-KIND_MARK = {"flexible": "", "linear": "L", "vertical": "V", "horizontal": "H", "angle": "\u2220"}
+KIND_MARK = {"flexible": "", "linear": "L", "vertical": "V", "horizontal": "H", "angle": "\u2220", "on-line": "\u2194"}
 
 
 def pair_colour(pair_id) -> QColor:

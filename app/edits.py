@@ -39,7 +39,7 @@ __all__ = [
 
 SIDES = ("moving", "reference")
 #: kinds offered in the user interface, in menu order
-EDITABLE_KINDS = ("flexible", "linear", "vertical", "horizontal", "angle")
+EDITABLE_KINDS = ("flexible", "linear", "vertical", "horizontal", "angle", "on-line")
 
 Pair = LinePair | PointPair
 Point = tuple[float, float]

@@ -26,9 +26,10 @@ __all__ = [
     "clip_segment",
 ]
 
-#: flexible and linear tie a moving segment to a reference segment; vertical, horizontal and
-#: angle only ask the moving segment's image to be straight in that direction.
-LINE_KINDS = ("flexible", "linear", "vertical", "horizontal", "angle")
+#: flexible and linear tie a moving segment to a reference segment; on-line puts it on the
+#: reference *line* with both ends free to slide along it; vertical, horizontal and angle only
+#: ask the moving segment's image to be straight in that direction.
+LINE_KINDS = ("flexible", "linear", "vertical", "horizontal", "angle", "on-line")
 DIRECTION_KINDS = ("vertical", "horizontal", "angle")
 BORDER_CONDITIONS = ("free", "fixed", "sliding")
 
@@ -74,7 +75,9 @@ class LinePair:
     kind : {"flexible", "linear", "vertical", "horizontal", "angle"}
         ``flexible`` (default): samples slide along the reference line, endpoints pinned to
         the reference endpoints.  ``linear``: sample j goes to the j-th linear sample of the
-        reference segment.  ``vertical`` / ``horizontal`` / ``angle``: the samples stay on one
+        reference segment.  ``on-line``: every sample, the ends too, lands on the reference
+        segment's line, and the ends may slide along it (an edge whose ends are hidden or cut
+        by the frame; Hugin's straight-line control points).  ``vertical`` / ``horizontal`` / ``angle``: the samples stay on one
         straight line of that direction wherever it ends up (perspective correction).
     id : hashable
         Stable identity, used in messages and to recognise edits.
@@ -257,7 +260,13 @@ def compile_constraint(c: Constraint, box, cell_size: float, samples_per_cell: f
         rhs.append(value)
         names.append(name)
 
-    if c.kind in ("linear", "flexible"):
+    if c.kind == "on-line":
+        ra, rb = (np.asarray(p, dtype=float) for p in c.reference)
+        normal = _unit_normal(ra, rb)
+        offset = float(normal @ ra)
+        for j in range(s):
+            row({2 * j: normal[0], 2 * j + 1: normal[1]}, offset, f"sample {j} on line")
+    elif c.kind in ("linear", "flexible"):
         ra, rb = (np.asarray(p, dtype=float) for p in c.reference)
         target = ra[None, :] * (1 - t[:, None]) + rb[None, :] * t[:, None]
         normal = _unit_normal(ra, rb)

@@ -241,7 +241,7 @@ def constraint_misses(warp, pairs, cell_size: float, samples_per_cell: float = 1
             n = np.array([-(rb - ra)[1], (rb - ra)[0]]) / np.hypot(*(rb - ra))
             miss = np.abs((img - ra) @ n)
             ends = np.isclose(t, 0.0, atol=1e-12) | np.isclose(t, 1.0, atol=1e-12)
-            if ends.any():
+            if ends.any() and c.kind != "on-line":  # on-line ends slide along the line
                 miss[ends] = np.hypot(*(img[ends] - target[ends]).T)
         out[c.id] = float(miss.max())
     return out

@@ -37,7 +37,7 @@ Fields
     listed in :attr:`Session.missing` so that the user can be asked to find it.
 ``lines`` (optional, default ``[]``), each:
     ``id`` (required): a text or a whole number, unique among lines *and* points.
-    ``kind``: ``flexible`` (default), ``linear``, ``vertical``, ``horizontal`` or ``angle``.
+    ``kind``: ``flexible`` (default), ``linear``, ``vertical``, ``horizontal``, ``angle`` or ``on-line``.
     ``moving``: ``[[x0, y0], [x1, y1]]`` in moving-photo pixels (0-based, pixel centres at
     integers).  ``reference``: ``[[u0, v0], [u1, v1]]`` in reference pixels; required for
     flexible and linear, ``null`` (or absent) for vertical, horizontal and angle.

@@ -178,3 +178,37 @@ def test_contradictory_points_degrade_with_the_right_ids(seed, cells, shift, at)
         assert warp.conflicts["x"] == pytest.approx(shift / 2, rel=1e-4)
     assert warp.residuals[ISSUE_PAIRS[1].id] < HOLD_PX or at
     assert np.all(np.isfinite(warp.vertices))
+
+
+# --- on-line: the segment lands on the reference line, its ends slide ---------------------------
+
+
+def test_on_line_segment_lands_on_the_line_with_ends_free():
+    grid = Grid.for_image(800, 600, cells=40)
+    anchors = ISSUE_PAIRS[:2] + [
+        LinePair(((100.0, 500.0), (300.0, 520.0)), ((110.0, 505.0), (305.0, 530.0)), id="a"),
+    ]
+    # a roof line whose ends are hidden: its reference segment is shorter and shifted along it
+    moving = ((200.0, 150.0), (500.0, 170.0))
+    ref = ((260.0, 160.0), (380.0, 168.0))
+    on = LinePair(moving, ref, kind="on-line", id="roof")
+    warp = Warper(grid).solve(anchors + [on], strict=True)
+    assert constraint_misses(warp, [on], grid.cell_size)["roof"] < HOLD_PX  # every sample on the line
+    img = warp(np.array(moving))
+    ra, rb = np.array(ref)
+    # the ends were not pulled onto the reference ends (flexible would): they slid
+    assert np.hypot(*(img[0] - ra)) > 5.0 and np.hypot(*(img[-1] - rb)) > 5.0
+    flexible = Warper(grid).solve(anchors + [LinePair(moving, ref, id="roof")])
+    assert np.hypot(*(flexible(np.array([moving[0]]))[0] - ra)) < HOLD_PX
+
+
+@pytest.mark.parametrize("border", ["free", "fixed"])
+def test_a_single_on_line_segment_does_not_shrink_to_a_point(border):
+    grid = Grid.for_image(800, 600, cells=30)
+    moving = ((200.0, 300.0), (600.0, 320.0))
+    on = LinePair(moving, ((250.0, 330.0), (300.0, 335.0)), kind="on-line", id="l")
+    warp = Warper(grid, border=border).solve([on])
+    a, b = warp(np.array(moving))
+    ratio = np.hypot(*(b - a)) / np.hypot(*np.subtract(moving[1], moving[0]))
+    assert 0.5 < ratio < 2.0
+    assert warp.max_residual < HOLD_PX and len(warp.folded_cells) == 0

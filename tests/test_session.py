@@ -686,3 +686,18 @@ def test_solve_on_a_real_pair_meets_every_pair(tmp_path):
     # and a kept warper gives the same answer
     w = s.warper()
     np.testing.assert_allclose(s.solve(w).vertices, warp.vertices, atol=1e-9)
+
+
+def test_on_line_kind_round_trips(tmp_path):
+    from asapcore.session import Session, load, save
+    from asapcore import LinePair
+
+    src = Path(__file__).resolve().parents[1] / "resources" / "demo" / "demo.rephoto.json"
+    s = load(src)
+    first = s.line_pairs[0]
+    s = s.with_line(LinePair(first.moving, first.reference, kind="on-line", id=first.id))
+    out = tmp_path / "s.rephoto.json"
+    save(s, out)
+    again = load(out)
+    assert again.find(first.id).kind == "on-line"
+    assert '"kind": "on-line"' in out.read_text()

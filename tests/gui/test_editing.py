@@ -295,3 +295,18 @@ def test_status_bar_folds_and_conflicts(qtbot, aligned):
     wait_for_state(qtbot, win)
     assert win.model.good_result.folded > 0
     assert win.fold_label.isVisible() and "fold" in win.fold_label.text()
+
+
+def test_on_line_kind_by_its_shortcut(qtbot, aligned):
+    win = aligned
+    assert win.kind_actions["on-line"].shortcut().toString() == "Ctrl+6"
+    p = win.model.session.find(1).moving[0]
+    mouse(win.moving_view, "press", p)
+    mouse(win.moving_view, "release", p)
+    key(win.moving_view, Qt.Key.Key_6, CTRL)
+    assert win.model.session.find(1).kind == "on-line"
+    wait_for_state(qtbot, win)
+    result = win.model.result
+    assert result.ok and result.warp.conflicts == {}
+    combo = win.pair_table.cellWidget(win.pair_table.row_of(1), 1)
+    assert combo.currentText() == "on-line"
