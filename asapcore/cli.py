@@ -64,17 +64,18 @@ def _load(path: str, method: str | None = None, beta: float | None = None):
     return s
 
 
-def _check_output(out: Path, overwrite: bool, inputs) -> None:
-    for original in inputs:
-        try:
-            if out.resolve() == Path(original).resolve():
-                raise CliError(f"refusing to write {out}: it is one of the session's photos")
-        except OSError:
-            pass
-    if out.exists() and not overwrite:
-        raise CliError(f"{out} exists; choose another name or pass --overwrite")
-    if not out.parent.exists():
-        raise CliError(f"the folder {out.parent} does not exist")
+def _check_output(out: Path, overwrite: bool, inputs, kinds=("image",)) -> Path:
+    """The shared output guard (:mod:`asapcore.outputs`): inputs are the job's photos and session."""
+    from .outputs import check_output
+
+    return check_output(out, overwrite=overwrite, protected=inputs, kinds=kinds)
+
+
+def _refuse_empty(warp, mask) -> None:
+    """A collapsed warp or an empty render is not a result: say so instead of writing it."""
+    from .degenerate import check_warp
+
+    check_warp(warp, mask)
 
 
 def _warped(s, args, stream) -> tuple:
@@ -98,9 +99,9 @@ def cmd_warp(args, out_stream, err_stream) -> int:
     from .photo_io import write_image
 
     s = _load(args.session, args.method, args.beta)
-    out = Path(args.output)
-    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
     warp, moving, image, mask = _warped(s, args, err_stream)
+    _refuse_empty(warp, mask)
     if out.suffix.lower() in (".jpg", ".jpeg") and image.dtype == np.uint16:
         image = (image // 257).astype(np.uint8)  # JPEG is 8-bit; say so
         print("rephoto: JPEG holds 8 bits per channel; the 16-bit render was reduced", file=err_stream)
@@ -127,11 +128,11 @@ def cmd_composite(args, out_stream, err_stream) -> int:
     from .photo_io import read_image, to_uint8, write_image
 
     s = _load(args.session, args.method, args.beta)
-    out = Path(args.output)
-    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
     if not 0.0 <= args.opacity <= 1.0:
         raise CliError("--opacity must be between 0 and 1")
-    _, _, image, mask = _warped(s, args, err_stream)
+    warp, _, image, mask = _warped(s, args, err_stream)
+    _refuse_empty(warp, mask)
     reference = read_image(s.reference_path)
     picture = composite(reference.pixels, image, mask, mode=args.mode, opacity=args.opacity, size=args.checker_size)
     if out.suffix.lower() in (".jpg", ".jpeg"):
@@ -215,11 +216,10 @@ def cmd_export_mesh(args, out_stream, err_stream) -> int:
     from .render import sample_map
 
     s = _load(args.session, args.method, args.beta)
-    out = Path(args.output)
-    if out.suffix.lower() not in (".json", ".npz"):
-        raise CliError(f"cannot write {out.name}: use a name ending in .json or .npz")
-    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session),
+                        kinds=("mesh",))
     warp = s.solve()
+    _refuse_empty(warp, None)
     g = warp.grid
     mesh = {
         "format": "rephoto-mesh",
@@ -297,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     em.add_argument("--overwrite", action="store_true")
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
+    demo.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     return parser
 
 
@@ -324,7 +325,7 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
         if args.command == "demo":
             from . import demo
 
-            return demo.main(["-o", args.output])
+            return demo.main(["-o", args.output] + (["--overwrite"] if args.overwrite else []), out_stream, err_stream)
         parser.print_help(out_stream)
         return 0
     except RephotoError as exc:

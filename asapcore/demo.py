@@ -15,6 +15,8 @@ import numpy as np
 
 from .fig6 import CELL_PX, CELLS, FIG6_CASES, SIDE, apply_homography, fig6_setup, run_fig6
 from .grid import Grid
+from .outputs import OutputError, check_output
+from .photo_io import PhotoError, write_image
 from .render import render
 from .warp import Warp
 
@@ -70,24 +72,32 @@ def render_figure() -> tuple[np.ndarray, list]:
     return np.concatenate([top, bottom], axis=0), results
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, out_stream=None, err_stream=None) -> int:
+    out_stream = out_stream or sys.stdout
+    err_stream = err_stream or sys.stderr
     parser = argparse.ArgumentParser(prog="python -m asapcore.demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--output", default="fig6.png", help="PNG to write (default fig6.png)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     args = parser.parse_args(argv)
-    figure, results = render_figure()
-    out = Path(args.output)
-    if out.parent and not out.parent.exists():
-        out.parent.mkdir(parents=True)
-    if not cv2.imwrite(str(out), cv2.cvtColor(figure, cv2.COLOR_RGB2BGR)):
-        print(f"rephoto: could not write {out}", file=sys.stderr)
+    try:
+        out = check_output(args.output, overwrite=args.overwrite, kinds=("image",))
+    except OutputError as exc:
+        print(f"rephoto: {exc}", file=err_stream)
         return 2
-    print(f"{'boundary':<10} {'beta':>7} {'RMS to H px':>12} {'max to H px':>12} {'RMS to bilinear px':>19} {'max bend px':>12}")
+    figure, results = render_figure()
+    try:
+        write_image(out, figure)
+    except PhotoError as exc:
+        print(f"rephoto: {exc}", file=err_stream)
+        return 2
+    print(f"{'boundary':<10} {'beta':>7} {'RMS to H px':>12} {'max to H px':>12} {'RMS to bilinear px':>19} {'max bend px':>12}",
+          file=out_stream)
     for r in results:
         print(
             f"{r.kind:<10} {r.beta:7.0e} {r.rms_to_homography:12.2f} {r.max_to_homography:12.2f} "
-            f"{r.rms_to_bilinear:19.3f} {r.max_bend:12.3f}"
+            f"{r.rms_to_bilinear:19.3f} {r.max_bend:12.3f}", file=out_stream
         )
-    print(f"wrote {out}")
+    print(f"wrote {out}", file=out_stream)
     return 0
 
 
