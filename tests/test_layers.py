@@ -1,11 +1,9 @@
 """The core never imports Qt: checked by import-linter's contracts and by a clean interpreter."""
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,10 +22,11 @@ def test_importing_the_whole_core_loads_no_qt():
 
 
 def test_import_linter_contracts_hold():
-    exe = shutil.which("lint-imports")
-    if exe is None:
-        pytest.skip("import-linter is not installed (pip install -e .[test])")
+    """Run through this interpreter (not whatever ``lint-imports`` PATH finds); never skipped."""
+    code = "import sys; from importlinter.cli import lint_imports_command; sys.exit(lint_imports_command())"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    out = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True, env=env)
+    out = subprocess.run([sys.executable, "-c", code, "--no-cache"], cwd=ROOT, capture_output=True, text=True, env=env)
+    assert "No module named 'importlinter'" not in out.stderr, (
+        "import-linter is missing from this environment: pip install -e .[test]")
     assert out.returncode == 0, out.stdout + out.stderr
     assert "2 kept, 0 broken" in out.stdout
