@@ -500,6 +500,7 @@ class PhotoView(QGraphicsView):
     viewChanged = Signal()
     painted = Signal(int)
     filesDropped = Signal(list)
+    refused = Signal(str)  # an edit was refused (e.g. a click off the photo): a one-line message
     #: shortest time between two repaints caused by mouse moves alone
     REPAINT_MS = 16.0
 
@@ -511,6 +512,7 @@ class PhotoView(QGraphicsView):
         self.side = side
         self.setObjectName(f"{side}_view")
         self.controller = CanvasController(model, options, side, commit, detected_lines)
+        self.controller.refused = self.refused.emit
         self.setScene(QGraphicsScene(self))
         self.setBackgroundBrush(QColor(46, 46, 48))
         self.setFrameShape(QFrame.Shape.NoFrame)
@@ -758,6 +760,12 @@ class PhotoView(QGraphicsView):
         self._fitted = False
 
     # --- Qt events -------------------------------------------------------------------------
+    def scrollContentsBy(self, dx: int, dy: int) -> None:
+        # NoViewportUpdate mode: a scroll (pan, linked view, zoom anchor) would otherwise leave
+        # the old picture on screen until something else repaints
+        super().scrollContentsBy(dx, dy)
+        self.viewport().update()
+
     def resizeEvent(self, event) -> None:
         super().resizeEvent(event)
         if self._fitted:  # still showing the whole photo: keep doing so

@@ -11,7 +11,6 @@ from PySide6.QtWidgets import (
     QDialog,
     QDialogButtonBox,
     QDoubleSpinBox,
-    QFileDialog,
     QFormLayout,
     QHBoxLayout,
     QLabel,
@@ -25,6 +24,7 @@ from PySide6.QtWidgets import (
 )
 
 from .composites import COMPOSITES
+from .filedialogs import get_path
 
 __all__ = ["PHOTO_FILTER", "SESSION_FILTER", "NewSessionDialog", "ExportDialog", "ExportChoice", "WelcomePage"]
 
@@ -54,7 +54,7 @@ class _PathField(QWidget):
         self.setAcceptDrops(True)
 
     def _browse(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, self.caption, self.start_dir(), PHOTO_FILTER)
+        path = get_path(self, "open", self.caption, self.start_dir(), PHOTO_FILTER)
         if path:
             self.edit.setText(path)
 
@@ -177,7 +177,7 @@ class ExportDialog(QDialog):
 
     def _browse(self) -> None:
         ext = FORMATS[self.format.currentText()]
-        path, _ = QFileDialog.getSaveFileName(self, self.windowTitle(), self.path.text(), f"*{ext}")
+        path = get_path(self, "save", self.windowTitle(), self.path.text(), f"*{ext}")
         if path:
             self.path.setText(path)
 

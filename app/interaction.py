@@ -138,6 +138,8 @@ class CanvasController:
         self._commit = commit
         self._detected = detected_lines or (lambda side: None)
         self.drag: dict | None = None
+        #: called with a one-line message when an event is refused (the view shows it)
+        self.refused: Callable[[str], None] = lambda message: None
         #: last snap target during a drag, for drawing a marker: ((x, y), what) or None
         self.snap_marker = None
 
@@ -166,16 +168,26 @@ class CanvasController:
         return best or body
 
     def _clamp(self, side: str, xy):
-        """Moving-side points stay on the moving photo (the grid covers it, nothing beyond)."""
+        """Points stay on their photo: the grid covers only the moving photo, and a reference point
+        off the vintage photo has nothing to match there."""
         photo = self.model.photos.get(side)
-        if side != "moving" or photo is None:
+        if photo is None:
             return (float(xy[0]), float(xy[1]))
         x = min(max(xy[0], -0.5), photo.width - 0.5)
         y = min(max(xy[1], -0.5), photo.height - 0.5)
         return (float(x), float(y))
 
-    def propose(self, points, warp=None) -> list[tuple[float, float]]:
-        """Counterparts on the other side of ``points`` on this side, through the current warp."""
+    def on_photo(self, xy, slack: float = 0.0) -> bool:
+        """True when ``xy`` lies on this side's photo (within ``slack`` image pixels)."""
+        photo = self.model.photos.get(self.side)
+        if photo is None:
+            return False
+        return (-0.5 - slack <= xy[0] <= photo.width - 0.5 + slack
+                and -0.5 - slack <= xy[1] <= photo.height - 0.5 + slack)
+
+    def propose(self, points, warp=None, clamp: bool = True) -> list[tuple[float, float]]:
+        """Counterparts on the other side of ``points`` on this side, through the current warp
+        (kept on the other photo unless ``clamp`` is False: a view centre may lie off it)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         warp = warp if warp is not None else self.model.warp
         out = None
@@ -191,6 +203,8 @@ class CanvasController:
             out = fallback
         else:
             out = np.where(np.isfinite(out), out, fallback)
+        if not clamp:
+            return [(float(x), float(y)) for x, y in out]
         return [self._clamp(self.other, p) for p in out]
 
     def _snap(self, ev: Pointer, exclude=(), session=None):
@@ -223,6 +237,10 @@ class CanvasController:
                 self.drag = dict(kind="segment", before=session, pair_id=hit.pair_id, origin=pts, start=ev.xy,
                                  moved=False)
             return True
+        if not self.on_photo(ev.xy, ev.tolerance):
+            # a constraint off the photo would bend the warp for nothing the user can see
+            self.refused("Click on the photo: pairs cannot start outside it.")
+            return True
         start = self._snap(ev)
         self.drag = dict(kind="draw", before=session, start=start, warp=self.model.warp, pair_id=None,
                          tool=self.options.tool, moved=False)
@@ -247,8 +265,8 @@ class CanvasController:
             session = edits.move_parts(before, moves)
         elif d["kind"] == "segment":
             delta = (ev.x - d["start"][0], ev.y - d["start"][1])
-            if self.side == "moving":
-                photo = self.model.photos["moving"]
+            photo = self.model.photos.get(self.side)
+            if photo is not None:
                 xs = [p[0] for p in d["origin"]]
                 ys = [p[1] for p in d["origin"]]
                 dx = min(max(delta[0], -0.5 - min(xs)), photo.width - 0.5 - max(xs))

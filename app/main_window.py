@@ -13,7 +13,6 @@ from PySide6.QtWidgets import (
     QComboBox,
     QDockWidget,
     QDoubleSpinBox,
-    QFileDialog,
     QHBoxLayout,
     QLabel,
     QMainWindow,
@@ -36,6 +35,8 @@ from . import core, edits
 from .canvas import PhotoView
 from .commands import push_edit
 from .composites import composite
+from .exporting import OutputRefused, check_warp, collapse_reason, guard_export
+from .filedialogs import get_path
 from .dialogs import PHOTO_FILTER, PHOTO_SUFFIXES, SESSION_FILTER, ExportDialog, NewSessionDialog, WelcomePage
 from .model import COMPARISON_MODES, SessionModel, ViewOptions
 from .panels import MethodPanel, PairTable
@@ -157,6 +158,7 @@ class MainWindow(QMainWindow):
             self.splitter.addWidget(box)
             self.views[side].viewChanged.connect(lambda s=side: self._on_view_changed(s))
             self.views[side].filesDropped.connect(lambda paths, s=side: self._photos_dropped(paths, s))
+            self.views[side].refused.connect(lambda text: self.statusBar().showMessage(text, 5000))
             self.views[side].setContextMenuPolicy(Qt.ContextMenuPolicy.CustomContextMenu)
             self.views[side].customContextMenuRequested.connect(lambda pos, s=side: self._canvas_menu(s, pos))
         self.stack.addWidget(self.splitter)
@@ -202,7 +204,9 @@ class MainWindow(QMainWindow):
                 a.setShortcut(QKeySequence(shortcut))
         a.setCheckable(checkable)
         if slot is not None:
-            a.triggered.connect(slot)
+            # triggered(bool) would hand its `checked` flag to the slot's first parameter
+            # (export_warped(choice=False) failed so): slots are called without arguments
+            a.triggered.connect(lambda checked=False, f=slot: f())
         if name:
             a.setObjectName(name)
         if tip:
@@ -485,12 +489,14 @@ class MainWindow(QMainWindow):
 
     def ask_path(self, kind: str, caption: str, start: str = "", flt: str = "") -> str:
         """A file dialog: kind 'open' or 'save'; '' when cancelled (tests replace it)."""
-        start = start or self.last_folder()
-        if kind == "save":
-            path, _ = QFileDialog.getSaveFileName(self, caption, start, flt)
-        else:
-            path, _ = QFileDialog.getOpenFileName(self, caption, start, flt)
-        return path
+        return get_path(self, kind, caption, start or self.last_folder(), flt)
+
+    def ask_overwrite(self, path: str) -> bool:
+        """Yes/no: replace an existing file? (scripted runs and tests replace it)."""
+        answer = QMessageBox.question(self, "Replace the file?", f"{path} exists. Replace it?",
+                                      QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                                      QMessageBox.StandardButton.No)
+        return answer == QMessageBox.StandardButton.Yes
 
     def maybe_save(self) -> bool:
         """Before the session is closed: True to go on, False to stay (the user cancelled)."""
@@ -682,8 +688,11 @@ class MainWindow(QMainWindow):
             folds = good.folded
             self.fold_label.setText(f"\u26a0 {folds} cell{'s' if folds != 1 else ''} fold over")
             self.fold_label.setVisible(folds > 0)
+        reason = collapse_reason(result.warp) if result is not None and result.warp is not None else None
         if result is not None and not result.ok:
             self.error_label.setText(f"Cannot solve: {result.error}. Showing the last warp that worked.")
+        elif reason:
+            self.error_label.setText(f"Nothing to export yet: {reason}.")
         else:
             self.error_label.setText("")
         self.reference_view._update_bounds()
@@ -933,8 +942,14 @@ class MainWindow(QMainWindow):
             choice = dlg.choice()
         if not choice.path:
             return None
-        self.settings.setValue("paths/export_folder", os.path.dirname(os.path.abspath(choice.path)))
         session = self.model.session
+        try:
+            guard_export(choice.path, session, self.model.path, self.ask_overwrite)
+        except OutputRefused as exc:
+            if exc.message:
+                self._export_failed(exc.message)
+            return None
+        self.settings.setValue("paths/export_folder", os.path.dirname(os.path.abspath(choice.path)))
         ref, mov = self.model.photos["reference"], self.model.photos["moving"]
 
         def work(progress, cancelled):
@@ -949,6 +964,7 @@ class MainWindow(QMainWindow):
                                       progress=lambda f: progress(0.02 + 0.9 * f), cancel=cancelled)
             if image is None or cancelled():
                 return None
+            check_warp(solved.warp, mask)
             photo = mov.photo
             if choice.what == "warped":
                 out = image
@@ -1014,7 +1030,7 @@ class MainWindow(QMainWindow):
         other = "moving" if side == "reference" else "reference"
         dst = self.views[other]
         c = src.centre_scene()
-        mapped = src.controller.propose([(c.x(), c.y())])[0]
+        mapped = src.controller.propose([(c.x(), c.y())], clamp=False)[0]
         self._linking = True
         try:
             dst.set_zoom_and_centre(src.zoom(), QPointF(*mapped))

@@ -170,9 +170,9 @@ def test_export_composites(qtbot, window, photos, tmp_path):
 def test_export_refuses_to_overwrite_an_input_and_says_so(qtbot, window, photos):
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     before = open(photos[1], "rb").read()
-    outcome = _run_export(qtbot, window, window.export_warped, ExportChoice(photos[1], "warped"))
-    assert outcome[0] == "error"
-    assert window.errors and "original" in window.errors[-1][1]
+    window.ask_overwrite = lambda path: True  # even a confirmed overwrite may not touch a photo
+    assert window.export_warped(ExportChoice(photos[1], "warped")) is None  # refused before any work
+    assert window.errors and "session's photos" in window.errors[-1][1]
     assert open(photos[1], "rb").read() == before
 
 

@@ -1,0 +1,33 @@
+"""File dialogs: Qt's own widgets, never the platform's native dialog.
+
+A native dialog cannot be reached by tests or scripted runs (its widgets are not Qt's), and it
+looks different on every desktop; Qt's dialog behaves the same everywhere.  Each dialog gets the
+object name ``file_dialog`` so that a test can find it and fill its file name field.
+"""
+from __future__ import annotations
+
+from PySide6.QtWidgets import QFileDialog, QWidget
+
+__all__ = ["get_path", "make_dialog"]
+
+
+def make_dialog(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "") -> QFileDialog:
+    dlg = QFileDialog(parent, caption, start, flt)
+    dlg.setObjectName("file_dialog")
+    dlg.setOption(QFileDialog.Option.DontUseNativeDialog, True)
+    if kind == "save":
+        dlg.setAcceptMode(QFileDialog.AcceptMode.AcceptSave)
+        dlg.setFileMode(QFileDialog.FileMode.AnyFile)
+    else:
+        dlg.setAcceptMode(QFileDialog.AcceptMode.AcceptOpen)
+        dlg.setFileMode(QFileDialog.FileMode.ExistingFile)
+    return dlg
+
+
+def get_path(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "") -> str:
+    """The chosen file ('' when cancelled); kind is 'open' or 'save'."""
+    dlg = make_dialog(parent, kind, caption, start, flt)
+    if dlg.exec() != QFileDialog.DialogCode.Accepted:
+        return ""
+    files = dlg.selectedFiles()
+    return files[0] if files else ""
