@@ -14,9 +14,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rephoto gui", description="Open the Rephoto desktop application.")
     p.add_argument("session", nargs="?", help="a *.rephoto.json session to open")
     p.add_argument("--screenshot", metavar="OUT.png",
-                   help="open SESSION, wait for the first solve and render, save a picture of the window, quit")
+                   help="open SESSION (or the welcome panel without one), wait for the first solve and render, "
+                        "save a picture of the window, quit; never asks anything and leaves your settings alone")
     p.add_argument("--size", default="1500x900", help="window size WxH for --screenshot (default 1500x900)")
     p.add_argument("--timeout", type=float, default=90.0, help="seconds --screenshot waits at most (default 90)")
+    p.add_argument("--overwrite", action="store_true", help="--screenshot may replace an existing picture")
     p.add_argument("--selftest", action="store_true", help="start the window, then quit (for packaging checks)")
     return p
 
@@ -59,7 +61,10 @@ def make_application(argv=None):
 def _recovery_path() -> str:
     from PySide6.QtCore import QStandardPaths
 
-    folder = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation) or os.path.expanduser("~")
+    # GenericDataLocation + "Rephoto": AppDataLocation already ends in organisation/application,
+    # which gave a doubled Rephoto/Rephoto folder
+    base = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.GenericDataLocation)
+    folder = os.path.join(base, "Rephoto") if base else os.path.expanduser("~")
     os.makedirs(folder, exist_ok=True)
     return os.path.join(folder, "recovered.rephoto.json")
 
@@ -87,8 +92,68 @@ def _install_excepthook(window) -> None:
     sys.excepthook = hook
 
 
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size must look like 1500x900, not {text!r}") from None
+    if not (100 <= w <= 10000 and 100 <= h <= 10000):
+        raise ValueError(f"--size must be between 100x100 and 10000x10000, not {text!r}")
+    return w, h
+
+
+def _quit_on_sigint(app, window) -> None:
+    """Ctrl+C in the terminal quits (Qt's event loop would otherwise never let Python see it);
+    unsaved work is kept in the recovery file first."""
+    import signal
+
+    from PySide6.QtCore import QTimer
+
+    from . import core
+
+    def quit_now() -> None:
+        if window.model.dirty:
+            try:
+                path = _recovery_path()
+                core.save_session(window.model.session, path)
+                print(f"rephoto: interrupted; your unsaved work is in {path}", file=sys.stderr)
+            except Exception as exc:  # quitting must not fail
+                print(f"rephoto: interrupted; the work could not be saved: {exc}", file=sys.stderr)
+        else:
+            print("rephoto: interrupted", file=sys.stderr)
+        window.interrupted = True
+        window.shutdown()  # sets _closing: no unsaved-changes question
+        window.close()
+        app.quit()
+
+    signal.signal(signal.SIGINT, lambda *a: QTimer.singleShot(0, quit_now))
+    window._sigint_tick = QTimer(window)  # wakes the interpreter so that the handler runs
+    window._sigint_tick.timeout.connect(lambda: None)
+    window._sigint_tick.start(200)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    size = None
+    if args.screenshot:
+        try:
+            size = _parse_size(args.size)
+            if not args.timeout > 0:
+                raise ValueError("--timeout must be a positive number of seconds")
+        except ValueError as exc:
+            print(f"rephoto: {exc}", file=sys.stderr)
+            return 2
+    if args.session and not os.path.isfile(args.session):
+        print(f"rephoto: no such session file: {args.session}", file=sys.stderr)
+        return 2
+    if args.screenshot:
+        from asapcore.outputs import OutputError, check_output
+
+        try:  # the photos are checked too, once the session is read
+            check_output(args.screenshot, overwrite=args.overwrite, protected=[args.session], kinds="screenshot")
+        except OutputError as exc:
+            print(f"rephoto: {exc}", file=sys.stderr)
+            return 2
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY") and not os.environ.get("QT_QPA_PLATFORM"):
         if args.screenshot or args.selftest:
             os.environ["QT_QPA_PLATFORM"] = "offscreen"
@@ -97,46 +162,26 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 2
     app = make_application()
+    if args.screenshot:
+        from .scripted import screenshot_run
+
+        return screenshot_run(app, args.session, args.screenshot, size, args.timeout, args.overwrite)
+
     from PySide6.QtCore import QTimer
 
     from .main_window import MainWindow
 
     window = MainWindow()
-    status = {"code": 0}
-    if args.screenshot:
-        try:
-            w, h = (int(v) for v in args.size.lower().split("x"))
-        except ValueError:
-            print(f"rephoto: --size must look like 1500x900, not {args.size!r}", file=sys.stderr)
-            return 2
-        window.resize(w, h)
-    else:
+    window.interrupted = False
+    try:
         _install_excepthook(window)
-    if args.screenshot:
-        # a scripted run has nobody to click a dialog away: errors go to stderr instead
-        window.show_error = lambda title, text: (window.errors_shown.append((title, text)),
-                                                 print(f"rephoto: {title}: {text}", file=sys.stderr))
-    window.show()
-    if args.session:
-        if not window.open_session(args.session):
-            if args.screenshot:
-                window.shutdown()
-                return 2
-    if args.screenshot:
-
-        def done(ok: bool) -> None:
-            status["code"] = 0 if ok else 1
-            if ok:
-                print(args.screenshot)
-            else:
-                print("rephoto: the first solve and render did not arrive in time", file=sys.stderr)
-            window.model._saved = window.model.session  # nothing to ask about: this run only looks
-            window.close()
-            app.quit()
-
-        window.screenshot_when_ready(args.screenshot, args.timeout, done)
-    elif args.selftest:
-        QTimer.singleShot(300, window.close)
-    code = app.exec()
-    window.shutdown()
-    return status["code"] or code
+        _quit_on_sigint(app, window)
+        window.show()
+        if args.session:
+            window.open_session(args.session)
+        if args.selftest:
+            QTimer.singleShot(300, window.close)
+        code = app.exec()
+    finally:
+        window.shutdown()
+    return 130 if window.interrupted else code

@@ -1044,8 +1044,9 @@ class MainWindow(QMainWindow):
                           "warping of a square grid.</p><p>The vintage photo is the reference and stays fixed; "
                           "the modern photo is warped onto it.</p>")
 
-    def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None) -> None:
-        """Save a picture of the window once the first solve and render are on screen."""
+    def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None, save: bool = True) -> None:
+        """Save a picture of the window once the first solve and render are on screen
+        (``save=False``: only call ``on_done(ok)``, the caller saves)."""
         state = {"done": False}
 
         def finish(ok: bool) -> None:
@@ -1053,7 +1054,7 @@ class MainWindow(QMainWindow):
                 return
             state["done"] = True
             self.reference_view.painted.disconnect(check)
-            if ok:
+            if ok and save:
                 ok = self.grab().save(path)
             if on_done is not None:
                 on_done(ok)
