@@ -395,6 +395,17 @@ class PairsItem(_ModelItem):
                 painter.setPen(QPen(QColor(255, 60, 60), 1.2))
                 for e, r in zip(ends, ref):
                     painter.drawLine(dev(e), dev(r))
+            agreed = self.view.model.agreement.get(pair.id)
+            if agreed is not None and agreed.measured and agreed.confidence >= 0.15 and isinstance(pair, LinePair):
+                # the image evidence: how far the warped edge lies from the vintage one
+                seg = np.asarray(pair.reference if pair.reference is not None else ends, dtype=float)
+                mid = dev(seg.mean(axis=0))
+                painter.setFont(small)
+                text = f"\u27c2 {agreed.offset:+.1f} px {round(100 * agreed.confidence)}%"
+                path = self.text_path(text, small).translated(QPointF(mid.x() + 6, mid.y() - 6))
+                painter.strokePath(path, QPen(QColor(0, 0, 0, 200), 3))
+                good = abs(agreed.offset) < 1.0 or agreed.confidence < 0.4
+                painter.fillPath(path, QColor(170, 230, 170) if good else QColor(255, 170, 70))
             value = residuals.get(pair.id)
             if value is not None and value >= 0.05:  # hard constraints hold to ~0: say only what misses
                 mid = dev(np.mean(ends, axis=0))
@@ -567,9 +578,11 @@ class PhotoView(QGraphicsView):
         model.events.selection.connect(self._on_any)
         model.events.result.connect(self._on_result)
         model.events.photos.connect(self._on_photos)
+        model.events.agreement.connect(self._on_any)
         options.events.changed.connect(self._on_option)
 
     def disconnect_model(self) -> None:
+        self.model.events.agreement.disconnect(self._on_any)
         self.model.events.session.disconnect(self._on_session)
         self.model.events.selection.disconnect(self._on_any)
         self.model.events.result.disconnect(self._on_result)

@@ -106,6 +106,7 @@ class MainWindow(QMainWindow):
 
         self.worker = SolverWorker()
         self.worker.result_ready.connect(self._on_worker_result, Qt.ConnectionType.QueuedConnection)
+        self.worker.agreement_ready.connect(self._on_worker_agreement, Qt.ConnectionType.QueuedConnection)
         self.worker.start()
 
         self.setWindowIcon(icon("app"))
@@ -661,6 +662,7 @@ class MainWindow(QMainWindow):
             moving_size=(mov.width, mov.height), reference_size=(ref.width, ref.height),
             moving_display=mov.bgra if mov.bgra is not None else mov.display, preview_pixels=self.preview_pixels,
             moving_factor=mov.bgra_factor if mov.bgra is not None else 1.0,
+            reference_display=ref.display, moving_full=mov.display, settled=m.phase == "changed",
         ))
         return self._request_id
 
@@ -675,6 +677,12 @@ class MainWindow(QMainWindow):
         self._shown_id = result.request_id
         self.model.set_result(result)
         self.resultShown.emit(result)
+
+    def _on_worker_agreement(self, message) -> None:
+        """GUI thread (queued): edge offsets of the result on screen (older ones are dropped)."""
+        request_id, generation, values = message
+        if not self._closing and generation == self._generation and request_id == self._shown_id:
+            self.model.set_agreement(values)
 
     def _on_result(self, result) -> None:
         lab = self.status_labels

@@ -82,7 +82,9 @@ class SessionModel:
     """
 
     def __init__(self):
-        self.events = EmitterGroup("session", "selection", "path", "photos", "result", "dirty")
+        self.events = EmitterGroup("session", "selection", "path", "photos", "result", "dirty", "agreement")
+        #: {pair id: asapcore.agreement.Agreement} of the latest settled solve
+        self.agreement: dict = {}
         self.session = None
         self.path: str | None = None
         self.selection: Selection | None = None
@@ -105,6 +107,7 @@ class SessionModel:
         self.selection = None
         self.result = None
         self.good_result = None
+        self.agreement = {}
         self.phase = "changed"
         self.path = path
         self.events.path.emit(path)
@@ -133,6 +136,7 @@ class SessionModel:
         self.selection = None
         self.result = None
         self.good_result = None
+        self.agreement = {}
         self.photos = {"reference": None, "moving": None}
         self.events.path.emit(None)
         self.events.selection.emit(None)
@@ -178,6 +182,11 @@ class SessionModel:
         if result is not None and result.warp is not None:
             self.good_result = result
         self.events.result.emit(result)
+
+    def set_agreement(self, values: dict) -> None:
+        """The image-agreement figures of the pairs (see :mod:`asapcore.agreement`)."""
+        self.agreement = dict(values)
+        self.events.agreement.emit(self.agreement)
 
     @property
     def warp(self):

@@ -42,9 +42,15 @@ def _swatch(colour: QColor) -> QIcon:
 
 
 class PairTable(QTableWidget):
-    """Line and point pairs: number, colour, kind, residual, enabled."""
+    """Line and point pairs: number, colour, kind, edge offset, enabled.
 
-    COLUMNS = ("#", "kind", "residual", "on")
+    The third column is the image agreement of a line pair (:mod:`asapcore.agreement`): how far the
+    warped modern edge lies from the vintage edge along the segment, and how sure that is.  With
+    exact constraints the residual is 0 px by construction and says nothing; a stated precision or a
+    conflict still shows its miss there.
+    """
+
+    COLUMNS = ("#", "kind", "edge offset", "on")
     deleteRequested = Signal()
 
     def __init__(self, model: SessionModel, commit, parent=None):
@@ -70,8 +76,10 @@ class PairTable(QTableWidget):
         model.events.session.connect(self._on_session)
         model.events.result.connect(self._on_result)
         model.events.selection.connect(self._on_selection)
+        model.events.agreement.connect(self._on_result)
 
     def disconnect_model(self) -> None:
+        self.model.events.agreement.disconnect(self._on_result)
         self.model.events.session.disconnect(self._on_session)
         self.model.events.result.disconnect(self._on_result)
         self.model.events.selection.disconnect(self._on_selection)
@@ -129,11 +137,12 @@ class PairTable(QTableWidget):
                 if item is None:
                     continue
                 value = warp.residuals.get(pid) if warp is not None else None
-                text = "" if value is None else f"{value:.2f} px"
+                text, tip, colour = agreement_text(self.model.agreement.get(pid), value)
                 if pid in bad:
-                    text = "conflict"
+                    text, tip, colour = "conflict", "This pair contradicts others: the warp cannot hold it.", QColor("red")
                 item.setText(text)
-                item.setForeground(QColor("red") if pid in bad else self.palette().text().color())
+                item.setToolTip(tip)
+                item.setForeground(colour or self.palette().text().color())
         finally:
             self._syncing = False
 
@@ -181,6 +190,23 @@ class PairTable(QTableWidget):
             event.accept()
             return
         super().keyPressEvent(event)
+
+
+def agreement_text(agreement, residual: float | None):
+    """(cell text, tooltip, colour or None) of a pair's edge-offset cell."""
+    miss = f"; the constraint misses by {residual:.2f} px" if residual is not None and residual >= 0.05 else ""
+    if agreement is None:
+        return (f"{residual:.2f} px" if miss else ""), "Measured after the warp settles." + miss, None
+    if not agreement.measured or agreement.confidence < 0.15:
+        return "no clear edge", "The photos show no clear common edge along this segment" + miss + ".", QColor(140, 140, 140)
+    pct = round(100 * agreement.confidence)
+    # the sign: + is towards the right of the segment as drawn from its first endpoint, on screen
+    tip = (f"The warped modern edge lies {abs(agreement.offset):.2f} px off the vintage edge, across the "
+           f"segment ({'right' if agreement.offset > 0 else 'left'} of it, seen from its first endpoint; "
+           f"confidence {pct}%){miss}.")
+    colour = QColor(140, 140, 140) if agreement.confidence < 0.4 else (
+        QColor(240, 170, 60) if abs(agreement.offset) >= 1.0 else None)
+    return f"{agreement.offset:+.1f} px \u00b7 {pct}%", tip, colour
 
 
 class BetaSlider(QSlider):

@@ -50,6 +50,9 @@ class SolveRequest:
         large photo renders through the same warp expressed on a grid shrunk alike).
     preview_pixels : pixel budget of the overlay.
     submitted_at : ``time.perf_counter()`` when the edit happened (for latency figures).
+    reference_display, moving_full : the two photos' display copies (h, w, 3) uint8, read-only, for
+        the image-agreement figure (None: not measured).
+    settled : the session is not in the middle of a drag (only settled states are measured).
     """
 
     request_id: int
@@ -61,6 +64,9 @@ class SolveRequest:
     preview_pixels: int = PREVIEW_PIXELS
     submitted_at: float = field(default_factory=time.perf_counter)
     moving_factor: float = 1.0
+    reference_display: np.ndarray | None = None
+    moving_full: np.ndarray | None = None
+    settled: bool = False
 
 
 @dataclass(frozen=True, eq=False)

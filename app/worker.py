@@ -50,6 +50,8 @@ class SolverWorker(QThread):
     """
 
     result_ready = Signal(object)
+    #: (request_id, generation, {pair id: asapcore.agreement.Agreement}), after a settled solve
+    agreement_ready = Signal(object)
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -59,6 +61,7 @@ class SolverWorker(QThread):
         self._superseded = 0
         self.superseded_total = 0
         self.solver = Solver()  # touched only by run() once the thread started
+        self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
 
     def start(self, *args) -> None:
         _started.add(self)
@@ -105,6 +108,38 @@ class SolverWorker(QThread):
             if self.isInterruptionRequested():
                 return
             self.result_ready.emit(result)
+            self._measure_agreement(request, result)
+
+    def _newer_waiting(self) -> bool:
+        with self._cond:
+            return self._pending is not None or self.isInterruptionRequested()
+
+    def _grey(self, display):
+        from asapcore.agreement import to_grey
+
+        hit = self._greys.get(id(display))
+        if hit is None or hit[0] is not display:
+            if len(self._greys) > 4:
+                self._greys.clear()
+            hit = self._greys[id(display)] = (display, to_grey(display))
+        return hit[1]
+
+    def _measure_agreement(self, request: SolveRequest, result) -> None:
+        """After a settled solve, when nothing newer waits: the per-pair edge offsets (a drag never
+        waits for them: they are skipped while a drag goes on and abandoned when a request comes)."""
+        if (result.warp is None or not request.settled or request.reference_display is None
+                or request.moving_full is None or self._newer_waiting()):
+            return
+        from asapcore.agreement import pair_agreements
+
+        try:
+            values = pair_agreements(self._grey(request.reference_display), self._grey(request.moving_full),
+                                     result.warp, request.session.line_pairs, cancelled=self._newer_waiting)
+        except Exception:
+            _log.error("edge agreement:\n%s", traceback.format_exc())
+            return
+        if not self._newer_waiting():
+            self.agreement_ready.emit((request.request_id, request.generation, values))
 
     def stop(self) -> None:
         self.requestInterruption()

@@ -122,7 +122,7 @@ def _ncc_all(window: np.ndarray, moving: np.ndarray, width: int) -> np.ndarray:
 
 
 def edge_offset(reference_profiles: np.ndarray, warped_profiles: np.ndarray, step: float = STEP_PX,
-                search: float = SEARCH_PX, min_contrast: float = 0.01) -> Agreement:
+                search: float = SEARCH_PX, min_contrast: float = 0.003) -> Agreement:
     """The shift along the normal that best aligns two sets of perpendicular profiles.
 
     Parameters
@@ -158,9 +158,13 @@ def edge_offset(reference_profiles: np.ndarray, warped_profiles: np.ndarray, ste
     offset = (shifts[best] + frac) * step
     # distinctness: how much the best shift beats the next best candidate (another local peak,
     # as a repetitive pattern has); the slopes of the best peak itself are no rivals
-    inner = np.arange(1, len(mag) - 1)
-    peaks = inner[(mag[inner] >= mag[inner - 1]) & (mag[inner] >= mag[inner + 1]) & (inner != best)]
-    rival = float(mag[peaks].max()) if len(peaks) else 0.0
+    # of the same polarity: the other side of a bar or mullion, a few px away, matches with the
+    # opposite sign and is no rival
+    same = np.where(np.isfinite(scores), scores * math.copysign(1.0, scores[best]), 0.0).clip(min=0.0)
+    inner = np.arange(1, len(same) - 1)
+    peaks = inner[(same[inner] >= same[inner - 1]) & (same[inner] >= same[inner + 1]) & (inner != best)
+                  & (same[inner] > 0)]
+    rival = float(same[peaks].max()) if len(peaks) else 0.0
     confidence = max(0.0, peak) * float(np.clip(1.0 - max(0.0, rival) / max(peak, 1e-9), 0.0, 1.0))
     if best in (0, len(shifts) - 1):
         confidence = 0.0  # the true shift may lie beyond the search range
