@@ -430,14 +430,22 @@ class Loupe(QWidget):
         self.setAttribute(Qt.WidgetAttribute.WA_TransparentForMouseEvents)
         self.hide()
 
-    def show_at(self, scene_pt: QPointF, cursor_in_view: QPointF) -> None:
+    GAP = 36  # screen px between the endpoint and the loupe's nearest corner
+
+    def show_at(self, scene_pt: QPointF, cursor_in_view: QPointF | None = None) -> None:
+        """Show the loupe beside the endpoint (above-right of it, flipped where it would not fit),
+        near where the eye already is, never over the endpoint itself."""
         self.centre = QPointF(scene_pt)
         vp = self.view.viewport()
-        margin = 10
-        left = cursor_in_view.x() > vp.width() / 2
-        top = cursor_in_view.y() > vp.height() / 2
-        x = margin if left else vp.width() - self.SIZE - margin
-        y = margin if top else vp.height() - self.SIZE - margin
+        at = self.view.viewportTransform().map(QPointF(scene_pt))
+        x = at.x() + self.GAP
+        if x + self.SIZE > vp.width():
+            x = at.x() - self.GAP - self.SIZE
+        y = at.y() - self.GAP - self.SIZE
+        if y < 0:
+            y = at.y() + self.GAP
+        x = min(max(0.0, x), max(0.0, vp.width() - self.SIZE))
+        y = min(max(0.0, y), max(0.0, vp.height() - self.SIZE))
         self.move(int(x), int(y))
         if not self.isVisible():
             self.show()
@@ -493,6 +501,8 @@ class Loupe(QWidget):
         painter.drawLine(QPointF(c, c + 5), QPointF(c, c + 14))
         painter.setPen(QPen(QColor("white"), 2))
         painter.drawRect(QRect(1, 1, self.SIZE - 2, self.SIZE - 2))
+        # on a dark band: white text alone vanished on sky and white walls
+        painter.fillRect(QRect(2, self.SIZE - 22, self.SIZE - 4, 20), QColor(0, 0, 0, 190))
         painter.setPen(QColor("white"))
         painter.drawText(QRect(6, self.SIZE - 20, self.SIZE - 12, 16), Qt.AlignmentFlag.AlignLeft,
                          f"{cx:.1f}, {cy:.1f}   \u00d7{scale:.1f}")
@@ -558,6 +568,9 @@ class PhotoView(QGraphicsView):
                 self.scene().addItem(item)
                 z += 1
         self.loupe = Loupe(self)
+        self._loupe_timer = QTimer(self)
+        self._loupe_timer.setSingleShot(True)
+        self._loupe_timer.timeout.connect(lambda: self.loupe.hide() if self.controller.drag is None else None)
         self.last_paint_ms = 0.0
         self._last_paint_at = 0.0
         self._repaint_timer = QTimer(self)
@@ -868,6 +881,7 @@ class PhotoView(QGraphicsView):
             self._show_loupe(event)
             event.accept()
             return
+        self._take_focus_from_twin()
         self._hover_cursor(ev)
         super().mouseMoveEvent(event)
 
@@ -902,6 +916,19 @@ class PhotoView(QGraphicsView):
         p = pts[sel.part]
         self.loupe.show_at(QPointF(p[0], p[1]), event.position())
 
+    def _show_loupe_for_nudge(self) -> None:
+        """Arrow keys move an endpoint by a pixel or less: show where it went, briefly."""
+        sel = self.model.selection
+        if not self.options.loupe or sel is None or sel.part is None or self.model.session is None:
+            return
+        pair = edits.find_pair(self.model.session, sel.pair_id)
+        pts = edits.pair_points(pair, self.side) if pair is not None else None
+        if not pts:
+            return
+        p = pts[sel.part]
+        self.loupe.show_at(QPointF(p[0], p[1]))
+        self._loupe_timer.start(1200)
+
     def _hover_cursor(self, ev: Pointer) -> None:
         if self._space:
             return
@@ -935,6 +962,7 @@ class PhotoView(QGraphicsView):
                 0.1 if mods & Qt.KeyboardModifier.AltModifier else 1.0)
             dx, dy = steps[key]
             if self.controller.nudge(dx * amount, dy * amount):
+                self._show_loupe_for_nudge()
                 event.accept()
                 return
         super().keyPressEvent(event)
@@ -946,6 +974,21 @@ class PhotoView(QGraphicsView):
             event.accept()
             return
         super().keyReleaseEvent(event)
+
+    def _take_focus_from_twin(self) -> None:
+        """Keys (space to pan, zoom, arrows) act on the photo under the cursor: take the focus from
+        the other photo view (never from a text field or a dialog)."""
+        from PySide6.QtWidgets import QApplication
+
+        focused = QApplication.focusWidget()
+        if isinstance(focused, PhotoView) and focused is not self and focused.window() is self.window():
+            if focused._pan is None and focused.controller.drag is None:
+                focused._space = False
+                self.setFocus(Qt.FocusReason.MouseFocusReason)
+
+    def enterEvent(self, event) -> None:
+        self._take_focus_from_twin()
+        super().enterEvent(event)
 
     def focusOutEvent(self, event) -> None:
         self._space = False

@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (
     QProgressDialog,
     QPushButton,
     QSlider,
+    QSpinBox,
     QSplitter,
     QStackedWidget,
     QToolBar,
@@ -50,8 +51,9 @@ _log = logging.getLogger(__name__)
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 MAX_RECENT = 10
+# not "new_kind": a kind chosen for one photo's lines must not silently carry into the next session
 PERSISTED_OPTIONS = ("mode", "opacity", "flicker_hz", "show_mesh", "show_residuals", "linked", "snap", "loupe",
-                     "new_kind")
+                     "checker_px")
 
 
 def icon(name: str) -> QIcon:
@@ -371,7 +373,22 @@ class MainWindow(QMainWindow):
         self.flicker_spin.setValue(self.options.flicker_hz)
         self.flicker_spin.valueChanged.connect(lambda v: setattr(self.options, "flicker_hz", v))
         ct.addWidget(self.flicker_spin)
+        ct.addWidget(QLabel("  Squares "))
+        self.checker_spin = QSpinBox()
+        self.checker_spin.setObjectName("checker_spin")
+        self.checker_spin.setRange(4, 2000)
+        self.checker_spin.setSuffix(" px")
+        self.checker_spin.setToolTip("Checkerboard square size, in reference photo pixels")
+        self.checker_spin.setValue(self.options.checker_px)
+        self.checker_spin.valueChanged.connect(lambda v: setattr(self.options, "checker_px", v))
+        ct.addWidget(self.checker_spin)
         self.addToolBar(ct)
+        # a screen narrower than both toolbars gets the second on its own row, instead of its tail
+        # hidden behind a nearly invisible overflow button; the window never gets narrower than one
+        screen = self.screen().availableGeometry().width() if self.screen() is not None else 0
+        if 0 < screen * 0.9 < tb.sizeHint().width() + ct.sizeHint().width() + 40:
+            self.insertToolBarBreak(ct)
+        self.setMinimumWidth(min(max(tb.sizeHint().width(), ct.sizeHint().width()) + 24, 1000))
         self._refresh_recent()
 
     def _build_status_bar(self) -> None:
@@ -424,12 +441,13 @@ class MainWindow(QMainWindow):
             if screen is not None and screen.width() > 0:
                 w, h = min(w, int(screen.width() * 0.9)), min(h, int(screen.height() * 0.9))
             self.resize(w, h)
+            self.splitter.setStretchFactor(0, 1)
+            self.splitter.setStretchFactor(1, 1)
         state = self.settings.value("window/state")
         if state is not None:
             self.restoreState(state)
         split = self.settings.value("window/splitter")
-        if split is not None:
-            self.splitter.restoreState(split)
+        self._split_set = split is not None and self.splitter.restoreState(split)
 
     def _save_layout(self) -> None:
         s = self.settings
@@ -618,6 +636,8 @@ class MainWindow(QMainWindow):
             (self.act_tool_point if value == "point" else self.act_tool_line).setChecked(True)
         elif name == "new_kind":
             self.new_kind.setCurrentText(value)
+        elif name == "checker_px":
+            self.checker_spin.setValue(value)
         elif name == "linked" and value:
             self._on_view_changed("moving")
         act = getattr(self, f"act_{name}", None)
@@ -837,6 +857,7 @@ class MainWindow(QMainWindow):
 
     def start_session(self, session, path: str | None, saved: bool | None = None) -> None:
         self._generation += 1
+        self.options.new_kind = ViewOptions.DEFAULTS["new_kind"]  # every session starts with flexible lines
         self._shown_id = -1
         self.undo_stack.clear()
         self._loading = {}
@@ -847,6 +868,10 @@ class MainWindow(QMainWindow):
         self.model.open(session, path, saved)
         self._apply_view_state(session.view)
         self.stack.setCurrentWidget(self.splitter)
+        if not self._split_set:  # both photos get the same width at first (the moving view had a third)
+            self._split_set = True
+            total = sum(self.splitter.sizes()) or self.splitter.width()
+            self.splitter.setSizes([total // 2, total - total // 2])
         for warning in getattr(session, "warnings", ()):
             self.statusBar().showMessage(str(warning), 10000)
         missing = dict(getattr(session, "missing", {}))
@@ -1027,9 +1052,18 @@ class MainWindow(QMainWindow):
             v.one_to_one()
 
     def _zoom_focused(self, factor: float) -> None:
-        view = self.moving_view if self.moving_view.hasFocus() else self.reference_view
+        view = self._view_under_cursor() or (self.moving_view if self.moving_view.hasFocus() else self.reference_view)
         vp = view.viewport()
         view.zoom_by(factor, QPointF(vp.width() / 2, vp.height() / 2))
+
+    def _view_under_cursor(self):
+        from PySide6.QtGui import QCursor
+
+        for v in self.views.values():
+            vp = v.viewport()
+            if v.isVisible() and vp.rect().contains(vp.mapFromGlobal(QCursor.pos())):
+                return v
+        return None
 
     def _on_view_changed(self, side: str) -> None:
         if not self.options.linked or self._linking or not self.model.ready:

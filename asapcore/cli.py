@@ -268,6 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Re-photography with AAAP warping. Without a command (or with 'gui'), opens the app.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    # handled by app.launcher before this parser runs; listed so that the help shows it
+    sub.add_parser("gui", help="open the desktop application: rephoto gui [SESSION] [--screenshot OUT.png]",
+                   add_help=False)
 
     def with_session(p):
         p.add_argument("session", help="a .rephoto.json session file")
@@ -326,6 +329,8 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             from . import demo
 
             return demo.main(["-o", args.output] + (["--overwrite"] if args.overwrite else []), out_stream, err_stream)
+        if args.command == "gui":
+            raise CliError("the desktop application starts with the rephoto command: rephoto gui [SESSION]")
         parser.print_help(out_stream)
         return 0
     except RephotoError as exc:
