@@ -137,6 +137,8 @@ def test_ctrl_snaps_to_a_detected_line_segment(qtbot, aligned):
     normal = np.array([-d[1], d[0]])
     off = (on[0] + 2.5 * normal[0], on[1] + 2.5 * normal[1])
     start = (on[0] + 40 * normal[0] + 5, on[1] + 40 * normal[1] + 5)
+    if not win.moving_view.controller.on_photo(start):  # a drag cannot start off the photo
+        start = (on[0] - 40 * normal[0] + 5, on[1] - 40 * normal[1] + 5)
     drag(win.moving_view, line(start, off), modifiers=CTRL)
     end = np.array(win.model.session.find(4).moving[1])
     # the end lies on a detected segment (distance ~0), not where the mouse was (2.5 px off)
