@@ -85,6 +85,30 @@ class OverlayItem(_ModelItem):
         super().__init__(view)
         self._flicker_on = True
         self.drawn_request_id = -1
+        self._derived_key = None
+        self._derived_image = None
+
+    def _derived(self, result, mode: str):
+        """The normalised-difference or edge picture of ``result``'s overlay (made once per result)."""
+        key = (result.request_id, mode)
+        if self._derived_key == key:
+            return self._derived_image
+        ref = self.view.model.photos.get("reference")
+        ov = result.overlay
+        if ref is None or ov is None:
+            return None
+        import cv2
+
+        from asapcore.visual_diff import edge_overlay, luminance_difference
+
+        h, w = ov.shape[:2]
+        reference = ref.display if ref.display.shape[:2] == (h, w) else cv2.resize(ref.display, (w, h),
+                                                                                 interpolation=cv2.INTER_AREA)
+        mask = ov[..., 3] > 0
+        warped = np.ascontiguousarray(ov[..., 2::-1])  # BGRA premultiplied: RGB where covered
+        pic = luminance_difference(reference, warped, mask) if mode == "normalised" else edge_overlay(reference, warped, mask)
+        self._derived_key, self._derived_image = key, array_to_qimage(pic)
+        return self._derived_image
 
     @property
     def flicker_on(self) -> bool:
@@ -120,6 +144,10 @@ class OverlayItem(_ModelItem):
             x = self.view.swipe_x()
             painter.setClipRect(QRectF(target.left(), target.top(), x - target.left(), target.height()))
             painter.drawImage(target, img, source)
+        elif mode in ("normalised", "edges"):
+            picture = self._derived(result, mode)
+            if picture is not None:
+                painter.drawImage(target, picture, source)
         elif mode == "checkerboard":
             side = self.view.checker_side()
             exposed = option.exposedRect if option is not None else target

@@ -16,7 +16,9 @@ from .events import EmitterGroup
 
 __all__ = ["Selection", "LoadedPhoto", "SessionModel", "ViewOptions", "COMPARISON_MODES", "same_content"]
 
-COMPARISON_MODES = ("blend", "swipe", "difference", "flicker", "checkerboard")
+# "normalised" (luminance-normalised difference) and "edges" stay readable between a black-and-white
+# vintage print and a colour modern photo, where a plain difference shows mostly the tone gap
+COMPARISON_MODES = ("blend", "swipe", "difference", "flicker", "checkerboard", "normalised", "edges")
 
 
 @dataclass(frozen=True)

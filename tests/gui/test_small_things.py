@@ -140,3 +140,21 @@ def test_top_level_help_lists_gui(capsys):
 
     assert cli.main(["--help"], io.StringIO(), io.StringIO()) == 0
     assert "gui" in capsys.readouterr().out.split("positional arguments")[1]
+
+
+def test_normalised_difference_and_edge_modes_are_offered_and_drawn(qtbot, aligned):
+    win = aligned
+    combo = win.findChild(QComboBox, "mode_combo")
+    vp = win.reference_view.viewport()
+    shots = {}
+    for mode in ("blend", "normalised", "edges"):
+        assert combo.findText(mode) >= 0, f"no {mode} mode in the Compare box"
+        combo.setCurrentIndex(combo.findText(mode))
+        qtbot.wait(100)
+        shots[mode] = screen_pixels(vp).astype(int)
+    # the pair is aligned: the normalised difference is dark over the photo, the blend is not
+    photo = win.reference_view.mapFromScene(win.reference_view.photo_rect()).boundingRect()
+    inner = (slice(photo.top() + 10, photo.bottom() - 10), slice(photo.left() + 10, photo.right() - 10))
+    assert shots["normalised"][inner].mean() < 0.5 * shots["blend"][inner].mean()
+    edges = shots["edges"][inner]
+    assert np.all(edges == 255, axis=-1).sum() > 200  # edges of both photos coincide: white
