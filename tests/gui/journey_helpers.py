@@ -60,8 +60,9 @@ def toolbar_button(window, action):
     raise AssertionError(f"{_plain(action.text())!r} is on no toolbar")
 
 
-def on_next_modal(handler, timeout_s: float = 10.0):
-    """Run ``handler(dialog)`` once a modal dialog is up (call before what opens it).
+def on_next_modal(handler, timeout_s: float = 10.0, besides=None):
+    """Run ``handler(dialog)`` once a modal dialog is up (call before what opens it); ``besides``:
+    a dialog already up that is not the one to wait for (the parent of a nested dialog).
 
     Returns a dict whose "seen" entry holds the dialog (or None) and "error" any exception the
     handler raised (re-raise it in the test)."""
@@ -70,7 +71,7 @@ def on_next_modal(handler, timeout_s: float = 10.0):
 
     def poll():
         dlg = QApplication.activeModalWidget()
-        if dlg is not None and dlg.isVisible():
+        if dlg is not None and dlg.isVisible() and dlg is not besides:
             state["seen"] = dlg
             try:
                 handler(dlg)
