@@ -177,7 +177,7 @@ class ExportDialog(QDialog):
 
     def _browse(self) -> None:
         ext = FORMATS[self.format.currentText()]
-        path = get_path(self, "save", self.windowTitle(), self.path.text(), f"*{ext}")
+        path = get_path(self, "save", self.windowTitle(), self.path.text(), f"*{ext}", confirm_overwrite=False)
         if path:
             self.path.setText(path)
 

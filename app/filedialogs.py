@@ -11,22 +11,26 @@ from PySide6.QtWidgets import QFileDialog, QWidget
 __all__ = ["get_path", "make_dialog"]
 
 
-def make_dialog(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "") -> QFileDialog:
+def make_dialog(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "",
+                confirm_overwrite: bool = True) -> QFileDialog:
     dlg = QFileDialog(parent, caption, start, flt)
     dlg.setObjectName("file_dialog")
     dlg.setOption(QFileDialog.Option.DontUseNativeDialog, True)
     if kind == "save":
         dlg.setAcceptMode(QFileDialog.AcceptMode.AcceptSave)
         dlg.setFileMode(QFileDialog.FileMode.AnyFile)
+        dlg.setOption(QFileDialog.Option.DontConfirmOverwrite, not confirm_overwrite)
     else:
         dlg.setAcceptMode(QFileDialog.AcceptMode.AcceptOpen)
         dlg.setFileMode(QFileDialog.FileMode.ExistingFile)
     return dlg
 
 
-def get_path(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "") -> str:
-    """The chosen file ('' when cancelled); kind is 'open' or 'save'."""
-    dlg = make_dialog(parent, kind, caption, start, flt)
+def get_path(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "",
+             confirm_overwrite: bool = True) -> str:
+    """The chosen file ('' when cancelled); kind is 'open' or 'save'.  ``confirm_overwrite=False``
+    when the caller asks itself (the export asks once, after the output guard)."""
+    dlg = make_dialog(parent, kind, caption, start, flt, confirm_overwrite)
     if dlg.exec() != QFileDialog.DialogCode.Accepted:
         return ""
     files = dlg.selectedFiles()
