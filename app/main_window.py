@@ -32,7 +32,7 @@ from PySide6.QtWidgets import (
 
 import numpy as np
 
-from . import core, edits
+from . import assets, core, edits
 from .canvas import PhotoView
 from .commands import push_edit
 from .composites import composite
@@ -43,26 +43,22 @@ from .photos import detect_segments, load_photo
 from .solving import PREVIEW_PIXELS, SolveRequest, Solver
 from .worker import Job, SolverWorker
 
-__all__ = ["MainWindow", "icon", "demo_session_path", "RESOURCES"]
+__all__ = ["MainWindow", "icon", "demo_session_path"]
 
 _log = logging.getLogger(__name__)
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 MAX_RECENT = 10
 PERSISTED_OPTIONS = ("mode", "opacity", "flicker_hz", "show_mesh", "show_residuals", "linked", "snap", "loupe",
                      "new_kind")
 
 
 def icon(name: str) -> QIcon:
-    for folder in (Path(__file__).resolve().parent / "icons", RESOURCES / "icons"):
-        p = folder / f"{name}.svg"
-        if p.exists():
-            return QIcon(str(p))
-    return QIcon()
+    p = assets.icon_path(name)
+    return QIcon(str(p)) if p is not None else QIcon()
 
 
 def demo_session_path() -> Path:
-    return RESOURCES / "demo" / "demo.rephoto.json"
+    return assets.demo_session()
 
 
 def _is_photo(path: str) -> bool:
