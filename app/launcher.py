@@ -2,7 +2,8 @@
 
 ``rephoto`` and ``rephoto SESSION.rephoto.json`` open the window; ``rephoto gui [SESSION]
 [--screenshot OUT.png]`` too.  Any other first word is a core sub-command (``warp``,
-``composite``, ``map``, ``info``, ...), handled without importing Qt.
+``composite``, ``map``, ``info``, ...), handled without importing Qt.  ``rephoto --selftest``
+checks that the installation is whole (:mod:`app.selftest`).
 """
 from __future__ import annotations
 
@@ -22,6 +23,10 @@ def wants_gui(argv: list[str]) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--selftest"]:
+        from .selftest import main as selftest_main  # Qt, but only after checking its platform plugin
+
+        return selftest_main(argv[1:])
     if wants_gui(argv):
         from .gui import main as gui_main  # Qt is imported only here
 

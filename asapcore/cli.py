@@ -267,7 +267,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rephoto",
         description="Re-photography with AAAP warping. Without a command (or with 'gui'), opens the app.",
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"rephoto {__version__}")
+    # both are handled by the `rephoto` launcher before this parser; listed here for the help
+    parser.add_argument("--selftest", action="store_true",
+                        help="check that this installation is whole (Qt, icons, demo session, export), then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.add_parser("gui", help="open the desktop application ('rephoto gui --help' for its options)", add_help=False)
 
     def with_session(p):
         p.add_argument("session", help="a .rephoto.json session file")
@@ -325,6 +332,8 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             from . import demo
 
             return demo.main(["-o", args.output])
+        if args.command == "gui" or args.selftest:
+            raise CliError("the desktop application and --selftest are started by the 'rephoto' command")
         parser.print_help(out_stream)
         return 0
     except RephotoError as exc:
