@@ -107,7 +107,10 @@ def _check_demo(app, window, timeout_s: float) -> str:
     pairs = len(window.model.session.line_pairs)
     if not result.max_residual < 1.0:
         raise CheckFailed(f"the demo session solved badly: largest residual {result.max_residual:.2f} px")
-    return f"opened and solved ({pairs} line pairs, largest residual {result.max_residual:.2f} px)"
+    from asapcore import factor
+
+    backend = "CHOLMOD" if factor.HAVE_CHOLMOD else "SuperLU (cholespy is missing: slower)"
+    return f"opened and solved with {backend} ({pairs} line pairs, largest residual {result.max_residual:.2f} px)"
 
 
 def _check_export(app, window, folder: str, timeout_s: float) -> str:
