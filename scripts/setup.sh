@@ -9,6 +9,8 @@ cd "$(dirname "$0")/.."
 QT_LIBS="libegl1 libgl1 libglib2.0-0 libxkbcommon0 libfontconfig1 libdbus-1-3 libxkbcommon-x11-0
 libxcb-icccm4 libxcb-keysyms1 libxcb-cursor0 libxcb-image0 libxcb-randr0 libxcb-render-util0
 libxcb-shape0 libxcb-xkb1 libxcb-xinerama0"
+# the validators the packaging tests run on packaging/ (desktop entry, AppStream metainfo)
+QT_LIBS="$QT_LIBS desktop-file-utils appstream"
 if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = "0" ]; then
   missing=""
   for p in $QT_LIBS; do
