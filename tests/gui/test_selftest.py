@@ -101,3 +101,11 @@ def test_selftest_fails_clearly_without_the_qt_platform_plugin(tmp_path):
     assert run.returncode == 1  # not Qt's abort (134)
     assert "Qt platform plugin 'nosuchplatform' is missing" in run.stdout
     assert "nothing else was checked" in run.stdout
+
+
+def test_gui_selftest_is_the_same_selftest(tmp_path):
+    env = {**os.environ, "QT_QPA_PLATFORM": "nosuchplatform", "XDG_CONFIG_HOME": str(tmp_path / "config")}
+    run = subprocess.run([sys.executable, "-m", "app.launcher", "gui", "--selftest"], capture_output=True, text=True,
+                         cwd=ROOT, env=env, timeout=60)
+    assert run.returncode == 1
+    assert "self-test" in run.stdout and "Qt platform plugin 'nosuchplatform' is missing" in run.stdout
