@@ -10,8 +10,10 @@
   so the tree is left as it was.
 """
 import atexit
+import os
 import shutil
 import tempfile
+from pathlib import Path
 
 from setuptools import find_packages, setup
 from setuptools.command.build import build
@@ -40,8 +42,9 @@ class _EggInfoOutOfTree(egg_info):
         self.egg_base = _scratch_dir()
 
 
-# each folder of resources/ is named as a (data-only) package, so setuptools ships all of its files
-_DATA = [f"{APP}.resources"] + [f"{APP}.resources.{d}" for d in ("icons", "demo")]
+# every folder of resources/ is named as a (data-only) package, so that setuptools ships all its files
+_DATA = [".".join((APP, *Path(folder).parts)) for folder, _, _ in os.walk("resources")
+         if "__pycache__" not in folder]
 
 setup(
     packages=(find_packages(include=["asapcore", "asapcore.*"])

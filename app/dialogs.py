@@ -248,7 +248,7 @@ class WelcomePage(QWidget):
 
     def set_demo_available(self, available: bool) -> None:
         self.demo_button.setEnabled(available)
-        self.demo_button.setToolTip("" if available else "the demo session is not installed (rephoto --selftest says what is missing)")
+        self.demo_button.setToolTip("" if available else "the demo session is not installed (see rephoto --selftest)")
 
     def dragEnterEvent(self, event) -> None:
         if event.mimeData().hasUrls():

@@ -32,9 +32,13 @@ def wheel(tmp_path_factory):
 @pytest.mark.slow
 def test_the_wheel_carries_every_icon_and_the_demo(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    for icon in sorted((ROOT / "resources" / "icons").glob("*.svg")):
-        assert f"rephoto_app/resources/icons/{icon.name}" in names
-    for f in ("demo.rephoto.json", "dogman_front.png", "dogman_angle.png", "NOTICE.md"):
+    shipped = {f"rephoto_app/{p.relative_to(ROOT).as_posix()}" for p in (ROOT / "resources").rglob("*") if p.is_file()}
+    assert shipped - names == set()  # every file of resources/, wherever it sits
+    from app import assets
+
+    for icon in assets.ICONS:
+        assert f"rephoto_app/resources/icons/{icon}.svg" in names
+    for f in assets.DEMO_FILES:
         assert f"rephoto_app/resources/demo/{f}" in names
     # the GUI ships under a name that cannot collide with another project's top-level "app"
     assert not any(n.startswith("app/") for n in names)

@@ -52,7 +52,8 @@ def test_icons_at_every_size_are_square_and_drawn():
         assert 0.2 < (alpha > 0).mean() < 1.0  # a picture with a transparent margin, not a blank square
 
 
-@pytest.mark.skipif(shutil.which("appstreamcli") is None, reason="appstreamcli is not installed (apt install appstream)")
+@pytest.mark.skipif(shutil.which("appstreamcli") is None,
+                    reason="appstreamcli is not installed (apt install appstream)")
 def test_metainfo_validates_with_appstreamcli():
     run = subprocess.run(["appstreamcli", "validate", "--no-net", str(PACKAGING / f"{APP_ID}.metainfo.xml")],
                          capture_output=True, text=True, timeout=60)
