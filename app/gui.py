@@ -52,6 +52,8 @@ def make_application(argv=None):
         app = QApplication(list(argv) if argv is not None else [sys.argv[0]])
         app.setOrganizationName("Rephoto")
         app.setApplicationName("Rephoto")
+        # the desktop entry's name (packaging/): Wayland shells find the window's icon and menu entry by it
+        app.setDesktopFileName("org.rephoto.Rephoto")
         _dark_palette(app)
     return app
 

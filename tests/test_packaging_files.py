@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import configparser
+import os
 import shutil
 import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -27,6 +29,12 @@ def test_desktop_entry_starts_rephoto_with_the_app_icon():
     entry = _desktop_entry()
     assert entry["Type"] == "Application" and entry["Icon"] == APP_ID
     assert entry["Exec"].split()[0] == "rephoto" and "Graphics" in entry["Categories"].split(";")
+    code = ("from app.gui import make_application; a = make_application(); "
+            "print(a.desktopFileName(), a.applicationName())")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGING.parent,
+                         env={**os.environ, "QT_QPA_PLATFORM": "offscreen"}, timeout=60)
+    # Wayland shells match the window to this entry by the desktop file name, X11 ones by the class
+    assert run.stdout.split() == [APP_ID, entry["StartupWMClass"]], run.stderr
     mime = ET.parse(PACKAGING / f"{APP_ID}.mime.xml").getroot()
     types = [t.get("type") for t in mime.iter("{http://www.freedesktop.org/standards/shared-mime-info}mime-type")]
     assert entry["MimeType"].rstrip(";").split(";") == types
