@@ -270,11 +270,13 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"rephoto {__version__}")
-    # both are handled by the `rephoto` launcher before this parser; listed here for the help
+    # handled by app.launcher before this parser runs (it needs Qt); listed so that the help shows it
     parser.add_argument("--selftest", action="store_true",
                         help="check that this installation is whole (Qt, icons, demo session, export), then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.add_parser("gui", help="open the desktop application ('rephoto gui --help' for its options)", add_help=False)
+    # handled by app.launcher before this parser runs; listed so that the help shows it
+    sub.add_parser("gui", help="open the desktop application: rephoto gui [SESSION] [--screenshot OUT.png]",
+                   add_help=False)
 
     def with_session(p):
         p.add_argument("session", help="a .rephoto.json session file")
@@ -318,6 +320,8 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
     except SystemExit as exc:  # argparse already printed its one-line usage error
         return 0 if exc.code == 0 else 2
     try:
+        if args.selftest:
+            raise CliError("--selftest needs the desktop application: run it as 'rephoto --selftest'")
         if args.command == "warp":
             return cmd_warp(args, out_stream, err_stream)
         if args.command == "composite":
@@ -332,8 +336,6 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             from . import demo
 
             return demo.main(["-o", args.output])
-        if args.command == "gui" or args.selftest:
-            raise CliError("the desktop application and --selftest are started by the 'rephoto' command")
         parser.print_help(out_stream)
         return 0
     except RephotoError as exc:
