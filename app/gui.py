@@ -17,7 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="open SESSION, wait for the first solve and render, save a picture of the window, quit")
     p.add_argument("--size", default="1500x900", help="window size WxH for --screenshot (default 1500x900)")
     p.add_argument("--timeout", type=float, default=90.0, help="seconds --screenshot waits at most (default 90)")
-    p.add_argument("--selftest", action="store_true", help="the same as 'rephoto --selftest'")
+    p.add_argument("--selftest", action="store_true", help="start the window, then quit (for packaging checks)")
     return p
 
 
@@ -91,18 +91,16 @@ def _install_excepthook(window) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.selftest:
-        from .selftest import run
-
-        return run()
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY") and not os.environ.get("QT_QPA_PLATFORM"):
-        if args.screenshot:
+        if args.screenshot or args.selftest:
             os.environ["QT_QPA_PLATFORM"] = "offscreen"
         else:
             print("rephoto: no display found (set DISPLAY, or QT_QPA_PLATFORM=offscreen for scripted use)",
                   file=sys.stderr)
             return 2
     app = make_application()
+    from PySide6.QtCore import QTimer
+
     from .main_window import MainWindow
 
     window = MainWindow()
@@ -139,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             app.quit()
 
         window.screenshot_when_ready(args.screenshot, args.timeout, done)
+    elif args.selftest:
+        QTimer.singleShot(300, window.close)
     code = app.exec()
     window.shutdown()
     return status["code"] or code

@@ -23,10 +23,10 @@ def wants_gui(argv: list[str]) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["--selftest"]:
+    if argv[:1] == ["--selftest"] or argv[:2] == ["gui", "--selftest"]:
         from .selftest import main as selftest_main  # Qt, but only after checking its platform plugin
 
-        return selftest_main(argv[1:])
+        return selftest_main(argv[2:] if argv[0] == "gui" else argv[1:])
     if wants_gui(argv):
         from .gui import main as gui_main  # Qt is imported only here
 
