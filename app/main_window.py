@@ -32,8 +32,9 @@ from PySide6.QtWidgets import (
 
 import numpy as np
 
-from . import assets, core, edits
+from . import core, edits
 from .canvas import PhotoView
+from .assets import demo_session, icon_path  # not sorted above: keeps the import line others edit apart
 from .commands import push_edit
 from .composites import composite
 from .dialogs import PHOTO_FILTER, PHOTO_SUFFIXES, SESSION_FILTER, ExportDialog, NewSessionDialog, WelcomePage
@@ -53,12 +54,12 @@ PERSISTED_OPTIONS = ("mode", "opacity", "flicker_hz", "show_mesh", "show_residua
 
 
 def icon(name: str) -> QIcon:
-    p = assets.icon_path(name)
+    p = icon_path(name)
     return QIcon(str(p)) if p is not None else QIcon()
 
 
 def demo_session_path() -> Path:
-    return assets.demo_session()
+    return demo_session()
 
 
 def _is_photo(path: str) -> bool:

@@ -33,11 +33,12 @@ def _resources_without(tmp_path, *relative):
 def test_the_window_asks_only_for_icons_the_helper_finds(qtbot, settings, monkeypatch):
     from PySide6.QtGui import QIcon
 
+    from app import main_window
     from app.main_window import MainWindow
 
     asked = []
     real = assets.icon_path
-    monkeypatch.setattr(assets, "icon_path", lambda name: asked.append(name) or real(name))
+    monkeypatch.setattr(main_window, "icon_path", lambda name: asked.append(name) or real(name))
     win = MainWindow(settings=settings)
     qtbot.addWidget(win)
     try:
