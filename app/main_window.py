@@ -34,7 +34,7 @@ import numpy as np
 
 from . import core, edits
 from .canvas import PhotoView
-from .assets import demo_session, icon_path  # not sorted above: keeps the import line others edit apart
+from .assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
 from .commands import push_edit
 from .composites import composite
 from .dialogs import PHOTO_FILTER, PHOTO_SUFFIXES, SESSION_FILTER, ExportDialog, NewSessionDialog, WelcomePage
@@ -44,10 +44,12 @@ from .photos import detect_segments, load_photo
 from .solving import PREVIEW_PIXELS, SolveRequest, Solver
 from .worker import Job, SolverWorker
 
-__all__ = ["MainWindow", "icon", "demo_session_path"]
+__all__ = ["MainWindow", "icon", "demo_session_path", "RESOURCES"]
 
 _log = logging.getLogger(__name__)
 
+# where the installed resources are (app/assets.py); kept as a name for the modules that import it
+RESOURCES = resource_root()
 MAX_RECENT = 10
 PERSISTED_OPTIONS = ("mode", "opacity", "flicker_hz", "show_mesh", "show_residuals", "linked", "snap", "loupe",
                      "new_kind")
