@@ -3,7 +3,7 @@
 import sys
 from pathlib import Path
 
-from PyInstaller.utils.hooks import collect_submodules
+from PyInstaller.utils.hooks import collect_submodules, copy_metadata
 
 ROOT = Path(SPECPATH).resolve().parent
 sys.path.insert(0, str(ROOT))  # so that collect_submodules sees the repository's app/ and asapcore/
@@ -47,11 +47,16 @@ try:
 except (ImportError, AttributeError):  # another PyInstaller: a bigger bundle, still a working one
     print("rephoto.spec: cannot filter Qt plugins with this PyInstaller; the bundle keeps them all")
 
+# the bundled libraries' metadata and licence texts (their .dist-info folders), which their licences
+# ask a redistributor to pass on
+LICENCES = [m for d in ("PySide6_Essentials", "shiboken6", "numpy", "scipy", "opencv-contrib-python-headless",
+                        "cholespy", "Pillow", "tifffile", "threadpoolctl") for m in copy_metadata(d)]
+
 a = Analysis(
     [str(ROOT / "packaging" / "rephoto_main.py")],
     pathex=[str(ROOT)],
     # the resources at the place app/assets.py looks for them through importlib.resources
-    datas=[(str(ROOT / "resources"), "app/resources")],
+    datas=[(str(ROOT / "resources"), "app/resources")] + LICENCES,
     # imports by name that the analysis cannot see: asapcore loads some modules on first use, and
     # cholespy its extension (without which the solver quietly falls back to the slower SuperLU)
     hiddenimports=(collect_submodules("asapcore") + collect_submodules("app")
