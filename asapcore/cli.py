@@ -267,6 +267,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rephoto",
         description="Re-photography with AAAP warping. Without a command (or with 'gui'), opens the app.",
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"rephoto {__version__}")
+    # handled by app.launcher before this parser runs (it needs Qt); listed so that the help shows it
+    parser.add_argument("--selftest", action="store_true",
+                        help="check that this installation is whole (Qt, icons, demo session, export), then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     # handled by app.launcher before this parser runs; listed so that the help shows it
     sub.add_parser("gui", help="open the desktop application: rephoto gui [SESSION] [--screenshot OUT.png]",
@@ -315,6 +321,8 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
     except SystemExit as exc:  # argparse already printed its one-line usage error
         return 0 if exc.code == 0 else 2
     try:
+        if args.selftest:
+            raise CliError("--selftest needs the desktop application: run it as 'rephoto --selftest'")
         if args.command == "warp":
             return cmd_warp(args, out_stream, err_stream)
         if args.command == "composite":
