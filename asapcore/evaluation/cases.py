@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from .data import PlanarPair, apply_homography
-from .lines import detect_segments, select_segments
+from .lines import detect_segments, select_segments, trim
 from .scene import SKY, Scene
 
 __all__ = ["Case", "planar_case", "scene_case", "HELDOUT"]
@@ -53,11 +53,15 @@ def planar_case(pair: PlanarPair, max_lines: int, rng: np.random.Generator, held
     size1 = (grey.shape[1], grey.shape[0])
     H = pair.H
 
+    def ok(pts):
+        q = np.c_[pts, np.ones(len(pts))] @ H.T
+        w = np.where(q[:, 2:3] > 0, q[:, 2:3], 1.0)
+        return (q[:, 2] > 0) & _inside(q[:, :2] / w, size2, 2.0)
+
+    min_len = 0.06 * max(size1)
+
     def valid(seg):
-        t = np.linspace(0, 1, 5)[:, None]
-        pts = seg[0] * (1 - t) + seg[1] * t
-        q = np.c_[pts, np.ones(5)] @ H.T
-        return bool(np.all(q[:, 2] > 0) and np.all(_inside(q[:, :2] / q[:, 2:3], size2, 2.0)))
+        return trim(seg, ok, min_len)
 
     seg = select_segments(detect_segments(grey), max_lines, valid)
     carried = apply_homography(H, seg.reshape(-1, 2)).reshape(seg.shape)
@@ -78,37 +82,57 @@ def scene_case(scene: Scene, max_lines: int, rng: np.random.Generator, heldout: 
     size1 = (cam.width, cam.height)
 
     def plane_of(seg) -> int:
-        """The one plane under every sample of the segment and its surroundings, or SKY."""
-        t = np.linspace(0, 1, 15)[:, None]
-        pts = seg[0] * (1 - t) + seg[1] * t
-        k = None
-        for dx in (-3, 0, 3):
-            for dy in (-3, 0, 3):
-                xx = np.clip(np.round(pts[:, 0] + dx).astype(int), 0, cam.width - 1)
-                yy = np.clip(np.round(pts[:, 1] + dy).astype(int), 0, cam.height - 1)
-                ids = np.unique(lab[yy, xx])
-                if len(ids) != 1 or ids[0] == SKY or (k is not None and ids[0] != k):
-                    return SKY
-                k = int(ids[0])
-        return k
+        """The surface the segment lies on, or SKY.
 
-    def carry(seg, k):
-        t = np.linspace(0, 1, 15)[:, None]
+        Inside a surface both sides show the same plane; on a silhouette the edge belongs to
+        the nearer of the two sides (the sky is farthest); on a crease (facade meets ground)
+        it lies on both, and either carries it correctly.
+        """
+        t = np.linspace(0.1, 0.9, 9)[:, None]
         pts = seg[0] * (1 - t) + seg[1] * t
-        X, _ = scene.world_points(pts, np.full(len(pts), k))
-        return scene.visible_in_second(X, np.full(len(pts), k), margin=2.0)
+        d = seg[1] - seg[0]
+        n = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+        sides = []
+        for off in (3.0, -3.0):
+            q = pts + off * n
+            xx = np.clip(np.round(q[:, 0]).astype(int), 0, cam.width - 1)
+            yy = np.clip(np.round(q[:, 1]).astype(int), 0, cam.height - 1)
+            ids = np.unique(lab[yy, xx])
+            if len(ids) != 1:
+                return SKY
+            sides.append(int(ids[0]))
+        ks = [k for k in sides if k != SKY]
+        if not ks:
+            return SKY
+        if len(set(ks)) == 1:
+            return ks[0]
+        depth = []
+        for k in ks:
+            X, _ = scene.world_points(pts, np.full(len(pts), k))
+            depth.append(np.linalg.norm(X - np.asarray(cam.centre), axis=1).mean())
+        return ks[int(np.argmin(depth))]
+
+    min_len = 0.06 * max(size1)
+    planes = {}
 
     def valid(seg):
         k = plane_of(seg)
         if k == SKY:
-            return False
-        _, ok = carry(seg, k)
-        return bool(ok.all())
+            return None
+
+        def ok(pts):
+            X, _ = scene.world_points(pts, np.full(len(pts), k))
+            return scene.visible_in_second(X, np.full(len(pts), k), margin=2.0)[1]
+
+        out = trim(seg, ok, min_len)
+        if out is not None:
+            planes[out.tobytes()] = k
+        return out
 
     seg = select_segments(detect_segments(grey), max_lines, valid)
     carried = []
     for s in seg:
-        k = plane_of(s)
+        k = planes[s.tobytes()]
         X, _ = scene.world_points(s, np.full(2, k))
         carried.append(scene.second.project(X)[0])
     carried = np.array(carried).reshape(seg.shape)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..constraints import LinePair
 
-__all__ = ["detect_segments", "select_segments", "snap_endpoints", "make_pairs", "add_noise"]
+__all__ = ["detect_segments", "select_segments", "trim", "snap_endpoints", "make_pairs", "add_noise"]
 
 
 def detect_segments(grey: np.ndarray, min_length: float | None = None) -> np.ndarray:
@@ -33,17 +33,44 @@ def detect_segments(grey: np.ndarray, min_length: float | None = None) -> np.nda
     return seg[np.argsort(-length)]
 
 
-def select_segments(segments: np.ndarray, count: int, valid: Callable[[np.ndarray], bool] | None = None,
+def trim(seg: np.ndarray, ok: Callable[[np.ndarray], np.ndarray], min_length: float, samples: int = 41):
+    """The longest stretch of ``seg`` whose samples all pass ``ok`` (a mask function), or None.
+
+    A person marks only the part of an edge seen in both photos: a segment leaving the second
+    frame, or passing behind something there, is shortened to its longest usable stretch.
+    """
+    t = np.linspace(0, 1, samples)
+    pts = seg[0][None, :] * (1 - t[:, None]) + seg[1][None, :] * t[:, None]
+    good = np.asarray(ok(pts), dtype=bool)
+    best, start, run = (0, 0), None, 0
+    for i, g in enumerate(np.r_[good, False]):
+        if g and start is None:
+            start = i
+        elif not g and start is not None:
+            if i - start > best[1] - best[0]:
+                best = (start, i)
+            start = None
+    if best[1] - best[0] < 2:
+        return None
+    a, b = pts[best[0]], pts[best[1] - 1]
+    if np.linalg.norm(b - a) < min_length:
+        return None
+    return np.array([a, b])
+
+
+def select_segments(segments: np.ndarray, count: int, valid: Callable[[np.ndarray], "np.ndarray | None"] | None = None,
                     pool: int = 8) -> np.ndarray:
     """Up to ``count`` long, well-spread segments, in the order they were chosen.
 
-    From the ``pool * count`` longest valid segments, the longest is taken first and then each
+    ``valid`` returns the usable (possibly trimmed) segment or None.  From the ``pool * count``
+    longest valid segments, the longest is taken first and then each
     time the one whose midpoint lies farthest from the chosen ones, weighted by its length
     (``distance * sqrt(length)``), so that both spread and length count.
     """
     cand = []
     for s in segments:
-        if valid is None or valid(s):
+        s = s if valid is None else valid(s)
+        if s is not None:
             cand.append(s)
         if len(cand) >= pool * count:
             break

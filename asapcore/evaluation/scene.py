@@ -203,14 +203,18 @@ class Scene:
         return out, np.asarray(plane)
 
     def visible_in_second(self, X: np.ndarray, plane: np.ndarray, margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        """Second-view pixels of world points and whether each is seen there (same plane, in frame)."""
+        """Second-view pixels of world points and whether each is seen there.
+
+        Seen: in frame, in front of the camera, and nothing nearer on its ray (a point on the
+        silhouette of its plane counts as seen, as a person sees a building's edge).
+        """
         uv, depth = self.second.project(X)
         ok = np.isfinite(uv).all(axis=1) & (depth > 0) & self.second.inside(uv, margin)
         if ok.any():
-            idx = self.cast(self.second, uv[ok])[0]
-            seen = np.zeros(len(uv), dtype=bool)
-            seen[np.flatnonzero(ok)] = idx == plane[ok]
-            ok = seen
+            sel = np.flatnonzero(ok)
+            _, t, _, _, d = self.cast(self.second, uv[sel])
+            dist = np.linalg.norm(X[sel] - np.asarray(self.second.centre), axis=1) / np.linalg.norm(d, axis=1)
+            ok[sel] = t >= dist * (1 - 1e-6) - 1e-6
         return uv, ok
 
     def correspondences(self, pixels: np.ndarray):
