@@ -295,6 +295,13 @@ def build_parser() -> argparse.ArgumentParser:
     em = with_session(sub.add_parser("export-mesh", help="the deformed grid (.json) and a displacement map (.npz)"))
     em.add_argument("-o", "--output", required=True, help="mesh.json or mesh.npz")
     em.add_argument("--overwrite", action="store_true")
+    ev = sub.add_parser("evaluate", help="every method against ground-truth pairs and parallax scenes")
+    ev.add_argument("datadir", help="the data folder (hpatches_v_dogman, oxford_graf, cmp_homogr_subset)")
+    ev.add_argument("--quick", action="store_true", help="two pairs, one small scene, 4 and 8 lines (seconds)")
+    ev.add_argument("--output-dir", help="where evaluation.csv/.md go (default: the checkout's resources/figures)")
+    ex = sub.add_parser("experiments", help="the paper's figures and numbers as PNGs and results.md")
+    ex.add_argument("outdir", help="folder to write into (created if missing)")
+    ex.add_argument("--quick", action="store_true", help="smaller grids and renders (seconds)")
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
     return parser
@@ -321,6 +328,14 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             return cmd_info(args, out_stream, err_stream)
         if args.command == "export-mesh":
             return cmd_export_mesh(args, out_stream, err_stream)
+        if args.command == "evaluate":
+            from .evaluation import run as evaluation
+
+            return evaluation.main(args, out_stream, err_stream)
+        if args.command == "experiments":
+            from .experiments import run as experiments
+
+            return experiments.main(args, out_stream, err_stream)
         if args.command == "demo":
             from . import demo
 

@@ -165,7 +165,7 @@ def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=6
     remaining rows only.  Returns ``(candidate, {candidate index: RMS miss})``.
     """
     pairs = list(pairs)
-    if len(pairs) < 5:  # too few lines to leave one out of a homography fit
+    if len(pairs) < 4:  # three lines left = six endpoints: the fewest a homography fit takes
         return candidates[0], {}
     scores = {}
     for ci, (name, params) in enumerate(candidates):

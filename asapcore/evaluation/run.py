@@ -227,11 +227,7 @@ def markdown(summary: list[dict], recs: list[dict], default, cases: list[Case], 
 
 def write_csv(path: Path, recs: list[dict]) -> None:
     buf = io.StringIO()
-    cols = ["family", "case", "lines", "noise", "draw", "method", "rms", "p95", "ms", "error"]
-    w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore")
-    w.writeheader()
-    for r in recs:
-        w.writerow({k: (f"{r[k]:.4f}" if isinstance(r[k], float) else r[k]) for k in cols})
+    _csv_rows(buf, recs)
     path.write_text(buf.getvalue(), encoding="utf-8")
 
 
@@ -250,3 +246,45 @@ def evaluate(datadir, quick=False, cfgs=None, progress=None):
             if not quick:
                 recs += run_case(c, SWEEP_CONFIGS, (8, 16), draws=1)
     return cases, recs, time.perf_counter() - t0
+
+
+def _repo_figures() -> Path:
+    """``resources/figures`` of the source checkout this module runs from."""
+    return Path(__file__).resolve().parents[2] / "resources" / "figures"
+
+
+def main(args, out_stream, err_stream) -> int:
+    """The ``rephoto evaluate`` command (arguments parsed by :mod:`asapcore.cli`)."""
+    from ..photo_io import atomic_write
+
+    out_dir = Path(args.output_dir) if args.output_dir else _repo_figures()
+    if not out_dir.is_dir():
+        raise RephotoError(f"the output folder {out_dir} does not exist")
+
+    def progress(msg):
+        print(f"  {msg}", file=err_stream, flush=True)
+
+    cases, recs, elapsed = evaluate(args.datadir, quick=args.quick, progress=progress)
+    summary = summarise(recs)
+    main_labels = {c.label for c in configs()}
+    default = choose_default([s for s in summary if s["method"] in main_labels])
+    md = markdown(summary, recs, default, cases, elapsed)
+    stem = "evaluation-quick" if args.quick else "evaluation"
+    csv_path, md_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.md"
+    buf = io.StringIO()
+    _csv_rows(buf, recs)
+    text = buf.getvalue().encode("utf-8")
+    atomic_write(csv_path, lambda f: f.write(text))
+    mdb = md.encode("utf-8")
+    atomic_write(md_path, lambda f: f.write(mdb))
+    out_stream.write(md + "\n")
+    print(f"wrote {md_path} and {csv_path} ({elapsed:.0f} s)", file=err_stream)
+    return 0
+
+
+def _csv_rows(stream, recs) -> None:
+    cols = ["family", "case", "lines", "noise", "draw", "method", "rms", "p95", "ms", "error"]
+    w = csv.DictWriter(stream, fieldnames=cols, extrasaction="ignore")
+    w.writeheader()
+    for r in recs:
+        w.writerow({k: (f"{r[k]:.4f}" if isinstance(r[k], float) else r[k]) for k in cols})

@@ -24,7 +24,9 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import lu_factor, lu_solve
+import warnings
+
+from scipy.linalg import LinAlgWarning, lu_factor, lu_solve
 
 from ..assembly import assemble_grid, real_form
 from ..constraints import compile_constraint
@@ -69,6 +71,20 @@ def fit_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
             return np.vstack([A, [0, 0, 1]])
     t = (dst - src).mean(axis=0) if len(src) else np.zeros(2)
     return np.array([[1, 0, t[0]], [0, 1, t[1]], [0, 0, 1.0]])
+
+
+def _saddle_solve(S: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``S^-1 b``; exact constraints repeated (two lines pinning one shared vertex) make ``S``
+    singular but consistent, and then the least-norm solution is the minimiser."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LinAlgWarning)
+        try:
+            sol = lu_solve(lu_factor(S), b)
+            if np.all(np.isfinite(sol)) and np.linalg.norm(S @ sol - b) <= 1e-8 * (1 + np.linalg.norm(b)):
+                return sol
+        except (LinAlgWarning, ValueError, np.linalg.LinAlgError):
+            pass
+    return np.linalg.lstsq(S, b, rcond=1e-12)[0]
 
 
 class GridModel:
@@ -154,7 +170,7 @@ class Prepared:
         B = self.CN[rows]
         k = B.shape[1]
         S = np.block([[A, B], [B.T, np.zeros((k, k))]])
-        sol = lu_solve(lu_factor(S), np.r_[r, np.zeros(k)])
+        sol = _saddle_solve(S, np.r_[r, np.zeros(k)])
         lam, a = sol[: len(rows)], sol[len(rows):]
         delta = self.G[:, rows] @ lam + m.N @ a
         x = x0 + delta
@@ -178,7 +194,7 @@ def loo_misses(prep: Prepared, d: np.ndarray, owner: np.ndarray, sigma: float = 
     m = len(d)
     k = prep.CN.shape[1]
     S = np.block([[prep.A + sigma**2 * np.eye(m), prep.CN], [prep.CN.T, np.zeros((k, k))]])
-    Sinv = np.linalg.inv(S)
+    Sinv = np.linalg.pinv(S, rcond=1e-12) if sigma == 0 else np.linalg.inv(S)
     out = np.zeros(m)
     for c in np.unique(owner):
         R = np.flatnonzero(owner == c)
