@@ -187,3 +187,20 @@ def test_evaluate_command_refuses_a_missing_folder(tmp_path):
     out, err = io.StringIO(), io.StringIO()
     code = cli.main(["evaluate", str(tmp_path / "nowhere"), "--quick", "--output-dir", str(tmp_path)], out, err)
     assert code == 2 and "does not exist" in err.getvalue()
+
+
+def test_auto_keeps_the_homography_on_a_plane_and_bends_on_parallax():
+    """Leave-one-line-out: a plane's lines are predicted by a homography; a street's are not."""
+    choice, scores = methods.loo_choice((640, 480), _square_pairs(H_TEST) + _extra_planar_pairs())
+    assert choice[0] == "homography" and scores[0] < 0.01  # bilinear cells: ~0.003 px
+    sc = scene.default_scenes(400, 300)[2]  # street C: the facades' depths differ most
+    case = cases.scene_case(sc, 8, np.random.default_rng(0), heldout=50)
+    choice, scores = methods.loo_choice(case.size, lines.make_pairs(case.segments, case.carried))
+    assert choice[0] != "homography"
+    assert min(scores.values()) < 0.7 * scores[0]
+
+
+def _extra_planar_pairs():
+    seg = np.array([[[100, 300], [300, 420]], [[420, 100], [500, 300]]], dtype=float)
+    dst = data.apply_homography(H_TEST, seg.reshape(-1, 2)).reshape(seg.shape)
+    return [LinePair(moving=tuple(map(tuple, m)), reference=tuple(map(tuple, r)), id=f"x{k}") for k, (m, r) in enumerate(zip(seg, dst))]

@@ -148,16 +148,27 @@ def solve(name: str, image_size, pairs, points=(), **params):
     raise KeyError(f"unknown method {name!r}")
 
 
-#: what ``auto`` chooses between: (method, params)
+#: what ``auto`` chooses between, simplest first: (method, params)
 AUTO_CANDIDATES = (
     ("homography", {}),
+    ("aaap-h", {"precision": 4.0}),
     ("aaap-h", {"precision": 1.0}),
     ("aaap", {"precision": 1.0}),
 )
+#: with fewer lines than this, leave-one-out is too noisy to choose by; ``auto`` takes FALLBACK
+AUTO_MIN_LINES = 5
+AUTO_FALLBACK = ("aaap-h", {"precision": 4.0})
+#: a more flexible candidate must beat the simplest one within this fraction to be chosen
+AUTO_MARGIN = 0.1
 
 
-def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=60, spc=1.0):
+def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=60, spc=1.0, margin=AUTO_MARGIN):
     """The candidate whose leave-one-line-out misses on the user's own lines are smallest.
+
+    Candidates are listed simplest first; the first whose score is within ``margin`` of the
+    best score (plus 0.05 px) is taken (a flexible warp must earn its freedom: on a planar scene with noisy
+    lines the homography and AAAP-H predict left-out lines about equally well, and the
+    homography is then the safer choice).
 
     Each line in turn is left out, the candidate solved on the others, and the left-out
     line's rows (its endpoints and sliding samples, in px) are measured against the solve.
@@ -165,8 +176,8 @@ def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=6
     remaining rows only.  Returns ``(candidate, {candidate index: RMS miss})``.
     """
     pairs = list(pairs)
-    if len(pairs) < 4:  # three lines left = six endpoints: the fewest a homography fit takes
-        return candidates[0], {}
+    if len(pairs) < AUTO_MIN_LINES:
+        return AUTO_FALLBACK, {}
     scores = {}
     for ci, (name, params) in enumerate(candidates):
         beta = float(params.get("beta", PRESET_BETA.get(name, 1e-3)))
@@ -183,5 +194,7 @@ def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=6
             miss = loo_misses(model.prepare(C), d, owner, sigma, bases)
             miss = miss[owner < len(pairs)]
         scores[ci] = float(np.sqrt(np.mean(miss**2)))
-    best = min(scores, key=scores.get)
+    low = min(scores.values())
+    # the absolute 0.05 px: differences far below a pixel are not evidence for either
+    best = next(ci for ci in sorted(scores) if scores[ci] <= low * (1 + margin) + 0.05)
     return candidates[best], scores

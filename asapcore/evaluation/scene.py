@@ -258,7 +258,7 @@ def _facade(x0, x1, z0, z1, top, ground, tone, period):
 
 
 def default_scenes(width: int = 800, height: int = 600) -> list[Scene]:
-    """Three street scenes: a near and a far facade over a ground plane, two cameras each.
+    """Four street scenes: a near and a far facade over a ground plane, two cameras each.
 
     The second camera stands about a metre aside and 1-2.5 m back or forward, with another focal
     length (zoom) and a few degrees of roll, as a re-photographer standing elsewhere with
@@ -273,6 +273,8 @@ def default_scenes(width: int = 800, height: int = 600) -> list[Scene]:
         ("street A", (-9.0, 1.0, 16.0, 17.0, -9.0), (-2.0, 16.0, 30.0, 34.0, -14.0), ((0.8, -0.1, -1.5), -2.0, 1.0, 3.0, 760.0)),
         ("street B", (-12.0, -1.0, 14.0, 12.0, -7.0), (-4.0, 14.0, 26.0, 26.0, -12.0), ((-1.2, 0.2, 1.0), 3.0, -1.0, -2.0, 650.0)),
         ("street C", (0.5, 10.0, 12.0, 15.0, -8.0), (-14.0, 3.0, 28.0, 24.0, -13.0), ((0.5, -0.3, -2.5), 1.5, 0.5, 4.0, 820.0)),
+        # a careful re-photographer: 30 cm off, nearly the same lens
+        ("street D", (-10.0, 0.0, 18.0, 16.0, -9.0), (-3.0, 15.0, 30.0, 31.0, -13.0), ((0.3, 0.05, -0.4), -1.0, 0.5, 1.5, 720.0)),
     ]
     for name, near, far, (c2, yaw, pitch, roll, f2) in specs:
         planes = [
