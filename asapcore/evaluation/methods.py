@@ -114,7 +114,12 @@ def solve(name: str, image_size, pairs, points=(), **params):
     """
     reg = _registry()
     if reg is not None and name in reg.names() and name not in ("auto",):
-        return reg.solve(name, image_size, _with_kind(pairs, params.pop("kind", None)), points, **params)
+        rparams = {k: v for k, v in params.items() if k not in ("kind", "own_solver")}
+        try:
+            return reg.solve(name, image_size, _with_kind(pairs, params.get("kind")), points, **rparams)
+        except TypeError:
+            if name not in local_names():  # a parameter the registry's method lacks (e.g. precision)
+                raise
     pairs = _with_kind(pairs, params.get("kind"))
     cells = params.get("cells", DEFAULT_GRID["cells"])
     spc = params.get("samples_per_cell", DEFAULT_GRID["samples_per_cell"])

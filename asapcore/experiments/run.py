@@ -420,10 +420,15 @@ def main(args, out_stream, err_stream) -> int:
     L += [f"| {r.kind} | {r.beta:g} | {r.rms_to_homography:.2f} | {r.max_to_homography:.2f} | {r.rms_to_bilinear:.3f} | "
           f"{r.max_bend:.3f} |" for r in t6]
     flex_aaap = [r for r in t6 if r.kind == "flexible" and r.beta < 1][0]
-    L += ["", f"Paper: flexible AAAP (beta 1e-4) 'yields a close approximation to the perspective warp'. Measured: "
-          f"RMS {flex_aaap.rms_to_homography:.2f} px, max {flex_aaap.max_to_homography:.2f} px from the homography on a "
-          f"640 px square: **this disagrees** if tens of px count as far (negative result kept); linear sides give "
-          "the bilinear map, as the paper says.", ""]
+    flex_asap = [r for r in t6 if r.kind == "flexible" and r.beta > 1][0]
+    bil = [r for r in t6 if r.kind == "linear"][0]
+    L += ["", "Paper: linear sides give a result close to the bilinear map: **agrees** (exactly the bilinear map, "
+          f"RMS to it {bil.rms_to_bilinear:.3f} px). Paper: flexible AAAP (beta 1e-4) 'yields a close approximation "
+          f"to the perspective warp': **disagrees**. It keeps grid lines straight (bend {flex_aaap.max_bend:.2f} px "
+          f"vs ASAP {flex_asap.max_bend:.1f} px) but is {flex_aaap.rms_to_homography:.1f} px RMS from the homography, "
+          f"only {100 * (1 - flex_aaap.rms_to_homography / bil.rms_to_homography):.0f} % nearer than the bilinear map "
+          f"({bil.rms_to_homography:.1f} px), and ASAP is nearer still in RMS ({flex_asap.rms_to_homography:.1f} px). "
+          "AAAP imitates the homography's straight lines, not its uneven spacing (negative result kept).", ""]
     print("  fig. 7", file=err_stream, flush=True)
     t7 = fig7(out, quick)
     L += ["## Fig. 7: textured cube, two viewpoints, nine snapped lines (fig7.png)", "",
