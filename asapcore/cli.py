@@ -299,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("datadir", help="the data folder (hpatches_v_dogman, oxford_graf, cmp_homogr_subset)")
     ev.add_argument("--quick", action="store_true", help="two pairs, one small scene, 4 and 8 lines (seconds)")
     ev.add_argument("--output-dir", help="where evaluation.csv/.md go (default: the checkout's resources/figures)")
+    ev.add_argument("--seed", type=int, default=0, help="other held-out points and noise draws (files get a -seedN suffix)")
     ex = sub.add_parser("experiments", help="the paper's figures and numbers as PNGs and results.md")
     ex.add_argument("outdir", help="folder to write into (created if missing)")
     ex.add_argument("--quick", action="store_true", help="smaller grids and renders (seconds)")

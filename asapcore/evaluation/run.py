@@ -72,8 +72,8 @@ def configs(with_registry: bool = True) -> list[Config]:
     return out
 
 
-def build_cases(datadir, quick: bool = False, progress=None) -> list[Case]:
-    rng = np.random.default_rng(2026)
+def build_cases(datadir, quick: bool = False, progress=None, seed: int = 0) -> list[Case]:
+    rng = np.random.default_rng(2026 + seed)
     out = []
     pairs = planar_pairs(datadir)
     if quick:
@@ -92,7 +92,7 @@ def build_cases(datadir, quick: bool = False, progress=None) -> list[Case]:
     return out
 
 
-def run_case(case: Case, cfgs, line_counts=LINE_COUNTS, noises=NOISES, draws=NOISE_DRAWS) -> list[dict]:
+def run_case(case: Case, cfgs, line_counts=LINE_COUNTS, noises=NOISES, draws=NOISE_DRAWS, seed: int = 0) -> list[dict]:
     """Records (one per config, line count, noise and draw) for one case."""
     recs = []
     for nl in line_counts:
@@ -100,7 +100,7 @@ def run_case(case: Case, cfgs, line_counts=LINE_COUNTS, noises=NOISES, draws=NOI
             continue
         for noise in noises:
             for draw in range(draws if noise > 0 else 1):
-                seed = zlib.crc32(f"{case.name}|{nl}|{noise}|{draw}".encode())  # same draws every run
+                seed = zlib.crc32(f"{case.name}|{nl}|{noise}|{draw}".encode()) + seed  # same draws every run
                 mv, rf = add_noise(case.segments[:nl], case.carried[:nl], noise, np.random.default_rng(seed))
                 pairs = make_pairs(mv, rf)
                 for cfg in cfgs:
@@ -232,20 +232,21 @@ def write_csv(path: Path, recs: list[dict]) -> None:
     path.write_text(buf.getvalue(), encoding="utf-8")
 
 
-def evaluate(datadir, quick=False, cfgs=None, progress=None):
+def evaluate(datadir, quick=False, cfgs=None, progress=None, seed: int = 0):
     from threadpoolctl import threadpool_limits
 
     t0 = time.perf_counter()
     cfgs = cfgs or configs()
     with threadpool_limits(limits=1, user_api="blas"):
-        cases = build_cases(datadir, quick, progress)
+        cases = build_cases(datadir, quick, progress, seed)
         recs = []
         for c in cases:
             if progress:
                 progress(f"solving: {c.name}")
-            recs += run_case(c, cfgs, LINE_COUNTS[:2] if quick else LINE_COUNTS, draws=1 if quick else NOISE_DRAWS)
+            recs += run_case(c, cfgs, LINE_COUNTS[:2] if quick else LINE_COUNTS, draws=1 if quick else NOISE_DRAWS,
+                             seed=seed)
             if not quick:
-                recs += run_case(c, SWEEP_CONFIGS, (8, 16), draws=1)
+                recs += run_case(c, SWEEP_CONFIGS, (8, 16), draws=1, seed=seed)
     return cases, recs, time.perf_counter() - t0
 
 
@@ -265,12 +266,13 @@ def main(args, out_stream, err_stream) -> int:
     def progress(msg):
         print(f"  {msg}", file=err_stream, flush=True)
 
-    cases, recs, elapsed = evaluate(args.datadir, quick=args.quick, progress=progress)
+    seed = int(getattr(args, "seed", 0) or 0)
+    cases, recs, elapsed = evaluate(args.datadir, quick=args.quick, progress=progress, seed=seed)
     summary = summarise(recs)
     main_labels = {c.label for c in configs()}
     default = choose_default([s for s in summary if s["method"] in main_labels])
     md = markdown(summary, recs, default, cases, elapsed)
-    stem = "evaluation-quick" if args.quick else "evaluation"
+    stem = ("evaluation-quick" if args.quick else "evaluation") + (f"-seed{seed}" if seed else "")
     csv_path, md_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.md"
     buf = io.StringIO()
     _csv_rows(buf, recs)
