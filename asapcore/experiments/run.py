@@ -308,8 +308,9 @@ def fig7(out: Path, quick=False):
     M.clear_cache()
     for name, params in cfgs:
         label = name + "".join(f" {k}={v}" for k, v in params.items())
-        M.solve("aaap", (w, h), pairs)  # the grid's factorisation, once per photo in the app
-        M.solve("asap", (w, h), pairs)
+        for beta in (1e-3, 3.0):  # the grid's factorisation is built once per photo in the app
+            M._warper((w, h), beta, 60, 1.0)
+            M._model((w, h), beta, 60, 1.0)
         t0 = time.perf_counter()
         try:
             tr = M.solve(name, (w, h), pairs, **params)
