@@ -204,3 +204,16 @@ def _extra_planar_pairs():
     seg = np.array([[[100, 300], [300, 420]], [[420, 100], [500, 300]]], dtype=float)
     dst = data.apply_homography(H_TEST, seg.reshape(-1, 2)).reshape(seg.shape)
     return [LinePair(moving=tuple(map(tuple, m)), reference=tuple(map(tuple, r)), id=f"x{k}") for k, (m, r) in enumerate(zip(seg, dst))]
+
+
+def test_soft_solve_equals_the_engine_precision():
+    """The evaluation's soft rows and the Warper's ``precision`` minimise the same energy."""
+    src = np.array([p.moving for p in _square_pairs(H_TEST)])
+    dst = np.array([p.reference for p in _square_pairs(H_TEST)])
+    pairs = lines.make_pairs(*lines.add_noise(src, dst, 1.0, np.random.default_rng(5)))
+    grid = Grid.for_image(640, 480, cells=24)
+    model = softsolve.GridModel(grid, 1.0, 1e-3)
+    C, d, _ = model.rows(pairs)
+    for sigma in (0.5, 2.0):
+        ref = Warper(grid, 1.0, 1e-3).solve(pairs, precision=sigma)
+        assert np.abs(model.prepare(C).solve(d, sigma) - ref.vertices).max() < 1e-6

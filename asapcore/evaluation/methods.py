@@ -9,8 +9,8 @@ implementations (:mod:`.softsolve`), so switching a method to the registry is th
 Local methods
 -------------
 ``homography``   least-squares global homography of the line endpoints and points.
-``aaap``/``asap`` the engine's Warper (exact constraints); with ``precision`` > 0 the soft
-                 solve of :mod:`.softsolve` on the same grid and energy.
+``aaap``/``asap`` the engine's Warper, exact or with ``precision`` (soft rows, px); the
+                 evaluation's own solve (:mod:`.softsolve`, equal to 1e-10 px) if the engine lacks it.
 ``aaap-h``       AAAP as the deviation from the best-fit homography, exact or soft.
 ``tps``          thin-plate spline through the endpoints, the line samples and the points.
 ``auto``         per-session choice among candidates by leave-one-line-out (:func:`loo_choice`).
@@ -87,6 +87,12 @@ def _warper(image_size, beta, cells, samples_per_cell) -> Warper:
     return _CACHE[key]
 
 
+def _engine_has_precision(warper) -> bool:
+    import inspect
+
+    return "precision" in inspect.signature(warper.solve).parameters
+
+
 def clear_cache() -> None:
     _CACHE.clear()
 
@@ -139,8 +145,13 @@ def solve(name: str, image_size, pairs, points=(), **params):
         return TPSTransform(RBFInterpolator(src, dst, kernel="thin_plate_spline", smoothing=smoothing))
     if name in ("aaap", "asap", "aaap-h"):
         beta = float(params.get("beta", PRESET_BETA[name]))
-        if name != "aaap-h" and sigma == 0.0 and not params.get("own_solver"):
-            return _warper(image_size, beta, cells, spc).solve(list(pairs) + list(points))
+        if name != "aaap-h" and not params.get("own_solver"):
+            warper = _warper(image_size, beta, cells, spc)
+            if sigma > 0 and not _engine_has_precision(warper):
+                pass  # an engine without soft rows: the evaluation's own solve below
+            else:
+                kw = {"precision": sigma} if sigma > 0 else {}
+                return warper.solve(list(pairs) + list(points), **kw)
         model = _model(image_size, beta, cells, spc)
         C, d, _ = model.rows(pairs, points)
         prep = model.prepare(C)
