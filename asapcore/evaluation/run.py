@@ -126,6 +126,14 @@ def run_case(case: Case, cfgs, line_counts=LINE_COUNTS, noises=NOISES, draws=NOI
 
 def _warm(cfg: Config, size, params) -> None:
     """Build the grid's factorisation outside the timed solve (the app does it once per photo)."""
+    reg = M._registry()
+    if reg is not None and cfg.method in reg.names():
+        rparams = {k: v for k, v in params.items() if k not in ("kind", "own_solver")}
+        try:
+            M.registry_prepared(reg, cfg.method, size, rparams)
+        except (TypeError, ValueError):
+            pass
+        return
     if cfg.method in ("aaap", "asap", "aaap-h", "auto"):
         beta = params.get("beta", M.PRESET_BETA.get(cfg.method, 1e-3))
         M._model(size, beta, 60, 1.0)
@@ -241,6 +249,7 @@ def evaluate(datadir, quick=False, cfgs=None, progress=None, seed: int = 0):
         cases = build_cases(datadir, quick, progress, seed)
         recs = []
         for c in cases:
+            M.clear_cache()  # one photo's factorisations at a time (each Warper may hold 100s of MB)
             if progress:
                 progress(f"solving: {c.name}")
             recs += run_case(c, cfgs, LINE_COUNTS[:2] if quick else LINE_COUNTS, draws=1 if quick else NOISE_DRAWS,
