@@ -168,6 +168,8 @@ def fig5(out: Path, quick=False):
         if reg is None:
             try:
                 warp = Warper(grid, 1.0, 1e-3).solve(pairs)
+                if getattr(warp, "conflicts", None):
+                    label += " (rows contradict: least squares)"
             except RephotoError:
                 # the linearly sampled lines cross inside one cell and contradict each other
                 # there; the exact solve refuses them, so solve them softly (0.5 px)
