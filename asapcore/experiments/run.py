@@ -219,6 +219,22 @@ def _render_warp(tex, warp, size):
     return np.where(mask[..., None], img, 255).astype(np.uint8).copy()
 
 
+def _render_any(tex, transform, size):
+    """The exact renderer for grid warps (and any transform it accepts), else via ``inverse``."""
+    if isinstance(transform, Warp):
+        return _render_warp(tex, transform, size)
+    try:
+        return _render_warp(tex, transform, size)  # the registry's renderer takes transforms
+    except (TypeError, AttributeError, ValueError):
+        pass
+    if hasattr(transform, "inverse"):
+        try:
+            return _render_inverse(tex, transform, size)
+        except (TypeError, ValueError, NotImplementedError):
+            return None
+    return None
+
+
 def _render_inverse(tex, transform, size):
     """Render a transform that can map reference points back (``inverse``)."""
     yy, xx = np.mgrid[0:size, 0:size].astype(float)
@@ -322,12 +338,8 @@ def fig7(out: Path, quick=False):
         ms = (time.perf_counter() - t0) * 1e3
         err = np.linalg.norm(np.asarray(tr(src1)) - dst2, axis=1)
         err = err[np.isfinite(err)]
-        img = None
-        if isinstance(tr, Warp):
-            img = _render_warp(first, tr, max(w, h))[:h, :w]
-        elif hasattr(tr, "inverse"):
-            sq = _render_inverse(first, tr, max(w, h))
-            img = sq[:h, :w]
+        img = _render_any(first, tr, max(w, h))
+        img = None if img is None else img[:h, :w]
         grey_err = float("nan")
         if img is not None:
             m = lab2 >= 0
