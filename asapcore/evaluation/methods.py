@@ -208,10 +208,17 @@ def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=6
     if len(pairs) < AUTO_MIN_LINES:
         return AUTO_FALLBACK, {}
     scores = {}
+    rows_by_beta = {}  # candidates sharing an energy share their rows and Green's functions
     for ci, (name, params) in enumerate(candidates):
         beta = float(params.get("beta", PRESET_BETA.get(name, 1e-3)))
         model = _model(image_size, beta, cells, spc)
-        C, d, owner = model.rows(pairs, points)
+        if beta not in rows_by_beta:
+            C, d, owner = model.rows(pairs, points)
+            rows_by_beta[beta] = (C, d, owner, None)
+        C, d, owner, prep = rows_by_beta[beta]
+        if prep is None and name != "homography":
+            prep = model.prepare(C)
+            rows_by_beta[beta] = (C, d, owner, prep)
         sigma = float(params.get("precision") or 0.0)
         refits = [fit_homography(*homography_points(pairs[:k] + pairs[k + 1:], points)) for k in range(len(pairs))]
         if name == "homography":
@@ -220,7 +227,7 @@ def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=6
             bases = [model.base(H) for H in refits] if name == "aaap-h" else None
             if bases is not None:
                 bases += [None] * (int(owner.max()) + 1 - len(bases))  # point constraints keep the full fit
-            miss = loo_misses(model.prepare(C), d, owner, sigma, bases)
+            miss = loo_misses(prep, d, owner, sigma, bases)
             miss = miss[owner < len(pairs)]
         scores[ci] = float(np.sqrt(np.mean(miss**2)))
     low = min(scores.values())
