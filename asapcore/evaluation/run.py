@@ -279,7 +279,7 @@ def main(args, out_stream, err_stream) -> int:
 
     out_dir = Path(args.output_dir) if args.output_dir else _repo_figures()
     if not out_dir.is_dir():
-        raise RephotoError(f"the output folder {out_dir} does not exist")
+        raise RephotoError(f"the output folder {out_dir} does not exist (choose one with --output-dir)")
 
     def progress(msg):
         print(f"  {msg}", file=err_stream, flush=True)
