@@ -34,6 +34,7 @@ import numpy as np
 
 from . import core, edits
 from .canvas import PhotoView
+from .assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
 from .commands import push_edit
 from .composites import composite
 from .exporting import OutputRefused, check_warp, collapse_reason, guard_export
@@ -49,7 +50,8 @@ __all__ = ["MainWindow", "icon", "demo_session_path", "RESOURCES"]
 
 _log = logging.getLogger(__name__)
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
+# where the installed resources are (app/assets.py); kept as a name for the modules that import it
+RESOURCES = resource_root()
 MAX_RECENT = 10
 # not "new_kind": a kind chosen for one photo's lines must not silently carry into the next session
 PERSISTED_OPTIONS = ("mode", "opacity", "flicker_hz", "show_mesh", "show_residuals", "linked", "snap", "loupe",
@@ -57,15 +59,12 @@ PERSISTED_OPTIONS = ("mode", "opacity", "flicker_hz", "show_mesh", "show_residua
 
 
 def icon(name: str) -> QIcon:
-    for folder in (Path(__file__).resolve().parent / "icons", RESOURCES / "icons"):
-        p = folder / f"{name}.svg"
-        if p.exists():
-            return QIcon(str(p))
-    return QIcon()
+    p = icon_path(name)
+    return QIcon(str(p)) if p is not None else QIcon()
 
 
 def demo_session_path() -> Path:
-    return RESOURCES / "demo" / "demo.rephoto.json"
+    return demo_session()
 
 
 def _is_photo(path: str) -> bool:
