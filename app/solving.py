@@ -166,7 +166,9 @@ class Solver:
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
             warper, rebuilt = self.warper_for(session, request.moving_size)
-            warp = warper.solve([*session.line_pairs, *session.point_pairs])
+            # strict: contradicting pairs are reported (which ones, in red) and the last warp that
+            # worked stays on screen, rather than a least-squares compromise shown as if it held
+            warp = warper.solve([*session.line_pairs, *session.point_pairs], strict=True)
         except RephotoError as exc:
             return SolveResult(**base, error=str(exc), error_ids=tuple(getattr(exc, "ids", ())),
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
