@@ -85,6 +85,30 @@ class OverlayItem(_ModelItem):
         super().__init__(view)
         self._flicker_on = True
         self.drawn_request_id = -1
+        self._derived_key = None
+        self._derived_image = None
+
+    def _derived(self, result, mode: str):
+        """The normalised-difference or edge picture of ``result``'s overlay (made once per result)."""
+        key = (result.request_id, mode)
+        if self._derived_key == key:
+            return self._derived_image
+        ref = self.view.model.photos.get("reference")
+        ov = result.overlay
+        if ref is None or ov is None:
+            return None
+        import cv2
+
+        from asapcore.visual_diff import edge_overlay, luminance_difference
+
+        h, w = ov.shape[:2]
+        reference = ref.display if ref.display.shape[:2] == (h, w) else cv2.resize(ref.display, (w, h),
+                                                                                 interpolation=cv2.INTER_AREA)
+        mask = ov[..., 3] > 0
+        warped = np.ascontiguousarray(ov[..., 2::-1])  # BGRA premultiplied: RGB where covered
+        pic = luminance_difference(reference, warped, mask) if mode == "normalised" else edge_overlay(reference, warped, mask)
+        self._derived_key, self._derived_image = key, array_to_qimage(pic)
+        return self._derived_image
 
     @property
     def flicker_on(self) -> bool:
@@ -120,6 +144,10 @@ class OverlayItem(_ModelItem):
             x = self.view.swipe_x()
             painter.setClipRect(QRectF(target.left(), target.top(), x - target.left(), target.height()))
             painter.drawImage(target, img, source)
+        elif mode in ("normalised", "edges"):
+            picture = self._derived(result, mode)
+            if picture is not None:
+                painter.drawImage(target, picture, source)
         elif mode == "checkerboard":
             side = self.view.checker_side()
             exposed = option.exposedRect if option is not None else target
@@ -395,6 +423,17 @@ class PairsItem(_ModelItem):
                 painter.setPen(QPen(QColor(255, 60, 60), 1.2))
                 for e, r in zip(ends, ref):
                     painter.drawLine(dev(e), dev(r))
+            agreed = self.view.model.agreement.get(pair.id)
+            if agreed is not None and agreed.measured and agreed.confidence >= 0.15 and isinstance(pair, LinePair):
+                # the image evidence: how far the warped edge lies from the vintage one
+                seg = np.asarray(pair.reference if pair.reference is not None else ends, dtype=float)
+                mid = dev(seg.mean(axis=0))
+                painter.setFont(small)
+                text = f"\u27c2 {agreed.offset:+.1f} px {round(100 * agreed.confidence)}%"
+                path = self.text_path(text, small).translated(QPointF(mid.x() + 6, mid.y() - 6))
+                painter.strokePath(path, QPen(QColor(0, 0, 0, 200), 3))
+                good = abs(agreed.offset) < 1.0 or agreed.confidence < 0.4
+                painter.fillPath(path, QColor(170, 230, 170) if good else QColor(255, 170, 70))
             value = residuals.get(pair.id)
             if value is not None and value >= 0.05:  # hard constraints hold to ~0: say only what misses
                 mid = dev(np.mean(ends, axis=0))
@@ -419,14 +458,22 @@ class Loupe(QWidget):
         self.setAttribute(Qt.WidgetAttribute.WA_TransparentForMouseEvents)
         self.hide()
 
-    def show_at(self, scene_pt: QPointF, cursor_in_view: QPointF) -> None:
+    GAP = 36  # screen px between the endpoint and the loupe's nearest corner
+
+    def show_at(self, scene_pt: QPointF, cursor_in_view: QPointF | None = None) -> None:
+        """Show the loupe beside the endpoint (above-right of it, flipped where it would not fit),
+        near where the eye already is, never over the endpoint itself."""
         self.centre = QPointF(scene_pt)
         vp = self.view.viewport()
-        margin = 10
-        left = cursor_in_view.x() > vp.width() / 2
-        top = cursor_in_view.y() > vp.height() / 2
-        x = margin if left else vp.width() - self.SIZE - margin
-        y = margin if top else vp.height() - self.SIZE - margin
+        at = self.view.viewportTransform().map(QPointF(scene_pt))
+        x = at.x() + self.GAP
+        if x + self.SIZE > vp.width():
+            x = at.x() - self.GAP - self.SIZE
+        y = at.y() - self.GAP - self.SIZE
+        if y < 0:
+            y = at.y() + self.GAP
+        x = min(max(0.0, x), max(0.0, vp.width() - self.SIZE))
+        y = min(max(0.0, y), max(0.0, vp.height() - self.SIZE))
         self.move(int(x), int(y))
         if not self.isVisible():
             self.show()
@@ -482,6 +529,8 @@ class Loupe(QWidget):
         painter.drawLine(QPointF(c, c + 5), QPointF(c, c + 14))
         painter.setPen(QPen(QColor("white"), 2))
         painter.drawRect(QRect(1, 1, self.SIZE - 2, self.SIZE - 2))
+        # on a dark band: white text alone vanished on sky and white walls
+        painter.fillRect(QRect(2, self.SIZE - 22, self.SIZE - 4, 20), QColor(0, 0, 0, 190))
         painter.setPen(QColor("white"))
         painter.drawText(QRect(6, self.SIZE - 20, self.SIZE - 12, 16), Qt.AlignmentFlag.AlignLeft,
                          f"{cx:.1f}, {cy:.1f}   \u00d7{scale:.1f}")
@@ -500,6 +549,7 @@ class PhotoView(QGraphicsView):
     viewChanged = Signal()
     painted = Signal(int)
     filesDropped = Signal(list)
+    refused = Signal(str)  # an edit was refused (e.g. a click off the photo): a one-line message
     #: shortest time between two repaints caused by mouse moves alone
     REPAINT_MS = 16.0
 
@@ -511,6 +561,7 @@ class PhotoView(QGraphicsView):
         self.side = side
         self.setObjectName(f"{side}_view")
         self.controller = CanvasController(model, options, side, commit, detected_lines)
+        self.controller.refused = self.refused.emit
         self.setScene(QGraphicsScene(self))
         self.setBackgroundBrush(QColor(46, 46, 48))
         self.setFrameShape(QFrame.Shape.NoFrame)
@@ -545,6 +596,9 @@ class PhotoView(QGraphicsView):
                 self.scene().addItem(item)
                 z += 1
         self.loupe = Loupe(self)
+        self._loupe_timer = QTimer(self)
+        self._loupe_timer.setSingleShot(True)
+        self._loupe_timer.timeout.connect(lambda: self.loupe.hide() if self.controller.drag is None else None)
         self.last_paint_ms = 0.0
         self._last_paint_at = 0.0
         self._repaint_timer = QTimer(self)
@@ -565,9 +619,11 @@ class PhotoView(QGraphicsView):
         model.events.selection.connect(self._on_any)
         model.events.result.connect(self._on_result)
         model.events.photos.connect(self._on_photos)
+        model.events.agreement.connect(self._on_any)
         options.events.changed.connect(self._on_option)
 
     def disconnect_model(self) -> None:
+        self.model.events.agreement.disconnect(self._on_any)
         self.model.events.session.disconnect(self._on_session)
         self.model.events.selection.disconnect(self._on_any)
         self.model.events.result.disconnect(self._on_result)
@@ -758,6 +814,12 @@ class PhotoView(QGraphicsView):
         self._fitted = False
 
     # --- Qt events -------------------------------------------------------------------------
+    def scrollContentsBy(self, dx: int, dy: int) -> None:
+        # NoViewportUpdate mode: a scroll (pan, linked view, zoom anchor) would otherwise leave
+        # the old picture on screen until something else repaints
+        super().scrollContentsBy(dx, dy)
+        self.viewport().update()
+
     def resizeEvent(self, event) -> None:
         super().resizeEvent(event)
         if self._fitted:  # still showing the whole photo: keep doing so
@@ -847,6 +909,7 @@ class PhotoView(QGraphicsView):
             self._show_loupe(event)
             event.accept()
             return
+        self._take_focus_from_twin()
         self._hover_cursor(ev)
         super().mouseMoveEvent(event)
 
@@ -881,6 +944,19 @@ class PhotoView(QGraphicsView):
         p = pts[sel.part]
         self.loupe.show_at(QPointF(p[0], p[1]), event.position())
 
+    def _show_loupe_for_nudge(self) -> None:
+        """Arrow keys move an endpoint by a pixel or less: show where it went, briefly."""
+        sel = self.model.selection
+        if not self.options.loupe or sel is None or sel.part is None or self.model.session is None:
+            return
+        pair = edits.find_pair(self.model.session, sel.pair_id)
+        pts = edits.pair_points(pair, self.side) if pair is not None else None
+        if not pts:
+            return
+        p = pts[sel.part]
+        self.loupe.show_at(QPointF(p[0], p[1]))
+        self._loupe_timer.start(1200)
+
     def _hover_cursor(self, ev: Pointer) -> None:
         if self._space:
             return
@@ -914,6 +990,7 @@ class PhotoView(QGraphicsView):
                 0.1 if mods & Qt.KeyboardModifier.AltModifier else 1.0)
             dx, dy = steps[key]
             if self.controller.nudge(dx * amount, dy * amount):
+                self._show_loupe_for_nudge()
                 event.accept()
                 return
         super().keyPressEvent(event)
@@ -925,6 +1002,21 @@ class PhotoView(QGraphicsView):
             event.accept()
             return
         super().keyReleaseEvent(event)
+
+    def _take_focus_from_twin(self) -> None:
+        """Keys (space to pan, zoom, arrows) act on the photo under the cursor: take the focus from
+        the other photo view (never from a text field or a dialog)."""
+        from PySide6.QtWidgets import QApplication
+
+        focused = QApplication.focusWidget()
+        if isinstance(focused, PhotoView) and focused is not self and focused.window() is self.window():
+            if focused._pan is None and focused.controller.drag is None:
+                focused._space = False
+                self.setFocus(Qt.FocusReason.MouseFocusReason)
+
+    def enterEvent(self, event) -> None:
+        self._take_focus_from_twin()
+        super().enterEvent(event)
 
     def focusOutEvent(self, event) -> None:
         self._space = False
