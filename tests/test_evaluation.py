@@ -217,3 +217,24 @@ def test_soft_solve_equals_the_engine_precision():
     for sigma in (0.5, 2.0):
         ref = Warper(grid, 1.0, 1e-3).solve(pairs, precision=sigma)
         assert np.abs(model.prepare(C).solve(d, sigma) - ref.vertices).max() < 1e-6
+
+
+def test_noise_draws_do_not_depend_on_what_ran_before():
+    """Each (case, lines, noise, draw) has its own seed: the same run gives the same numbers."""
+    from asapcore.evaluation import run
+
+    seg = np.array([[[10, 10], [200, 20]], [[300, 40], [310, 300]], [[20, 200], [250, 280]],
+                    [[400, 100], [600, 120]], [[420, 300], [620, 420]]], dtype=float)
+    case = cases.Case("toy", "planar", (640, 480), seg, data.apply_homography(H_TEST, seg.reshape(-1, 2)).reshape(seg.shape),
+                      np.array([[320.0, 240.0]]), data.apply_homography(H_TEST, np.array([[320.0, 240.0]])))
+    cfg = [run.Config("homography", "homography")]
+    a = run.run_case(case, cfg, (5,), (1.0,), draws=3)
+    b = run.run_case(case, cfg, (5,), (1.0,), draws=2)
+    assert [r["rms"] for r in a[:2]] == [r["rms"] for r in b]
+    assert len({r["rms"] for r in a}) == 3
+    # draw 1 is the draw seeded by its own name, whatever came before it
+    import zlib
+
+    mv, rf = lines.add_noise(case.segments, case.carried, 1.0, np.random.default_rng(zlib.crc32(b"toy|5|1.0|1")))
+    tr = methods.solve("homography", case.size, lines.make_pairs(mv, rf))
+    assert a[1]["rms"] == pytest.approx(float(np.linalg.norm(tr(case.heldout_src) - case.heldout_dst)), rel=1e-12)

@@ -104,8 +104,8 @@ def run_case(case: Case, cfgs, line_counts=LINE_COUNTS, noises=NOISES, draws=NOI
             continue
         for noise in noises:
             for draw in range(draws if noise > 0 else 1):
-                seed = zlib.crc32(f"{case.name}|{nl}|{noise}|{draw}".encode()) + seed  # same draws every run
-                mv, rf = add_noise(case.segments[:nl], case.carried[:nl], noise, np.random.default_rng(seed))
+                draw_seed = zlib.crc32(f"{case.name}|{nl}|{noise}|{draw}".encode()) + seed  # same draws every run
+                mv, rf = add_noise(case.segments[:nl], case.carried[:nl], noise, np.random.default_rng(draw_seed))
                 pairs = make_pairs(mv, rf)
                 for cfg in cfgs:
                     rec = {"case": case.name, "family": case.family, "lines": nl, "noise": noise, "draw": draw,
