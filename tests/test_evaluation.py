@@ -238,3 +238,11 @@ def test_noise_draws_do_not_depend_on_what_ran_before():
     mv, rf = lines.add_noise(case.segments, case.carried, 1.0, np.random.default_rng(zlib.crc32(b"toy|5|1.0|1")))
     tr = methods.solve("homography", case.size, lines.make_pairs(mv, rf))
     assert a[1]["rms"] == pytest.approx(float(np.linalg.norm(tr(case.heldout_src) - case.heldout_dst)), rel=1e-12)
+
+
+@needs_data
+def test_evaluate_keeps_existing_tables_elsewhere_unless_told(tmp_path):
+    (tmp_path / "evaluation-quick.md").write_text("mine")
+    out, err = io.StringIO(), io.StringIO()
+    assert cli.main(["evaluate", str(DATA), "--quick", "--output-dir", str(tmp_path)], out, err) == 2
+    assert "--overwrite" in err.getvalue() and (tmp_path / "evaluation-quick.md").read_text() == "mine"

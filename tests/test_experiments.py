@@ -59,3 +59,10 @@ def test_experiments_refuses_a_file_as_folder(tmp_path):
     out, err = io.StringIO(), io.StringIO()
     assert cli.main(["experiments", str(f)], out, err) == 2
     assert f.read_text() == "keep"
+
+
+def test_experiments_never_overwrite_without_asking(tmp_path):
+    (tmp_path / "fig5.png").write_bytes(b"mine")
+    out, err = io.StringIO(), io.StringIO()
+    assert cli.main(["experiments", str(tmp_path), "--quick"], out, err) == 2
+    assert "--overwrite" in err.getvalue() and (tmp_path / "fig5.png").read_bytes() == b"mine"

@@ -277,21 +277,26 @@ def main(args, out_stream, err_stream) -> int:
     """The ``rephoto evaluate`` command (arguments parsed by :mod:`asapcore.cli`)."""
     from ..photo_io import atomic_write
 
+    from ..outputs import check_output
+
     out_dir = Path(args.output_dir) if args.output_dir else _repo_figures()
     if not out_dir.is_dir():
         raise RephotoError(f"the output folder {out_dir} does not exist (choose one with --output-dir)")
+    seed = int(getattr(args, "seed", 0) or 0)
+    stem = ("evaluation-quick" if args.quick else "evaluation") + (f"-seed{seed}" if seed else "")
+    # the checkout's own tables are regenerated in place; elsewhere an existing file needs --overwrite
+    overwrite = bool(getattr(args, "overwrite", False)) or not args.output_dir
+    csv_path = check_output(out_dir / f"{stem}.csv", overwrite=overwrite, suffixes=(".csv",))
+    md_path = check_output(out_dir / f"{stem}.md", overwrite=overwrite, suffixes=(".md",))
 
     def progress(msg):
         print(f"  {msg}", file=err_stream, flush=True)
 
-    seed = int(getattr(args, "seed", 0) or 0)
     cases, recs, elapsed = evaluate(args.datadir, quick=args.quick, progress=progress, seed=seed)
     summary = summarise(recs)
     main_labels = {c.label for c in configs()}
     default = choose_default([s for s in summary if s["method"] in main_labels])
     md = markdown(summary, recs, default, cases, elapsed)
-    stem = ("evaluation-quick" if args.quick else "evaluation") + (f"-seed{seed}" if seed else "")
-    csv_path, md_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.md"
     buf = io.StringIO()
     _csv_rows(buf, recs)
     text = buf.getvalue().encode("utf-8")
