@@ -9,6 +9,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -49,6 +50,11 @@ def _load(path: str, method: str | None = None, beta: float | None = None):
     from . import session as sessions
 
     s = sessions.load(path)
+    for role, photo in s.missing.items():
+        if os.path.lexists(photo):  # there, but a folder, a FIFO, a device, a dangling link
+            from .limits import check_regular_file
+
+            check_regular_file(photo)
     if s.missing:
         names = ", ".join(f"the {role} photo {p}" for role, p in s.missing.items())
         raise CliError(f"cannot find {names} (open the session in the app to relink it)")
@@ -79,12 +85,13 @@ def _check_output(out: Path, overwrite: bool, inputs) -> None:
 
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
-    from .photo_io import image_size, read_image
+    from .limits import photo_size
+    from .photo_io import read_image
     from .render import render
 
     warp = s.solve()
     moving = read_image(s.moving_path)
-    width, height = image_size(s.reference_path)
+    width, height = photo_size(s.reference_path, "reference")
     progress = None
     if stream.isatty() and width * height > PROGRESS_PIXELS:
         progress = _progress_bar(stream, "rendering")
@@ -211,7 +218,8 @@ def cmd_info(args, out_stream, err_stream) -> int:
 
 
 def cmd_export_mesh(args, out_stream, err_stream) -> int:
-    from .photo_io import atomic_write, image_size
+    from .limits import photo_size
+    from .photo_io import atomic_write
     from .render import sample_map
 
     s = _load(args.session, args.method, args.beta)
@@ -237,8 +245,8 @@ def cmd_export_mesh(args, out_stream, err_stream) -> int:
         atomic_write(out, lambda f: f.write(text))
         print(f"wrote {out} ({g.n_vertices} vertices)", file=out_stream)
         return 0
-    width, height = image_size(s.reference_path)
-    mw, mh = image_size(s.moving_path)
+    width, height = photo_size(s.reference_path, "reference")
+    mw, mh = photo_size(s.moving_path, "moving")
     map_x, map_y, mask = sample_map(warp, (height, width), "exact", image_shape=(mh, mw))
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
 
@@ -339,6 +347,9 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
     except KeyboardInterrupt:
         print("rephoto: interrupted", file=err_stream)
         return 130
+    except MemoryError:
+        print("rephoto: not enough memory for this; use fewer cells, fewer lines or smaller photos", file=err_stream)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

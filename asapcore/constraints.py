@@ -14,6 +14,7 @@ from typing import Iterable, Union
 import numpy as np
 
 from .errors import ConstraintError
+from .limits import MIN_SEGMENT_PX
 
 __all__ = [
     "LinePair",
@@ -228,12 +229,15 @@ def compile_constraint(c: Constraint, box, cell_size: float, samples_per_cell: f
 
     (a, b) = c.moving
     length = math.hypot(b[0] - a[0], b[1] - a[1])
-    if length < 1e-6:
-        raise ConstraintError(f"constraint {cid}: the moving segment has zero length", (cid,))
+    if length < MIN_SEGMENT_PX:
+        what = "has zero length" if length < 1e-6 else f"is shorter than {MIN_SEGMENT_PX:g} px"
+        raise ConstraintError(f"constraint {cid}: the moving segment {what}", (cid,))
     if c.reference is not None and c.kind not in DIRECTION_KINDS:
         ra, rb = c.reference
-        if math.hypot(rb[0] - ra[0], rb[1] - ra[1]) < 1e-6:
-            raise ConstraintError(f"constraint {cid}: the reference segment has zero length", (cid,))
+        ref_length = math.hypot(rb[0] - ra[0], rb[1] - ra[1])
+        if ref_length < MIN_SEGMENT_PX:
+            what = "has zero length" if ref_length < 1e-6 else f"is shorter than {MIN_SEGMENT_PX:g} px"
+            raise ConstraintError(f"constraint {cid}: the reference segment {what}", (cid,))
     interval = clip_segment(a, b, box)
     if interval is None or (interval[1] - interval[0]) * length < 1e-6:
         raise ConstraintError(f"constraint {cid}: the moving segment lies entirely outside the grid", (cid,))

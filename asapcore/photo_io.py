@@ -287,6 +287,10 @@ def _sniff(head: bytes) -> str | None:
 def _open(path: Path) -> BinaryIO:
     """Open a photo for reading, turning the usual failures into one-line PhotoErrors."""
     try:
+        # never open a FIFO or a device: open() blocks on the one, reads forever from the other
+        from .limits import check_regular_file
+
+        check_regular_file(path)
         # A small buffer: the header walks seek over the pixel data, which need not be read.
         return open(path, "rb", buffering=1024)
     except FileNotFoundError:
@@ -298,6 +302,8 @@ def _open(path: Path) -> BinaryIO:
         raise PhotoError(f"No permission to read the photo {_name(path)}.", path) from None
     except OSError as exc:
         raise PhotoError(f"Cannot read the photo {_name(path)}: {exc.strerror or exc}.", path) from None
+    except ValueError:  # a name with a NUL or a lone surrogate, which no file system takes
+        raise PhotoError(f"{_name(path)} is not a valid file name.", path) from None
 
 
 def _truncated(path: Path) -> PhotoError:
@@ -817,6 +823,9 @@ def atomic_write(path: os.PathLike | str, write: Callable[[BinaryIO], None]) -> 
             pass
         raise
     _fsync_folder(folder)
+    from .tempfiles import remove_stale_temps
+
+    remove_stale_temps(target)  # left by saves that were killed half-way
 
 
 def is_read_only(path: os.PathLike | str) -> bool:

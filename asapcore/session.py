@@ -74,6 +74,7 @@ from .constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePai
 from .energy import PRESETS, preset
 from .errors import ConstraintError, RephotoError
 from .grid import Grid
+from . import limits
 from .photo_io import atomic_write, image_size, is_read_only
 from .solver import Warper
 from .warp import Warp
@@ -95,7 +96,7 @@ FORMAT = "rephoto-session"
 FORMAT_VERSION = 1
 #: a session file larger than this is not a session (refused before parsing)
 MAX_FILE_BYTES = 64 * 1024 * 1024
-MAX_CELLS = 1000
+MAX_CELLS = limits.MAX_CELLS
 
 _LINE_KEYS = ("id", "kind", "moving", "reference", "angle", "enabled", "samples_per_cell")
 _POINT_KEYS = ("id", "moving", "reference", "enabled")
@@ -151,7 +152,11 @@ def _frozen(mapping: Mapping | None) -> Mapping:
 
 
 def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    if isinstance(value, int):  # JSON integers have no size limit; floats overflow at 1e308
+        return abs(value) < 1e308  # beyond, float() overflows
+    return math.isfinite(value)
 
 
 def _number(value: Any, where: str, *, positive: bool = False) -> float:
@@ -159,6 +164,12 @@ def _number(value: Any, where: str, *, positive: bool = False) -> float:
         kind = "a positive number" if positive else "a number"
         raise _problem(where, f"expected {kind}, got {_show(value)}")
     return float(value)
+
+
+def _within(value: float, where: str, low: float, high: float, why: str) -> float:
+    if not low <= value <= high:
+        raise _problem(where, f"expected a number from {low:g} to {high:g} ({why}), got {_show(value)}")
+    return value
 
 
 def _whole(value: Any, where: str, low: int, high: int) -> int:
@@ -201,7 +212,24 @@ def _list(value: Any, where: str) -> list:
 def _point(value: Any, where: str) -> tuple[float, float]:
     if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(_is_number(v) for v in value)):
         raise _problem(where, f"expected two numbers, got {_show(value)}")
-    return float(value[0]), float(value[1])
+    x, y = float(value[0]), float(value[1])
+    if max(abs(x), abs(y)) > limits.MAX_COORDINATE:
+        raise _problem(where, f"expected pixel coordinates within {limits.MAX_COORDINATE:g}, got {_show(value)}")
+    return x, y
+
+
+def _long_enough(seg, where: str) -> None:
+    (x0, y0), (x1, y1) = seg
+    if math.hypot(x1 - x0, y1 - y0) < limits.MIN_SEGMENT_PX:
+        raise _problem(where, f"the segment is shorter than {limits.MIN_SEGMENT_PX:g} px; draw it longer or remove it")
+
+
+def _path_text(text: str, where: str) -> str:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise _problem(where, f"expected a file name, got one that is not valid Unicode: {_show(text)}") from None
+    return text
 
 
 def _segment(value: Any, where: str) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -252,10 +280,17 @@ class Method:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "name", _text(self.name, "method.name"))
-        object.__setattr__(self, "alpha", _number(self.alpha, "method.alpha", positive=True))
-        object.__setattr__(self, "beta", _number(self.beta, "method.beta", positive=True))
+        alpha = _number(self.alpha, "method.alpha", positive=True)
+        alpha = _within(alpha, "method.alpha", *limits.ALPHA_RANGE, "the energy's scale")
+        object.__setattr__(self, "alpha", alpha)
+        beta = _number(self.beta, "method.beta", positive=True)
+        low, high = limits.BETA_RATIO_RANGE
+        _within(beta, "method.beta", alpha * low, alpha * high, f"{low:g} to {high:g} times alpha: "
+                "beyond it the energy cannot be factored reliably")
+        object.__setattr__(self, "beta", beta)
         object.__setattr__(self, "cells", _whole(self.cells, "method.cells", 1, MAX_CELLS))
         spc = _number(self.samples_per_cell, "method.samples_per_cell", positive=True)
+        _within(spc, "method.samples_per_cell", 1e-3, limits.MAX_SAMPLES_PER_CELL, "the solve's memory")
         object.__setattr__(self, "samples_per_cell", spc)
         object.__setattr__(self, "border", _choice(self.border, "method.border", BORDER_CONDITIONS))
 
@@ -305,6 +340,7 @@ def _absolute(path: os.PathLike | str, where: str) -> Path:
     text = os.fspath(path) if isinstance(path, (str, os.PathLike)) else None
     if not isinstance(text, str) or not text.strip() or "\x00" in text:
         raise _problem(where, f"expected a file name, got {_show(text)}")
+    _path_text(text, where)
     return Path(os.path.abspath(text))
 
 
@@ -455,8 +491,31 @@ class Session:
         ------
         PhotoError : the moving photo is missing or unreadable.
         """
-        width, height = image_size(self.moving_path)
+        width, height = limits.photo_size(self.moving_path, "moving")
         return Grid.for_image(width, height, cells=self.method.cells)
+
+    def _where(self, enabled_only: bool = True):
+        lines = [(f"lines[{k}]", p) for k, p in enumerate(self.line_pairs)]
+        points = [(f"points[{k}]", p) for k, p in enumerate(self.point_pairs)]
+        return [(w, p) for w, p in lines + points if p.enabled or not enabled_only]
+
+    def check_limits(self, grid: Grid | None = None) -> None:
+        """Refuse what this session's solve could not do in memory (see :mod:`asapcore.limits`).
+
+        Reads the headers of both photos (the reference only when it is there).
+
+        Raises
+        ------
+        PhotoError : a photo is unreadable, or has more pixels than the limit.
+        SessionError : coordinates far outside their photo, or too many samples; ``json_path``
+            names the place.
+        """
+        grid = self.grid() if grid is None else grid
+        sizes = {"moving": limits.photo_size(self.moving_path, "moving")}
+        if os.path.lexists(self.reference_path):
+            sizes["reference"] = limits.photo_size(self.reference_path, "reference")
+        limits.check_coordinates(self._where(False), sizes)
+        limits.check_load(self._where(), grid, self.method.samples_per_cell)
 
     def warper(self, reuse: Warper | None = None) -> Warper:
         """A Warper for this session's grid and method: ``reuse`` if it fits, else a new one.
@@ -474,7 +533,12 @@ class Session:
             and reuse.samples_per_cell == m.samples_per_cell
         ):
             return reuse
-        return Warper(grid, m.alpha, m.beta, border=m.border, samples_per_cell=m.samples_per_cell)
+        try:
+            return Warper(grid, m.alpha, m.beta, border=m.border, samples_per_cell=m.samples_per_cell)
+        except MemoryError:
+            raise _problem("method.cells", f"not enough memory to set up {m.cells} cells; use fewer") from None
+        except ValueError as exc:  # e.g. the factorisation found the energy not positive definite
+            raise _problem("method", f"the energy (alpha {m.alpha:g}, beta {m.beta:g}) cannot be factored: {exc}") from None
 
     def solve(self, warper: Warper | None = None) -> Warp:
         """Warp of the moving photo that satisfies the enabled pairs.
@@ -487,8 +551,14 @@ class Session:
         ------
         PhotoError : the moving photo cannot be found or read.
         ConstraintError, ConstraintConflict : from the solver, naming the pairs concerned.
+        SessionError : beyond the limits of :meth:`check_limits`, or out of memory.
         """
-        return self.warper(reuse=warper).solve(self.enabled_pairs())
+        chosen = self.warper(reuse=warper)
+        self.check_limits(chosen.grid)
+        try:
+            return chosen.solve(self.enabled_pairs())
+        except MemoryError:
+            raise _problem("lines", "not enough memory to solve these lines and points; use fewer cells or lines") from None
 
 
 # --- from and to JSON ------------------------------------------------------------------------
@@ -498,6 +568,7 @@ def _line_from(obj: dict, where: str) -> LinePair:
     pair_id = _pair_id(_required(obj, "id", where), f"{where}.id")
     kind = _choice(obj.get("kind", "flexible"), f"{where}.kind", LINE_KINDS)
     moving = _segment(_required(obj, "moving", where), f"{where}.moving")
+    _long_enough(moving, f"{where}.moving")
     ref_value = obj.get("reference")
     if kind in DIRECTION_KINDS:
         reference = None if ref_value is None else _segment(ref_value, f"{where}.reference")
@@ -505,6 +576,7 @@ def _line_from(obj: dict, where: str) -> LinePair:
         if ref_value is None:
             raise _problem(f"{where}.reference", f"a {kind} line needs a reference segment [[u, v], [u, v]]")
         reference = _segment(ref_value, f"{where}.reference")
+        _long_enough(reference, f"{where}.reference")
     angle = obj.get("angle")
     if kind == "angle" and angle is None:
         raise _problem(f"{where}.angle", "an angle line needs its angle in degrees")
@@ -512,6 +584,8 @@ def _line_from(obj: dict, where: str) -> LinePair:
     enabled = _flag(obj.get("enabled", True), f"{where}.enabled")
     spc = obj.get("samples_per_cell")
     spc = None if spc is None else _number(spc, f"{where}.samples_per_cell", positive=True)
+    if spc is not None:
+        _within(spc, f"{where}.samples_per_cell", 1e-3, limits.MAX_SAMPLES_PER_CELL, "the solve's memory")
     try:
         return LinePair(moving, reference, kind, pair_id, angle, spc, enabled)
     except ConstraintError as exc:  # checked above; kept so that no check can slip through
@@ -551,7 +625,7 @@ def _method_from(value: Any) -> Method:
 
 def _image_from(data: dict, role: str, folder: Path) -> tuple[Path, dict]:
     obj = _object(_required(data, role, ""), role)
-    text = _text(_required(obj, "path", role), f"{role}.path")
+    text = _path_text(_text(_required(obj, "path", role), f"{role}.path"), f"{role}.path")
     if "\x00" in text:
         raise _problem(f"{role}.path", "expected a file name")
     path = Path(text)
@@ -573,6 +647,9 @@ def from_dict(data: Any, folder: os.PathLike | str) -> Session:
     """
     folder = Path(folder)
     data = _object(data, "")  # "": the whole file
+    deep = limits.too_deep(data)
+    if deep is not None:  # copying and saving recurse: refuse before either
+        raise _problem(deep, f"nested more than {limits.MAX_DEPTH} levels deep")
     fmt = data.get("format")
     if fmt != FORMAT:
         got = "missing" if "format" not in data else f"expected {_show(FORMAT)}, got {_show(fmt)}"
@@ -610,8 +687,13 @@ def from_dict(data: Any, folder: os.PathLike | str) -> Session:
             extras[pair.id] = _unknown(obj, known_keys)
         return tuple(items), extras, tuple(unread)
 
+    for key in ("lines", "points"):
+        if isinstance(data.get(key), list) and len(data[key]) > limits.MAX_PAIRS:
+            raise _problem(key, f"{len(data[key])} items; a session holds at most {limits.MAX_PAIRS} lines and points")
     lines, line_extra, unread_lines = pairs("lines", _line_from, _LINE_KEYS)
     points, point_extra, unread_points = pairs("points", _point_from, _POINT_KEYS)
+    if len(lines) + len(points) > limits.MAX_PAIRS:
+        raise _problem("points", f"{len(lines) + len(points)} lines and points; a session holds at most {limits.MAX_PAIRS}")
     seen = {}
     for where, pair in [(f"lines[{k}]", p) for k, p in enumerate(lines)] + [
         (f"points[{k}]", p) for k, p in enumerate(points)
