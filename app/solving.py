@@ -160,7 +160,11 @@ class Solver:
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
             warper, rebuilt = self.warper_for(session, request.moving_size)
+            session.check_limits(warper.grid, photos=False)  # memory of the solve, before it
             warp = warper.solve([*session.line_pairs, *session.point_pairs])
+        except MemoryError:
+            return SolveResult(**base, error="Not enough memory to solve these lines; use fewer cells or lines.",
+                               solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
         except RephotoError as exc:
             return SolveResult(**base, error=str(exc), error_ids=tuple(getattr(exc, "ids", ())),
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())

@@ -188,6 +188,7 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
 
 def cmd_info(args, out_stream, err_stream) -> int:
     s = _load(args.session, args.method, args.beta)
+    s.check_limits()
     t0 = time.perf_counter()
     warper = s.warper()
     build_ms = (time.perf_counter() - t0) * 1e3

@@ -499,10 +499,12 @@ class Session:
         points = [(f"points[{k}]", p) for k, p in enumerate(self.point_pairs)]
         return [(w, p) for w, p in lines + points if p.enabled or not enabled_only]
 
-    def check_limits(self, grid: Grid | None = None) -> None:
+    def check_limits(self, grid: Grid | None = None, *, photos: bool = True) -> None:
         """Refuse what this session's solve could not do in memory (see :mod:`asapcore.limits`).
 
-        Reads the headers of both photos (the reference only when it is there).
+        Reads the headers of both photos (the reference only when it is there); with
+        ``photos=False`` only the load of the enabled pairs on ``grid`` is checked (cheap
+        enough for every edit).
 
         Raises
         ------
@@ -511,10 +513,11 @@ class Session:
             names the place.
         """
         grid = self.grid() if grid is None else grid
-        sizes = {"moving": limits.photo_size(self.moving_path, "moving")}
-        if os.path.lexists(self.reference_path):
-            sizes["reference"] = limits.photo_size(self.reference_path, "reference")
-        limits.check_coordinates(self._where(False), sizes)
+        if photos:
+            sizes = {"moving": limits.photo_size(self.moving_path, "moving")}
+            if os.path.lexists(self.reference_path):
+                sizes["reference"] = limits.photo_size(self.reference_path, "reference")
+            limits.check_coordinates(self._where(False), sizes)
         limits.check_load(self._where(), grid, self.method.samples_per_cell)
 
     def warper(self, reuse: Warper | None = None) -> Warper:
@@ -553,8 +556,8 @@ class Session:
         ConstraintError, ConstraintConflict : from the solver, naming the pairs concerned.
         SessionError : beyond the limits of :meth:`check_limits`, or out of memory.
         """
+        self.check_limits()  # before the factorisation: refusing should be quick
         chosen = self.warper(reuse=warper)
-        self.check_limits(chosen.grid)
         try:
             return chosen.solve(self.enabled_pairs())
         except MemoryError:
