@@ -329,9 +329,10 @@ def worker_main(folder: str) -> int:
 class Runner:
     """Feeds cases to a capped worker child, replacing it when it dies or hangs."""
 
-    def __init__(self, folder: os.PathLike | str, hang_s: float = HANG_S):
+    def __init__(self, folder: os.PathLike | str, hang_s: float = HANG_S, command: list | None = None):
         self.folder = Path(folder)
         self.hang_s = hang_s
+        self.command = command or [sys.executable, "-m", "asapcore.fuzz", "--worker", str(self.folder)]
         self.proc = None
         self.stderr_path = self.folder / "worker-stderr.txt"
         self.originals = _sha(self.folder)
@@ -342,8 +343,7 @@ class Runner:
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
         self._stderr = open(self.stderr_path, "ab")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "asapcore.fuzz", "--worker", str(self.folder)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, env=env, bufsize=0,
+            self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, env=env, bufsize=0,
         )
 
     def stop(self) -> None:
@@ -358,7 +358,7 @@ class Runner:
         if self.proc is None or self.proc.poll() is not None:
             self.stop()
             self._start()
-        before = self.stderr_path.stat().st_size
+        before = self.stderr_path.stat().st_size if self.stderr_path.exists() else 0
         started = time.perf_counter()
         try:
             self.proc.stdin.write((json.dumps({"text": text}) + "\n").encode())
@@ -379,7 +379,7 @@ class Runner:
                 return {"outcome": "crash", "type": f"exit {code}", "message": "", "rss_mb": 0}
             buffer += chunk
         result = json.loads(buffer)
-        noise = self.stderr_path.stat().st_size - before
+        noise = (self.stderr_path.stat().st_size if self.stderr_path.exists() else 0) - before
         if noise:
             with open(self.stderr_path, "rb") as f:
                 f.seek(before)
