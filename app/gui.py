@@ -56,31 +56,20 @@ def make_application(argv=None):
     return app
 
 
-def _recovery_path() -> str:
-    from PySide6.QtCore import QStandardPaths
-
-    folder = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation) or os.path.expanduser("~")
-    os.makedirs(folder, exist_ok=True)
-    return os.path.join(folder, "recovered.rephoto.json")
-
-
 def _install_excepthook(window) -> None:
     """An unexpected error: save the work to a recovery file, then say so in plain words."""
     from PySide6.QtWidgets import QMessageBox
 
-    from . import core
-
     def hook(exc_type, exc, tb):
         logging.getLogger("rephoto").error("".join(traceback.format_exception(exc_type, exc, tb)))
         saved = ""
-        session = getattr(window.model, "session", None)
-        if session is not None:
-            try:
-                path = _recovery_path()
-                core.save_session(session, path)
-                saved = f"\n\nYour work was saved to {path}."
-            except Exception as save_exc:  # the report must still reach the user
-                saved = f"\n\n(The work could not be saved to a recovery file: {save_exc})"
+        autosave = getattr(window, "autosave", None)
+        if autosave is not None and window.model.dirty:
+            # the window's own recovery file: offered back at the next start if this one dies
+            if autosave.write_now():
+                saved = f"\n\nYour work was saved to {autosave.store.recovery_path}."
+            else:
+                saved = f"\n\n(The work could not be saved to a recovery file: {autosave.last_error})"
         QMessageBox.critical(window, "Something went wrong",
                              f"An unexpected error happened: {exc}{saved}\n\nThe session is still open.")
 
@@ -117,7 +106,11 @@ def main(argv: list[str] | None = None) -> int:
         window.show_error = lambda title, text: (window.errors_shown.append((title, text)),
                                                  print(f"rephoto: {title}: {text}", file=sys.stderr))
     window.show()
-    if args.session:
+    restored = None
+    if not (args.screenshot or args.selftest):
+        if window.autosave.offer_restore():  # work of a window that crashed or was killed
+            restored = window.model.path
+    if args.session and not (restored and os.path.abspath(args.session) == restored):
         if not window.open_session(args.session):
             if args.screenshot:
                 window.shutdown()

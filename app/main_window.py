@@ -33,6 +33,7 @@ from PySide6.QtWidgets import (
 import numpy as np
 
 from . import core, edits
+from .autosave import Autosaver
 from .canvas import PhotoView
 from .commands import push_edit
 from .composites import composite
@@ -113,6 +114,7 @@ class MainWindow(QMainWindow):
         self._build_actions()
         self._build_menus_and_toolbars()
         self._build_status_bar()
+        self.autosave = Autosaver(self)  # recovery file a moment after edits; offered back after a crash
 
         m = self.model
         m.events.session.connect(self._on_session)
@@ -816,6 +818,7 @@ class MainWindow(QMainWindow):
         self._remember_folder(path)
         self._add_recent(path)
         self.start_session(session, os.path.abspath(path))
+        self.autosave.warn_if_open_elsewhere(path)
         return True
 
     def start_session(self, session, path: str | None, saved: bool | None = None) -> None:
@@ -1067,6 +1070,7 @@ class MainWindow(QMainWindow):
         self.pair_table.disconnect_model()
         self.method_panel.disconnect_model()
         self.shutdown()
+        self.autosave.close()
         event.accept()
 
 

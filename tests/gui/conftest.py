@@ -71,6 +71,14 @@ def settings(tmp_path):
 
 
 @pytest.fixture(autouse=True)
+def app_data(tmp_path, monkeypatch):
+    """Autosave's locks and untitled recovery files go to a scratch folder, never the user's."""
+    folder = tmp_path / "appdata"
+    monkeypatch.setenv("REPHOTO_DATA_DIR", str(folder))
+    return folder
+
+
+@pytest.fixture(autouse=True)
 def no_thread_left_running():
     """Fail the test when it leaves a QThread of the app, or a Python thread, running."""
     before = set(threading.enumerate())

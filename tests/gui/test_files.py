@@ -250,10 +250,10 @@ def test_an_unexpected_error_saves_the_work_and_says_so(qtbot, window, photos, t
     import sys
 
     from app import gui
+    from app.recovery import RecoveryStore
 
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     shown = []
-    monkeypatch.setattr(gui, "_recovery_path", lambda: str(tmp_path / "recovered.rephoto.json"))
     monkeypatch.setattr("PySide6.QtWidgets.QMessageBox.critical", lambda *a: shown.append(a[2]))
     monkeypatch.setattr(sys, "excepthook", sys.excepthook)
     gui._install_excepthook(window)
@@ -261,5 +261,6 @@ def test_an_unexpected_error_saves_the_work_and_says_so(qtbot, window, photos, t
         raise RuntimeError("boom")
     except RuntimeError:
         sys.excepthook(*sys.exc_info())
-    assert shown and "boom" in shown[0] and "recovered.rephoto.json" in shown[0]
-    assert core.load_session(tmp_path / "recovered.rephoto.json").line_pairs == tuple(_pairs())
+    recovery = window.autosave.store.recovery_path  # the window's own file, offered back after a crash
+    assert shown and "boom" in shown[0] and str(recovery) in shown[0]
+    assert RecoveryStore.read(type("O", (), {"recovery": recovery})).line_pairs == tuple(_pairs())

@@ -1,0 +1,183 @@
+"""Autosave in the window: the recovery file written shortly after edits, and the restore offer.
+
+The file logic (where, atomically, locks, crash vs. second instance) is :mod:`app.recovery`;
+this is the Qt part: a timer fed by the model's session events, and the dialog at start.
+
+Timing: the recovery file is written ``idle_s`` after the last edit, and during a long run of
+edits at least every ``max_wait_s`` after the first unsaved one, so a crash loses at most
+``max_wait_s`` of work (the kill test measures it).
+"""
+from __future__ import annotations
+
+import logging
+import os
+import time
+
+from PySide6.QtCore import QObject, QTimer
+from PySide6.QtWidgets import QMessageBox
+
+from .recovery import Orphan, RecoveryStore
+
+__all__ = ["Autosaver", "IDLE_S", "MAX_WAIT_S"]
+
+_log = logging.getLogger(__name__)
+
+#: write this long after edits stop (s); REPHOTO_AUTOSAVE_IDLE_S overrides it
+IDLE_S = 1.0
+#: and at the latest this long after the first unsaved edit (s)
+MAX_WAIT_S = 1.5
+
+
+def _env_seconds(name: str, default: float) -> float:
+    try:
+        return max(0.0, float(os.environ.get(name, default)))
+    except ValueError:
+        return default
+
+
+class Autosaver(QObject):
+    """Keeps a recovery file of ``window``'s unsaved session and offers it back after a crash."""
+
+    def __init__(self, window, store: RecoveryStore | None = None):
+        super().__init__(window)
+        self.window = window
+        self.model = window.model
+        self.store = store if store is not None else RecoveryStore()
+        self.idle_s = _env_seconds("REPHOTO_AUTOSAVE_IDLE_S", IDLE_S)
+        self.max_wait_s = _env_seconds("REPHOTO_AUTOSAVE_MAX_S", MAX_WAIT_S)
+        self._base_edits = 0  # edits restored from a recovery file
+        self.writes = 0
+        self.last_error: str | None = None
+        self._first_unsaved: float | None = None
+        self._timer = QTimer(self)
+        self._timer.setSingleShot(True)
+        self._timer.timeout.connect(self.write_now)
+        self.model.events.session.connect(self._on_session)
+        self.model.events.path.connect(self._on_path)
+        self.model.events.dirty.connect(self._on_dirty)
+        self._opening = False
+
+    # --- following the model -----------------------------------------------------------------
+    def _on_path(self, path) -> None:
+        if self._opening:
+            return
+        self.store.attach(path)
+
+    def _on_session(self, session, phase) -> None:
+        if session is None:
+            self._timer.stop()
+            self._first_unsaved = None
+            self.store.remove_recovery()
+            return
+        if not self.model.dirty:
+            return
+        now = time.monotonic()
+        if self._first_unsaved is None:
+            self._first_unsaved = now
+        due = min(self.idle_s, self._first_unsaved + self.max_wait_s - now)
+        self._timer.start(max(0, int(due * 1000)))
+
+    def _on_dirty(self, dirty: bool) -> None:
+        if not dirty and not self._opening:  # saved (or back to the saved state): nothing to recover
+            self._timer.stop()
+            self._first_unsaved = None
+            self._base_edits = 0
+            self.store.remove_recovery()
+
+    @property
+    def edits(self) -> int:
+        """Edits since the session was opened or saved (undo steps away from the saved state)."""
+        stack = getattr(self.window, "undo_stack", None)
+        if stack is None:
+            return self._base_edits
+        clean = stack.cleanIndex()
+        return self._base_edits + (abs(stack.index() - clean) if clean >= 0 else stack.index())
+
+    def write_now(self) -> bool:
+        """Write the recovery file now (when there is unsaved work); True when written."""
+        self._timer.stop()
+        session = self.model.session
+        if session is None or not self.model.dirty:
+            return False
+        try:
+            if self.store.recovery_path is None:
+                self.store.attach(self.model.path)
+            self.store.write(session, self.edits)
+        except Exception as exc:  # never let autosave break editing; say it in the status bar
+            self.last_error = str(exc)
+            _log.warning("autosave failed: %s", exc)
+            self.window.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
+            self._timer.start(int(max(self.idle_s, 1.0) * 1000) * 5)  # try again later
+            return False
+        self._first_unsaved = None
+        self.writes += 1
+        return True
+
+    def close(self) -> None:
+        """The window closes cleanly: recovery file and lock are removed."""
+        self._timer.stop()
+        self.store.release()
+
+    # --- after a crash -----------------------------------------------------------------------
+    def ask_restore(self, orphan: Orphan) -> str:
+        """'restore', 'discard' or 'later' (a dialog; tests answer it through its buttons)."""
+        when = time.strftime("%H:%M:%S on %d %b %Y", time.localtime(orphan.saved_at))
+        edits = f"{orphan.edits} edit{'s' if orphan.edits != 1 else ''}"
+        box = QMessageBox(QMessageBox.Icon.Question, "Restore unsaved work?",
+                          f"Rephoto did not close properly. Unsaved work on {orphan.name} was kept: "
+                          f"{edits}, saved automatically at {when}.\n\nRestore it?", parent=self.window)
+        box.setObjectName("restore_dialog")
+        restore = box.addButton("Restore", QMessageBox.ButtonRole.AcceptRole)
+        restore.setObjectName("restore_button")
+        discard = box.addButton("Discard", QMessageBox.ButtonRole.DestructiveRole)
+        discard.setObjectName("discard_button")
+        later = box.addButton("Not Now", QMessageBox.ButtonRole.RejectRole)
+        later.setObjectName("later_button")
+        box.setDefaultButton(restore)
+        box.exec()
+        clicked = box.clickedButton()
+        return "restore" if clicked is restore else "discard" if clicked is discard else "later"
+
+    def offer_restore(self) -> bool:
+        """At start: offer the newest crashed work; True when a session was restored."""
+        for orphan in self.store.orphans():
+            answer = self.ask_restore(orphan)
+            if answer == "later":
+                return False
+            if answer == "discard":
+                self.store.discard(orphan)
+                continue
+            return self.restore(orphan)
+        return False
+
+    def restore(self, orphan: Orphan) -> bool:
+        try:
+            session = self.store.read(orphan)
+        except Exception as exc:
+            self.window.show_error("Cannot restore", f"The recovered work could not be read:\n\n{exc}")
+            self.store.discard(orphan)
+            return False
+        self._opening = True
+        try:
+            self.window.start_session(session, orphan.session_path, saved=False)
+        finally:
+            self._opening = False
+        self.store.attach(orphan.session_path)
+        self._base_edits = orphan.edits
+        if self.write_now():  # ours now holds the work: the crashed instance's files can go
+            if orphan.recovery != self.store.recovery_path:
+                self.store.discard(orphan)
+            else:
+                try:
+                    orphan.lock.unlink()
+                except OSError:
+                    pass
+        self.window.statusBar().showMessage(f"Restored {orphan.edits} unsaved edits of {orphan.name}", 8000)
+        return True
+
+    def warn_if_open_elsewhere(self, path: str) -> None:
+        pids = self.store.others_holding(path)
+        if pids:
+            self.window.statusBar().showMessage(
+                f"{os.path.basename(path)} is also open in another Rephoto window (process {pids[0]}): "
+                "saving in both would overwrite one another's work.", 15000)
