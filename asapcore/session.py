@@ -70,13 +70,15 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Iterable, Mapping
 
+import numpy as np
+
 from .constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
 from .energy import PRESETS, preset
 from .errors import ConstraintError, RephotoError
-from .grid import Grid
 from . import limits
+from .grid import Grid
 from .photo_io import atomic_write, image_size, is_read_only
-from .solver import Warper
+from .solver import Warper, fixed_dofs
 from .warp import Warp
 
 __all__ = [
@@ -536,11 +538,14 @@ class Session:
             and reuse.samples_per_cell == m.samples_per_cell
         ):
             return reuse
+        if len(np.unique(fixed_dofs(grid, m.border))) >= 2 * grid.n_vertices:
+            raise _problem("method.cells", f"with {grid.nx} x {grid.ny} cells and the {m.border} border no grid "
+                           "vertex is free to move; use more cells or the free border")
         try:
             return Warper(grid, m.alpha, m.beta, border=m.border, samples_per_cell=m.samples_per_cell)
         except MemoryError:
             raise _problem("method.cells", f"not enough memory to set up {m.cells} cells; use fewer") from None
-        except ValueError as exc:  # e.g. the factorisation found the energy not positive definite
+        except (ValueError, RuntimeError) as exc:  # e.g. the energy found not positive definite
             raise _problem("method", f"the energy (alpha {m.alpha:g}, beta {m.beta:g}) cannot be factored: {exc}") from None
 
     def solve(self, warper: Warper | None = None) -> Warp:
