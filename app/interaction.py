@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 
 from asapcore import LinePair, PointPair
+from asapcore.limits import MIN_SEGMENT_PX
 
 from . import edits
 from .model import Selection, SessionModel, ViewOptions
@@ -48,6 +49,15 @@ class Hit:
     pair_id: object
     part: int | None  # endpoint index, or None for the segment's body
     distance: float
+
+
+def _collapses(session, moves) -> bool:
+    """True when ``moves`` leave a line shorter than the engine accepts (the file would refuse it)."""
+    for pid, side, _part, _xy in moves:
+        pts = edits.pair_points(edits.find_pair(session, pid), side)
+        if pts is not None and len(pts) == 2 and _dist(pts[0], pts[1]) < MIN_SEGMENT_PX:
+            return True
+    return False
 
 
 def _dist(a, b) -> float:
@@ -245,6 +255,8 @@ class CanvasController:
                                     ev.alt, ev.tolerance), exclude)
             moves = [(pid, self.side, part, xy)] + [(cid, self.side, cpart, xy) for cid, cpart in d["carry"]]
             session = edits.move_parts(before, moves)
+            if _collapses(session, moves):
+                return True  # onto the other end: keep the last position that is still a line
         elif d["kind"] == "segment":
             delta = (ev.x - d["start"][0], ev.y - d["start"][1])
             if self.side == "moving":
@@ -341,6 +353,8 @@ class CanvasController:
             carry = [c for c in edits.coincident_parts(session, self.side, pts[sel.part]) if c != (sel.pair_id, sel.part)]
             moves = [(sel.pair_id, self.side, sel.part, xy)] + [(c, self.side, k, xy) for c, k in carry]
             after = edits.move_parts(session, moves)
+            if _collapses(after, moves):
+                return True
             text = f"Move endpoint of pair {sel.pair_id}"
         else:
             after = edits.translate_pair(session, sel.pair_id, self.side, (dx, dy))

@@ -234,3 +234,21 @@ def test_app_data_folder_has_one_rephoto_level(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
     if sys.platform.startswith("linux"):
         assert app_data_folder() == tmp_path / "Rephoto"
+
+
+def test_an_endpoint_dragged_onto_its_other_end_stays_a_line(qtbot, window, saved_session):
+    """The app refuses what the file format refuses: a segment under MIN_SEGMENT_PX never enters the
+    session (it would make the session, and its recovery file, unreadable)."""
+    from asapcore.limits import MIN_SEGMENT_PX
+
+    open_and_wait(qtbot, window, saved_session)
+    view = window.reference_view
+    a, b = window.model.session.find(1).reference
+    drag(view, line(b, a, steps=10))
+    a2, b2 = window.model.session.find(1).reference
+    assert a2 == pytest.approx(a)
+    assert ((b2[0] - a2[0]) ** 2 + (b2[1] - a2[1]) ** 2) ** 0.5 >= MIN_SEGMENT_PX
+    assert window.model.dirty
+    window.autosave.write_now()
+    s = RecoveryStore.read(type("O", (), {"recovery": window.autosave.store.recovery_path}))
+    assert s.find(1).reference[1] == pytest.approx(b2)
