@@ -24,6 +24,7 @@ from PySide6.QtWidgets import (
 from asapcore import LinePair
 from asapcore.constraints import BORDER_CONDITIONS
 from asapcore.energy import PRESETS, preset
+from asapcore.limits import MAX_CELLS
 
 from . import edits
 from .canvas import pair_colour
@@ -230,7 +231,7 @@ class MethodPanel(QWidget):
         form.addRow("Alpha", self.alpha_label)
         self.cells = QSpinBox()
         self.cells.setObjectName("cells_spin")
-        self.cells.setRange(4, 400)
+        self.cells.setRange(4, MAX_CELLS)
         self.cells.setKeyboardTracking(False)
         self.cells.setToolTip("Grid cells along the long side of the moving photo")
         form.addRow("Grid cells", self.cells)

@@ -61,10 +61,11 @@ MAX_TOUCHED_VERTICES = 3000
 MAX_COORDINATE = 1e7
 #: coordinates lie within this many long sides of their photo, on every side
 COORDINATE_MARGIN = 10.0
-#: alpha, and beta / alpha (the warp depends on the ratio only; outside this range the
-#: factorisation loses positive definiteness at the larger grids)
+#: alpha, and beta / alpha (the warp depends on the ratio only).  At 300 cells a ratio of 120
+#: solves to 1e-6 px, 200 missed by 1e7 px and 1e4 stopped being positive definite; 120 also
+#: covers the app's beta slider (up to 10) with the mean-value alpha (0.0855).
 ALPHA_RANGE = (1e-3, 1e3)
-BETA_RATIO_RANGE = (1e-6, 1e2)
+BETA_RATIO_RANGE = (1e-6, 120.0)
 #: pixels of either photo, read from its header before anything is decoded
 MAX_PHOTO_PIXELS = 200_000_000
 #: shortest segment, in pixels: shorter ones cannot be solved in a stable way

@@ -47,7 +47,7 @@ Fields
 ``method`` (optional; each key has a default)
     ``name`` (``"aaap"``; a preset of :func:`asapcore.energy.preset` or any label),
     ``alpha`` and ``beta`` (positive; default: the preset's values), ``cells`` (whole number
-    1-1000, cells along the long side of the moving photo, 60), ``samples_per_cell`` (positive,
+    1-300, cells along the long side of the moving photo, 60), ``samples_per_cell`` (positive,
     1.0), ``border`` (``free``, ``fixed`` or ``sliding``; ``free``).
 ``view`` (optional)
     Any JSON object, for the user interface (zoom, scroll, ...); kept as it is.
@@ -264,7 +264,7 @@ class Method:
     name : label; a preset name ("aaap", "asap", "two-triangle", "bilinear", "mean-value") when
         alpha and beta come from it.
     alpha, beta : positive weights of the square-cell energy.
-    cells : cells along the long side of the moving photo (1-1000).
+    cells : cells along the long side of the moving photo (1-300; see :mod:`asapcore.limits`).
     samples_per_cell : default sampling density of line constraints.
     border : "free", "fixed" or "sliding".
 

@@ -293,7 +293,7 @@ def test_stale_temps_removed_by_any_atomic_write(folder):
 def test_memory_error_said_in_words(folder, monkeypatch):
     from asapcore import solver
 
-    def no_memory(self, constraints):
+    def no_memory(self, *args, **kwargs):
         raise MemoryError()
 
     monkeypatch.setattr(solver.Warper, "_solve", no_memory)
