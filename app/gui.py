@@ -56,6 +56,14 @@ def make_application(argv=None):
     return app
 
 
+def _recovery_path() -> str:
+    from PySide6.QtCore import QStandardPaths
+
+    folder = QStandardPaths.writableLocation(QStandardPaths.StandardLocation.AppDataLocation) or os.path.expanduser("~")
+    os.makedirs(folder, exist_ok=True)
+    return os.path.join(folder, "recovered.rephoto.json")
+
+
 def _install_excepthook(window) -> None:
     """An unexpected error: save the work to a recovery file, then say so in plain words."""
     from PySide6.QtWidgets import QMessageBox
