@@ -56,6 +56,7 @@ class Autosaver(QObject):
         self.model.events.path.connect(self._on_path)
         self.model.events.dirty.connect(self._on_dirty)
         self._opening = False
+        self._keep = False  # set when the work must outlive this close (Ctrl+C in the terminal)
 
     # --- following the model -----------------------------------------------------------------
     def _on_path(self, path) -> None:
@@ -93,9 +94,14 @@ class Autosaver(QObject):
         clean = stack.cleanIndex()
         return self._base_edits + (abs(stack.index() - clean) if clean >= 0 else stack.index())
 
-    def write_now(self) -> bool:
-        """Write the recovery file now (when there is unsaved work); True when written."""
+    def write_now(self, keep: bool = False) -> bool:
+        """Write the recovery file now (when there is unsaved work); True when written.
+
+        ``keep``: the window is about to close without asking (interrupted): the file and the
+        lock stay, so that the next start offers the work back.
+        """
         self._timer.stop()
+        self._keep = self._keep or keep
         session = self.model.session
         if session is None or not self.model.dirty:
             return False
@@ -114,9 +120,10 @@ class Autosaver(QObject):
         return True
 
     def close(self) -> None:
-        """The window closes cleanly: recovery file and lock are removed."""
+        """The window closes cleanly: recovery file and lock are removed (unless kept)."""
         self._timer.stop()
-        self.store.release()
+        if not self._keep:
+            self.store.release()
 
     # --- after a crash -----------------------------------------------------------------------
     def ask_restore(self, orphan: Orphan) -> str:
