@@ -37,11 +37,15 @@ Every failure is a :class:`PhotoError` whose message is one sentence naming the 
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import secrets
 import stat
 import struct
+import sys
+import tempfile
+import threading
 import warnings
 import zlib
 from dataclasses import dataclass, field
@@ -264,6 +268,8 @@ class _Header:
     exif: bytes | None = None
     channels: int | None = None
     tiff: _TiffLayout | None = field(default=None, repr=False)
+    data_bytes: int | None = None  # PNG: compressed pixel data (IDAT) in the file
+    raw_bytes: int | None = None  # PNG: what the declared pixels take unpacked
 
     @property
     def upright_size(self) -> tuple[int, int]:
@@ -333,6 +339,8 @@ def _png_header(f: BinaryIO, path: Path) -> _Header:
     channels = None
     icc = exif = None
     first = True
+    idat = 0
+    bits = 0
     while True:
         head = f.read(8)
         if len(head) < 8:
@@ -355,17 +363,21 @@ def _png_header(f: BinaryIO, path: Path) -> _Header:
                     raise _damaged(path, "bad IHDR header")
                 width, height, depth, colour = struct.unpack(">IIBB", data[:10])
                 channels = {0: 1, 2: 3, 3: 3, 4: 4, 6: 4}.get(colour)
+                bits = depth * {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(colour, 1)
             elif kind == b"iCCP" and icc is None:
                 icc = _png_icc(data)
             elif kind == b"eXIf" and exif is None:
                 exif = b"Exif\x00\x00" + data
         else:
             f.seek(length + 4, os.SEEK_CUR)  # data and CRC; a seek past the end shows as a short read
+            if kind == b"IDAT":
+                idat += length
         if kind == b"IEND":
             break
     if not width or not height:
         raise _damaged(path, "zero image size")
-    return _Header("png", width, height, _orientation_from_exif(exif), icc, exif, channels)
+    return _Header("png", width, height, _orientation_from_exif(exif), icc, exif, channels,
+                   data_bytes=idat, raw_bytes=height * (1 + (width * bits + 7) // 8))
 
 
 def _png_icc(data: bytes) -> bytes | None:
@@ -577,13 +589,44 @@ def image_size(path: os.PathLike | str) -> tuple[int, int]:
 # --- decoding --------------------------------------------------------------------------------
 
 
+_STDERR_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _c_stderr_captured():
+    """Capture what C libraries (libpng, libjpeg) print on file descriptor 2 meanwhile.
+
+    They report damage there ("libpng error: Not enough image data") besides failing; the
+    message belongs in the PhotoError, not on the user's terminal.  Yields a list that
+    receives the captured text.
+    """
+    out: list[str] = []
+    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
+        try:
+            sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError):
+            yield out
+            return
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            out.append(sink.read(4096).decode("utf-8", "replace"))
+
+
 def _cv2_decode(buffer: np.ndarray, path: Path) -> np.ndarray:
-    try:
-        pixels = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
-    except cv2.error:
-        pixels = None
+    with _c_stderr_captured() as said:
+        try:
+            pixels = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
+        except cv2.error:
+            pixels = None
     if pixels is None:
-        raise _damaged(path)
+        lines = [ln.strip() for ln in "".join(said).splitlines() if ln.strip()]
+        raise _damaged(path, lines[0][:120] if lines else "")
     return _normalise_channels(_swap_rb(pixels), path)
 
 
@@ -774,6 +817,11 @@ def read_image(path: os.PathLike | str, max_pixels: int = DEFAULT_MAX_PIXELS) ->
     path = Path(path)
     header = _read_header(path)
     _check_size(header, path, max_pixels)
+    # deflate packs at most about 1032 bytes into one: fewer compressed bytes cannot hold the
+    # declared pixels (a header bomb, or data lost); refused before the decoder allocates them
+    if header.data_bytes is not None and header.data_bytes * 1032 + 1024 < header.raw_bytes:
+        raise _damaged(path, f"{header.data_bytes} bytes of pixel data cannot hold the "
+                             f"{header.width} x {header.height} pixels it declares")
     pixels = _DECODERS[header.format](path, header)  # upright, checked against the header
     exif = _tiff_exif(path) if header.format == "tiff" else header.exif
     depth = 8 if pixels.dtype == np.uint8 else 16

@@ -304,3 +304,32 @@ def test_memory_error_said_in_words(folder, monkeypatch):
     (folder / "s.rephoto.json").write_text(json.dumps(base()))
     assert cli.main(["map", str(folder / "s.rephoto.json")], out, err, io.StringIO("1,1\n")) == 2
     assert "not enough memory" in err.getvalue()
+
+
+def test_png_header_bomb_under_the_pixel_limit_refused_before_decoding(folder, monkeypatch):
+    """14000 x 14000 (196 MP) with 12 bytes of data: too little to hold it, refused without decoding."""
+    from asapcore import photo_io as pio
+
+    (folder / "b.png").write_bytes(header_bomb(14000, 14000))
+    monkeypatch.setattr(pio.cv2, "imdecode", lambda *a: pytest.fail("the decoder was called"))
+    with pytest.raises(PhotoError, match="cannot hold the 14000 x 14000 pixels"):
+        read_image(folder / "b.png")
+    assert image_size(folder / "b.png") == (14000, 14000)  # the header itself is readable
+
+
+def test_libpng_messages_go_into_the_error_not_on_stderr(folder):
+    """A PNG whose compressed data is damaged: libpng's own words end the PhotoError, fd 2 stays clean."""
+    code = (
+        "import sys; from asapcore.photo_io import read_image, PhotoError\n"
+        "try:\n    read_image(sys.argv[1])\nexcept PhotoError as e:\n    print(e)\n"
+    )
+    good = bytearray((folder / "mov.png").read_bytes())
+    start = good.find(b"IDAT") + 8
+    for k in range(start, start + 200):
+        good[k] ^= 0x5A
+    (folder / "bad.png").write_bytes(bytes(good))
+    done = subprocess.run([sys.executable, "-c", code, str(folder / "bad.png")], capture_output=True, text=True,
+                          timeout=60, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert done.stderr == ""
+    assert "damaged and cannot be read (libpng error:" in done.stdout
+    assert done.stdout.count("\n") == 1
