@@ -50,6 +50,9 @@ class SolveRequest:
         large photo renders through the same warp expressed on a grid shrunk alike).
     preview_pixels : pixel budget of the overlay.
     submitted_at : ``time.perf_counter()`` when the edit happened (for latency figures).
+    reference_display, moving_full : the two photos' display copies (h, w, 3) uint8, read-only, for
+        the image-agreement figure (None: not measured).
+    settled : the session is not in the middle of a drag (only settled states are measured).
     """
 
     request_id: int
@@ -61,6 +64,9 @@ class SolveRequest:
     preview_pixels: int = PREVIEW_PIXELS
     submitted_at: float = field(default_factory=time.perf_counter)
     moving_factor: float = 1.0
+    reference_display: np.ndarray | None = None
+    moving_full: np.ndarray | None = None
+    settled: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,7 +174,13 @@ class Solver:
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
             warper, rebuilt = self.warper_for(session, request.moving_size)
-            warp = warper.solve([*session.line_pairs, *session.point_pairs])
+            session.check_limits(warper.grid, photos=False)  # memory of the solve, before it
+            # strict: contradicting pairs are reported (which ones, in red) and the last warp that
+            # worked stays on screen, rather than a least-squares compromise shown as if it held
+            warp = warper.solve([*session.line_pairs, *session.point_pairs], strict=True)
+        except MemoryError:
+            return SolveResult(**base, error="Not enough memory to solve these lines; use fewer cells or lines.",
+                               solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
         except RephotoError as exc:
             return SolveResult(**base, error=str(exc), error_ids=tuple(getattr(exc, "ids", ())),
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
