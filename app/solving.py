@@ -175,9 +175,9 @@ class Solver:
         try:
             warper, rebuilt = self.warper_for(session, request.moving_size)
             session.check_limits(warper.grid, photos=False)  # memory of the solve, before it
-            # strict: contradicting pairs are reported (which ones, in red) and the last warp that
-            # worked stays on screen, rather than a least-squares compromise shown as if it held
-            warp = warper.solve([*session.line_pairs, *session.point_pairs], strict=True)
+            # not strict (issue 8): contradicting pairs are met in least squares and that warp is
+            # shown, never a blank one; warp.conflicts marks them in red and the status bar says so
+            warp = warper.solve([*session.line_pairs, *session.point_pairs])
         except MemoryError:
             return SolveResult(**base, error="Not enough memory to solve these lines; use fewer cells or lines.",
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
