@@ -86,7 +86,9 @@ def test_the_warper_is_rebuilt_only_when_grid_or_energy_change(photos):
     bad = edits.set_method(moved, border="fixed")
     r = solver.run(SolveRequest(4, 0, bad.with_line(LinePair(moving=((0, 0), (100, 0)), reference=((10, 10), (110, 10)),
                                                               id=9)), size, size))
-    assert not r.ok and 9 in r.error_ids and r.error
+    # a line on the fixed border asked to move: no longer an error (issue 8), the warp holds the
+    # border and names the pair that misses
+    assert r.ok and 9 in r.warp.conflicts and 9 in r.conflict_ids
 
 
 def test_method_panel_edits_are_commands_and_rebuild(qtbot, window, photos):
