@@ -31,7 +31,11 @@ def get_path(parent: QWidget | None, kind: str, caption: str, start: str = "", f
     """The chosen file ('' when cancelled); kind is 'open' or 'save'.  ``confirm_overwrite=False``
     when the caller asks itself (the export asks once, after the output guard)."""
     dlg = make_dialog(parent, kind, caption, start, flt, confirm_overwrite)
-    if dlg.exec() != QFileDialog.DialogCode.Accepted:
-        return ""
-    files = dlg.selectedFiles()
-    return files[0] if files else ""
+    try:
+        if dlg.exec() != QFileDialog.DialogCode.Accepted:
+            return ""
+        files = dlg.selectedFiles()
+        return files[0] if files else ""
+    finally:
+        # its file-system model runs a watcher thread: end it with the dialog, not with the window
+        dlg.deleteLater()
