@@ -6,7 +6,8 @@ that tie them together, and how to solve.  Example::
 
     {
       "format": "rephoto-session",
-      "version": 1,
+      "version": 2,
+      "mode": "rephoto",
       "reference": {"path": "1890/market.jpg"},
       "moving": {"path": "2024/market.jpg"},
       "lines": [
@@ -28,7 +29,8 @@ Fields
 ``format`` (required)
     Always ``"rephoto-session"``.
 ``version`` (required)
-    Whole number; this code writes and fully reads 1.  A file of a *newer* version is read as
+    Whole number; this code writes 2 and fully reads 1 and 2 (2 added ``mode`` and
+    ``framing``; a version-1 file is a two-photo session).  A file of a *newer* version is read as
     far as it is understood: line or point objects this version cannot read are kept aside
     (written back on save, not used to solve) and :attr:`Session.warnings` says so.
 ``reference.path``, ``moving.path`` (required)
@@ -51,6 +53,14 @@ Fields
     1.0), ``border`` (``free``, ``fixed`` or ``sliding``; ``free``).
 ``view`` (optional)
     Any JSON object, for the user interface (zoom, scroll, ...); kept as it is.
+``mode`` (optional, version 2; ``"rephoto"``)
+    ``"rephoto"``: two photos.  ``"perspective"``: one photo corrected on its own; ``moving``
+    names it and ``reference`` is the same file (written too, so that a version-1 reader opens
+    the file as a two-photo session of that photo); the corrected photo lives in the photo's
+    own pixel coordinates.
+``framing`` (optional, perspective only)
+    ``{"mode": "keep" | "fit" | "crop", "keep_aspect": false}``; default crop (see
+    :mod:`asapcore.framing`).
 
 Anything else is kept: unknown top-level keys, unknown keys inside ``reference``, ``moving``,
 ``method`` and inside each line and point object are written back on save (see :class:`Extra`).
@@ -73,6 +83,7 @@ from typing import Any, Iterable, Mapping
 from .constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
 from .energy import PRESETS, preset
 from .errors import ConstraintError, RephotoError
+from .framing import FRAMINGS, Framing
 from .grid import Grid
 from .photo_io import atomic_write, image_size, is_read_only
 from .solver import Warper
@@ -81,6 +92,7 @@ from .warp import Warp
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
+    "MODES",
     "Method",
     "Extra",
     "Session",
@@ -92,7 +104,9 @@ __all__ = [
 ]
 
 FORMAT = "rephoto-session"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: what a session is about: two photos, or one photo whose perspective is corrected
+MODES = ("rephoto", "perspective")
 #: a session file larger than this is not a session (refused before parsing)
 MAX_FILE_BYTES = 64 * 1024 * 1024
 MAX_CELLS = 1000
@@ -101,7 +115,7 @@ _LINE_KEYS = ("id", "kind", "moving", "reference", "angle", "enabled", "samples_
 _POINT_KEYS = ("id", "moving", "reference", "enabled")
 _METHOD_KEYS = ("name", "alpha", "beta", "cells", "samples_per_cell", "border")
 _IMAGE_KEYS = ("path",)
-_TOP_KEYS = ("format", "version", "reference", "moving", "lines", "points", "method", "view")
+_TOP_KEYS = ("format", "version", "mode", "framing", "reference", "moving", "lines", "points", "method", "view")
 
 
 class SessionError(RephotoError, ValueError):
@@ -323,6 +337,9 @@ class Session:
     extra : Extra, fields from the file that this version does not understand.
     version : format version of the file it came from (kept when a newer file is re-saved).
     warnings : sentences about the loading (e.g. a newer format); not part of equality.
+    mode : "rephoto" (two photos) or "perspective" (one photo: ``reference_path`` is always
+        ``moving_path``, which :func:`asapcore.perspective.new_session` sets).
+    framing : :class:`asapcore.framing.Framing` of a perspective session's output.
 
     Notes
     -----
@@ -339,10 +356,17 @@ class Session:
     extra: Extra = field(default_factory=Extra)
     version: int = FORMAT_VERSION
     warnings: tuple = field(default=(), compare=False)
+    mode: str = "rephoto"
+    framing: Framing = field(default_factory=Framing)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "reference_path", _absolute(self.reference_path, "reference.path"))
+        object.__setattr__(self, "mode", _choice(self.mode, "mode", MODES))
+        if not isinstance(self.framing, Framing):
+            raise _problem("framing", f"expected a Framing, got {type(self.framing).__name__}")
         object.__setattr__(self, "moving_path", _absolute(self.moving_path, "moving.path"))
+        if self.mode == "perspective":  # one photo: both roles are it, relinking moves both
+            object.__setattr__(self, "reference_path", self.moving_path)
+        object.__setattr__(self, "reference_path", _absolute(self.reference_path, "reference.path"))
         lines, points = tuple(self.line_pairs), tuple(self.point_pairs)
         seen: dict = {}
         for group, items, kind in (("lines", lines, LinePair), ("points", points, PointPair)):
@@ -442,7 +466,9 @@ class Session:
     def missing(self) -> dict[str, Path]:
         """The photos not found at their paths right now: ``{"reference" | "moving": path}``."""
         out = {}
-        for role, path in (("reference", self.reference_path), ("moving", self.moving_path)):
+        roles = (("moving", self.moving_path),) if self.mode == "perspective" else (
+            ("reference", self.reference_path), ("moving", self.moving_path))
+        for role, path in roles:
             if not path.is_file():
                 out[role] = path
         return out
@@ -590,8 +616,13 @@ def from_dict(data: Any, folder: os.PathLike | str) -> Session:
             f"version {FORMAT_VERSION}). What it does not understand is kept when you save, but not used."
         )
 
-    reference_path, reference_extra = _image_from(data, "reference", folder)
+    mode = _choice(data.get("mode", "rephoto"), "mode", MODES)
+    framing = _framing_from(data.get("framing", {})) if mode == "perspective" else Framing()
     moving_path, moving_extra = _image_from(data, "moving", folder)
+    if mode == "perspective" and "reference" not in data:
+        reference_path, reference_extra = moving_path, {}
+    else:
+        reference_path, reference_extra = _image_from(data, "reference", folder)
 
     def pairs(key: str, build, known_keys):
         items, extras, unread = [], {}, []
@@ -635,8 +666,16 @@ def from_dict(data: Any, folder: os.PathLike | str) -> Session:
         unread_points=unread_points,
     )
     return Session(
-        reference_path, moving_path, lines, points, method, view, extra, version=version, warnings=tuple(warnings)
+        # an older file is read into the current version (it is written back as such)
+        reference_path, moving_path, lines, points, method, view, extra, version=max(version, FORMAT_VERSION),
+        warnings=tuple(warnings), mode=mode, framing=framing,
     )
+
+
+def _framing_from(value: Any) -> Framing:
+    obj = _object(value, "framing")
+    mode = _choice(obj.get("mode", "crop"), "framing.mode", FRAMINGS)
+    return Framing(mode, _flag(obj.get("keep_aspect", False), "framing.keep_aspect"))
 
 
 def _relative(path: Path, folder: Path) -> str:
@@ -703,6 +742,7 @@ def to_dict(session: Session, folder: os.PathLike | str) -> dict:
         "format": FORMAT,
         # a newer file keeps its number, so that older versions keep warning about it
         "version": max(session.version, FORMAT_VERSION),
+        "mode": session.mode,
         "reference": _with_unknown({"path": _relative(session.reference_path, folder)}, extra.reference),
         "moving": _with_unknown({"path": _relative(session.moving_path, folder)}, extra.moving),
         "lines": lines,
@@ -710,6 +750,8 @@ def to_dict(session: Session, folder: os.PathLike | str) -> dict:
         "method": _with_unknown(method, extra.method),
         "view": copy.deepcopy(dict(session.view)),
     }
+    if session.mode == "perspective":
+        known["framing"] = {"mode": session.framing.mode, "keep_aspect": session.framing.keep_aspect}
     return _with_unknown(known, extra.top)
 
 

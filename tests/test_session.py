@@ -94,7 +94,7 @@ def test_round_trip_of_a_rich_session(tmp_path, photos):
 def test_the_file_says_what_the_format_says(tmp_path, photos):
     save(rich_session(*photos), tmp_path / "job.rephoto")
     data = json.loads((tmp_path / "job.rephoto").read_text(encoding="utf-8"))
-    assert data["format"] == "rephoto-session" and data["version"] == 1
+    assert data["format"] == "rephoto-session" and data["version"] == 2 and data["mode"] == "rephoto"
     assert data["reference"] == {"path": "photos/then.png"}
     assert data["moving"] == {"path": "photos/now.png"}
     assert data["lines"][0] == {
@@ -257,21 +257,21 @@ def test_unknown_keys_never_override_known_ones(tmp_path, photos):
 
 def test_a_newer_version_is_read_as_far_as_understood_and_kept(tmp_path, photos):
     data = minimal_dict()
-    data["version"] = 2
+    data["version"] = 3
     data["layers"] = [{"name": "sky mask"}]
     data["lines"].insert(1, {"id": 99, "kind": "arc", "moving": [[0, 0], [5, 5]], "bulge": 0.3})
-    s = load(write_json(tmp_path / "v2.rephoto", data))
+    s = load(write_json(tmp_path / "v3.rephoto", data))
     assert [p.id for p in s.line_pairs] == [1, 2, 3, 4]
-    assert s.version == 2
-    assert any("newer" in w and "version 2" in w for w in s.warnings)
+    assert s.version == 3
+    assert any("newer" in w and "version 3" in w for w in s.warnings)
     assert any(w.startswith("lines[1] is kept but not used: lines[1].kind: expected one of") for w in s.warnings)
     assert [p.id for p in s.enabled_pairs()] == [1, 2, 3, 4, 10]  # the arc is not solved with
-    save(s, tmp_path / "v2-again.rephoto")
-    out = json.loads((tmp_path / "v2-again.rephoto").read_text())
-    assert out["version"] == 2  # older versions must keep warning about it
+    save(s, tmp_path / "v3-again.rephoto")
+    out = json.loads((tmp_path / "v3-again.rephoto").read_text())
+    assert out["version"] == 3  # older versions must keep warning about it
     assert out["layers"] == [{"name": "sky mask"}]
     assert {"id": 99, "kind": "arc", "moving": [[0, 0], [5, 5]], "bulge": 0.3} in out["lines"]
-    assert load(tmp_path / "v2-again.rephoto") == s
+    assert load(tmp_path / "v3-again.rephoto") == s
 
 
 def test_an_unknown_kind_in_a_version_1_file_is_an_error(tmp_path, photos):
@@ -432,7 +432,7 @@ def test_new_session_defaults(photos):
     s = Session.new(*photos)
     assert s.method == Method.from_preset("aaap") == Method()
     assert (s.method.alpha, s.method.beta, s.method.cells, s.method.border) == (1.0, 1e-3, 60, "free")
-    assert s.line_pairs == () and s.point_pairs == () and s.version == 1
+    assert s.line_pairs == () and s.point_pairs == () and s.version == 2 and s.mode == "rephoto"
 
 
 def test_method_values_are_checked_with_their_json_path():
