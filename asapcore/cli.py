@@ -97,7 +97,16 @@ def _warped(s, args, stream) -> tuple:
 def cmd_warp(args, out_stream, err_stream) -> int:
     from .photo_io import write_image
 
-    s = _load(args.session, args.method, args.beta)
+    if args.method == "homography":  # the perspective mode's global answer, not an energy preset
+        s = _load(args.session, None, args.beta)
+        if s.mode != "perspective":
+            raise CliError("--method homography is for perspective sessions")
+    else:
+        s = _load(args.session, args.method, args.beta)
+    if s.mode == "perspective":
+        from .perspective_cli import cmd_warp_perspective
+
+        return cmd_warp_perspective(s, args, out_stream, err_stream, _check_output)
     out = Path(args.output)
     _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
     warp, moving, image, mask = _warped(s, args, err_stream)
@@ -295,6 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
     em = with_session(sub.add_parser("export-mesh", help="the deformed grid (.json) and a displacement map (.npz)"))
     em.add_argument("-o", "--output", required=True, help="mesh.json or mesh.npz")
     em.add_argument("--overwrite", action="store_true")
+    from .perspective_cli import add_new_parser
+
+    add_new_parser(sub)
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
     return parser
@@ -321,6 +333,10 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             return cmd_info(args, out_stream, err_stream)
         if args.command == "export-mesh":
             return cmd_export_mesh(args, out_stream, err_stream)
+        if args.command == "new":
+            from .perspective_cli import cmd_new
+
+            return cmd_new(args, out_stream, err_stream)
         if args.command == "demo":
             from . import demo
 

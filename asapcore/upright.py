@@ -143,7 +143,7 @@ def upright_homography(
     """
     from scipy.optimize import least_squares
 
-    used = [ln for ln in lines if ln.enabled and ln.kind in DIRECTION_KINDS]
+    used = [ln for ln in lines if isinstance(ln, LinePair) and ln.enabled and ln.kind in DIRECTION_KINDS]
     centre = np.array([(width - 1) / 2.0, (height - 1) / 2.0])
     f = float(focal) if focal is not None else float(max(width, height))
     K = np.array([[f, 0, centre[0]], [0, f, centre[1]], [0, 0, 1.0]])

@@ -1,0 +1,105 @@
+"""The command line of the perspective mode: ``rephoto new`` and ``rephoto warp`` on one photo.
+
+Kept apart from :mod:`asapcore.cli` so that the two-photo commands stay as they are; the CLI
+calls in here for ``new`` and for a perspective session given to ``warp``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from .errors import RephotoError
+
+__all__ = ["add_new_parser", "cmd_new", "cmd_warp_perspective"]
+
+
+class _CliError(RephotoError):
+    pass
+
+
+def add_new_parser(sub) -> None:
+    p = sub.add_parser("new", help="start a session: two photos, or --perspective PHOTO to correct one")
+    p.add_argument("photos", nargs="*", metavar="PHOTO", help="REFERENCE MOVING (a re-photography session)")
+    p.add_argument("--perspective", metavar="PHOTO", help="one photo whose perspective is to be corrected")
+    p.add_argument("-o", "--output", required=True, help="the session file to write (.rephoto.json)")
+    p.add_argument("--quick", choices=("verticals", "horizontals", "both"),
+                   help="perspective: add the detected segments of this quick action as constraints")
+    p.add_argument("--framing", choices=("crop", "fit", "keep"), default="crop", help="perspective output frame")
+    p.add_argument("--keep-aspect", action="store_true", help="crop: keep the photo's aspect ratio")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing session file")
+
+
+def cmd_new(args, out_stream, err_stream) -> int:
+    from . import perspective as P
+    from .framing import Framing
+    from .photo_io import image_size, read_image
+    from .session import Session, save
+
+    out = Path(args.output)
+    if args.perspective is None and len(args.photos) != 2:
+        raise _CliError("give two photos (REFERENCE MOVING) or --perspective PHOTO")
+    if args.perspective is not None and args.photos:
+        raise _CliError("--perspective takes one photo; leave out the others")
+    photos = [Path(args.perspective)] if args.perspective else [Path(p) for p in args.photos]
+    for photo in photos:
+        image_size(photo)  # a clear message now rather than when the session is opened
+        if out.resolve() == photo.resolve():
+            raise _CliError(f"refusing to write {out}: it is one of the photos")
+    if out.exists() and not args.overwrite:
+        raise _CliError(f"{out} exists; choose another name or pass --overwrite")
+    if not out.parent.exists():
+        raise _CliError(f"the folder {out.parent} does not exist")
+    if args.perspective is None:
+        if args.quick:
+            raise _CliError("--quick is for perspective sessions")
+        save(Session.new(*photos), out)
+        print(f"wrote {out} (re-photography of {photos[1].name} onto {photos[0].name})", file=out_stream)
+        return 0
+    s = P.new_session(photos[0])
+    s = dataclasses.replace(s, framing=Framing(args.framing, bool(args.keep_aspect)))
+    added = 0
+    if args.quick:
+        from .linefind import propose
+
+        lines = P.quick_lines(propose(read_image(photos[0]).pixels), args.quick, range(1, 10_000))
+        s = dataclasses.replace(s, line_pairs=tuple(lines))
+        added = len(lines)
+    save(s, out)
+    print(f"wrote {out} (perspective of {photos[0].name}, {added} constraints)", file=out_stream)
+    return 0
+
+
+def cmd_warp_perspective(s, args, out_stream, err_stream, check_output, progress_bar=None) -> int:
+    """``rephoto warp`` on a perspective session: solve, frame (crop by default), write."""
+    from . import perspective as P
+    from .photo_io import write_image
+
+    out = Path(args.output)
+    check_output(out, args.overwrite, (s.moving_path,))
+    method = "homography" if args.method == "homography" else "grid"
+    quality = "preview" if getattr(args, "preview", False) else "exact"
+    result, transform, photo = P.correct_session(s, method=method, quality=quality,
+                                                 interpolation=getattr(args, "interpolation", "bilinear"),
+                                                 progress=progress_bar)
+    image, mask = result.image, result.mask
+    suffix = out.suffix.lower()
+    if suffix in (".jpg", ".jpeg"):
+        if image.dtype == np.uint16:
+            from .photo_io import to_uint8
+
+            image = to_uint8(image)
+            print("rephoto: JPEG holds 8 bits per channel; the 16-bit render was reduced", file=err_stream)
+        if image.ndim == 3 and image.shape[2] == 4:
+            image = np.ascontiguousarray(image[:, :, :3])
+    elif image.ndim == 3 and image.shape[2] == 3:
+        alpha = np.where(mask, np.iinfo(image.dtype).max, 0).astype(image.dtype)
+        image = np.concatenate([image, alpha[..., None]], axis=2)
+    write_image(out, image, quality=args.quality, icc_profile=photo.icc_profile, exif=photo.exif,
+                protected=(s.moving_path,))
+    r = result.rect
+    folded = len(getattr(transform, "folded_cells", ()))
+    print(f"wrote {out} ({image.shape[1]} x {image.shape[0]}, {s.framing.mode} at x {r.x0}..{r.x1}, "
+          f"y {r.y0}..{r.y1}, {method}, {folded} folded cells)", file=out_stream)
+    return 0

@@ -1,0 +1,281 @@
+"""Perspective correction of one photo: checked against a keystone made by a known homography."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from asapcore import Grid, LinePair, PointPair, Warper
+from asapcore import perspective as P
+from asapcore.framing import Framing, PixelRect, largest_rectangle, output_rect
+from asapcore.keystone import facade, facade_lines, keystone
+from asapcore.linefind import propose
+from asapcore.session import FORMAT_VERSION, Session, SessionError, load, save
+from asapcore.upright import apply_homography, upright_homography
+
+W, H = 800, 600
+
+
+@pytest.fixture(scope="module")
+def leaning():
+    """A facade photographed by a camera tilted up by 15 degrees: verticals converge upwards."""
+    return keystone(facade(1600, 1200), (W, H), pitch=-15)
+
+
+def true_segments(ks, kind):
+    """The facade's own vertical (or horizontal) edges as they appear in the leaning photo."""
+    vert, horiz = facade_lines(1600, 1200)
+    seg = vert if kind == "vertical" else horiz
+    a = apply_homography(ks.to_photo, seg[:, :2])
+    b = apply_homography(ks.to_photo, seg[:, 2:])
+    out = np.c_[a, b]
+    inside = (out[:, 0::2].min(1) > 2) & (out[:, 0::2].max(1) < W - 3) & (out[:, 1::2].min(1) > 2) & (out[:, 1::2].max(1) < H - 3)
+    return out[inside]
+
+
+def angles_deg(transform, seg, kind):
+    p = transform(seg[:, :2])
+    q = transform(seg[:, 2:])
+    d = q - p
+    if kind == "vertical":
+        return np.degrees(np.arctan2(d[:, 0], d[:, 1]))
+    return np.degrees(np.arctan2(-d[:, 1], d[:, 0]))
+
+
+# --- largest rectangle: exact against brute force ------------------------------------------------
+
+
+def brute_force(mask, aspect=None):
+    rows, cols = mask.shape
+    s = np.zeros((rows + 1, cols + 1), int)
+    s[1:, 1:] = np.cumsum(np.cumsum(mask, 0), 1)
+    best = 0
+    for y0 in range(rows):
+        for y1 in range(y0 + 1, rows + 1):
+            widths = range(1, cols + 1) if aspect is None else [int(np.floor(aspect * (y1 - y0) + 0.5))]
+            for w in widths:
+                if w < 1 or w > cols:
+                    continue
+                for x0 in range(cols - w + 1):
+                    x1 = x0 + w
+                    if s[y1, x1] - s[y0, x1] - s[y1, x0] + s[y0, x0] == w * (y1 - y0):
+                        best = max(best, w * (y1 - y0))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("aspect", [None, 1.0, 1.5, 0.7])
+def test_largest_rectangle_is_the_largest(seed, aspect):
+    rng = np.random.default_rng(seed)
+    if seed % 2:
+        mask = rng.random((9, 11)) > 0.25
+    else:  # a warped-frame-like blob: a random convex quadrilateral, rasterised
+        import cv2
+
+        pts = np.array([[rng.integers(0, 4), rng.integers(0, 4)], [rng.integers(8, 12), rng.integers(0, 4)],
+                        [rng.integers(8, 12), rng.integers(6, 10)], [rng.integers(0, 4), rng.integers(6, 10)]], np.int32)
+        m = np.zeros((10, 12), np.uint8)
+        cv2.fillPoly(m, [pts], 1)
+        mask = m.astype(bool)
+    rect = largest_rectangle(mask, aspect)
+    best = brute_force(mask, aspect)
+    if best == 0:
+        assert rect is None
+        return
+    assert rect.area == best
+    assert mask[rect.y0:rect.y1, rect.x0:rect.x1].all()
+    if aspect is not None:
+        assert rect.width == int(np.floor(aspect * rect.height + 0.5))
+
+
+def test_largest_rectangle_of_nothing_is_none():
+    assert largest_rectangle(np.zeros((4, 5), bool)) is None
+    assert largest_rectangle(np.ones((4, 5), bool)) == PixelRect(0, 0, 5, 4)
+
+
+# --- the correction against the known homography ---------------------------------------------------
+
+
+def test_quick_action_makes_the_true_verticals_vertical(leaning):
+    suggestions = propose(leaning.photo)
+    lines = P.quick_lines(suggestions, "verticals", range(1, 100))
+    assert len(lines) >= 5 and all(ln.kind == "vertical" for ln in lines)
+    warp = P.solve(lines, Warper(Grid.for_image(W, H, cells=60), 1.0, 1e-3), W, H)
+    held_out = true_segments(leaning, "vertical")
+    before = np.abs(angles_deg(lambda p: p, held_out, "vertical"))
+    after = np.abs(angles_deg(warp, held_out, "vertical"))
+    assert before.max() > 5  # the photo really leans
+    # held-out edges far from every constraint (the frame's top corners) keep up to ~2 degrees
+    assert after.max() < 2.5 and np.sqrt(np.mean(after**2)) < 1.0
+    assert np.sqrt(np.mean(after**2)) < 0.25 * np.sqrt(np.mean(before**2))
+    assert len(warp.folded_cells) == 0
+    area = np.prod(np.subtract(warp.bounds()[2:], warp.bounds()[:2]))
+    assert 0.5 < area / (W * H) < 2  # no collapse: the gauge pins hold the scale
+
+
+def test_constrained_verticals_are_exactly_vertical(leaning):
+    segs = true_segments(leaning, "vertical")[::5]
+    lines = [LinePair(((s[0], s[1]), (s[2], s[3])), kind="vertical", id=k) for k, s in enumerate(segs)]
+    warp = P.solve(lines, Warper(Grid.for_image(W, H, cells=60), 1.0, 1e-3), W, H)
+    assert np.abs(angles_deg(warp, segs, "vertical")).max() < 0.01
+    assert set(warp.residuals) == set(range(len(segs)))  # the gauge pins are not the person's
+
+
+def test_the_homography_recovers_the_camera_tilt(leaning):
+    segs = true_segments(leaning, "vertical")
+    lines = [LinePair(((s[0], s[1]), (s[2], s[3])), kind="vertical", id=k) for k, s in enumerate(segs)]
+    Hm = upright_homography(lines, W, H)
+    assert Hm.angles[0] == pytest.approx(15.0, abs=0.05)
+    assert np.abs(angles_deg(Hm, segs, "vertical")).max() < 0.01
+    # equals the truth up to scale and shift along each axis: compare on a lattice of points
+    pts = np.stack(np.meshgrid(np.linspace(0, W - 1, 9), np.linspace(0, H - 1, 7)), -1).reshape(-1, 2)
+    a, b = Hm(pts), apply_homography(leaning.to_front, pts)
+    for k in range(2):
+        A = np.c_[b[:, k], np.ones(len(b))]
+        coef, *_ = np.linalg.lstsq(A, a[:, k], rcond=None)
+        assert np.abs(A @ coef - a[:, k]).max() < 0.05
+
+
+def test_aaap_follows_the_true_homography_closely(leaning):
+    segs_v = true_segments(leaning, "vertical")
+    segs_h = true_segments(leaning, "horizontal")
+    lines = [LinePair(((s[0], s[1]), (s[2], s[3])), kind="vertical", id=f"v{k}") for k, s in enumerate(segs_v[::3])]
+    lines += [LinePair(((s[0], s[1]), (s[2], s[3])), kind="horizontal", id=f"h{k}") for k, s in enumerate(segs_h[::3])]
+    warp = P.solve(lines, Warper(Grid.for_image(W, H, cells=60), 1.0, 1e-4), W, H)
+    pts = np.stack(np.meshgrid(np.linspace(50, W - 50, 9), np.linspace(50, H - 50, 7)), -1).reshape(-1, 2)
+    a, b = warp(pts), apply_homography(leaning.to_front, pts)
+    miss = []
+    for k in range(2):
+        A = np.c_[b[:, k], np.ones(len(b))]
+        coef, *_ = np.linalg.lstsq(A, a[:, k], rcond=None)
+        miss.append(A @ coef - a[:, k])
+    rms = float(np.sqrt(np.mean(np.square(miss))))
+    assert rms < 0.01 * max(W, H)  # within 1 % of the photo of the perspective truth
+
+
+def test_crop_has_no_empty_pixel_and_is_maximal(leaning):
+    lines = P.quick_lines(propose(leaning.photo), "both", range(1, 100))
+    grid = Grid.for_image(W, H, cells=60)
+    warp = P.solve(lines, Warper(grid, 1.0, 1e-3), W, H)
+    fit = P.correct(leaning.photo, warp, Framing("fit"))
+    crop = P.correct(leaning.photo, warp, Framing("crop"))
+    assert crop.mask.all()
+    # brute force on the fit render's own mask, at a coarse step of the possible edges
+    rect = crop.rect
+    m = fit.mask
+    ox, oy = fit.rect.x0, fit.rect.y0
+    assert m[rect.y0 - oy:rect.y1 - oy, rect.x0 - ox:rect.x1 - ox].all()
+    for side in range(4):  # no side can move out by one pixel and stay full
+        x0, y0, x1, y1 = rect.x0 - ox, rect.y0 - oy, rect.x1 - ox, rect.y1 - oy
+        grown = [(x0 - 1, y0, x1, y1), (x0, y0 - 1, x1, y1), (x0, y0, x1 + 1, y1), (x0, y0, x1, y1 + 1)][side]
+        gx0, gy0, gx1, gy1 = grown
+        if gx0 < 0 or gy0 < 0 or gx1 > m.shape[1] or gy1 > m.shape[0]:
+            continue
+        assert not m[gy0:gy1, gx0:gx1].all()
+    # and no rectangle in the mask is larger (exact sweep checked against brute force above)
+    assert largest_rectangle(m).area == rect.area
+    kept = P.correct(leaning.photo, warp, Framing("crop", keep_aspect=True))
+    assert kept.mask.all() and abs(kept.rect.width / kept.rect.height - W / H) < 0.01
+    assert kept.rect.area <= rect.area
+    assert P.correct(leaning.photo, warp, Framing("keep")).rect == PixelRect(0, 0, W, H)
+
+
+def test_live_crop_is_inside_the_exact_one(leaning):
+    lines = P.quick_lines(propose(leaning.photo), "verticals", range(1, 100))
+    warp = P.solve(lines, Warper(Grid.for_image(W, H, cells=60), 1.0, 1e-3), W, H)
+    exact = P.correct(leaning.photo, warp, Framing("crop")).rect
+    live = output_rect(warp, W, H, Framing("crop"), step=warp.grid.cell_size, scale=0.25)
+    assert exact.x0 <= live.x0 and exact.y0 <= live.y0 and live.x1 <= exact.x1 and live.y1 <= exact.y1
+    assert live.area > 0.9 * exact.area
+
+
+def test_gauge_pins_only_where_the_constraints_leave_room():
+    v = LinePair(((100, 50), (110, 500)), kind="vertical", id=1)
+    assert len(P.gauge_pins([v], W, H)) == 2
+    assert len(P.gauge_pins([v, P.pinned_point((300, 300), 2)], W, H)) == 1
+    assert P.gauge_pins([v, P.dragged_line(((10, 10), (200, 20)), 3)], W, H) == []
+    assert P.gauge_pins([v], W, H, border="sliding") == []
+
+
+def test_dragged_line_and_pinned_point_do_what_they_say():
+    grid = Grid.for_image(W, H, cells=40)
+    line = P.dragged_line(((100, 100), (100, 400)), 1)
+    assert line.reference == line.moving and line.kind == "flexible"
+    moved = LinePair(line.moving, ((120, 100), (120, 400)), kind="flexible", id=1)
+    pin = P.pinned_point((600, 300), 2)
+    warp = P.solve([moved, pin], Warper(grid, 1.0, 1e-3), W, H)
+    np.testing.assert_allclose(warp(np.array([[100.0, 100.0], [100, 400], [600, 300]])),
+                               [[120, 100], [120, 400], [600, 300]], atol=1e-5)
+    assert "gauge_pins" not in warp.info
+
+
+# --- session, CLI ------------------------------------------------------------------------------------
+
+
+def test_perspective_session_round_trip(tmp_path, leaning):
+    import cv2
+
+    photo = tmp_path / "leaning.png"
+    cv2.imwrite(str(photo), leaning.photo[:, :, ::-1])
+    s = P.new_session(photo)
+    s = s.with_line(LinePair(((10, 10), (12, 300)), kind="vertical", id=1))
+    s = s.with_point(P.pinned_point((5, 5), 2))
+    from dataclasses import replace
+
+    s = replace(s, framing=Framing("crop", keep_aspect=True))
+    save(s, tmp_path / "p.rephoto.json")
+    data = json.loads((tmp_path / "p.rephoto.json").read_text())
+    assert data["version"] == FORMAT_VERSION == 2 and data["mode"] == "perspective"
+    assert data["reference"] == data["moving"] == {"path": "leaning.png"}
+    assert data["framing"] == {"mode": "crop", "keep_aspect": True}
+    back = load(tmp_path / "p.rephoto.json")
+    assert back == s and back.mode == "perspective" and back.reference_path == back.moving_path
+    # relinking the one photo moves both roles
+    other = tmp_path / "moved.png"
+    other.write_bytes(photo.read_bytes())
+    assert s.with_images(moving=other).reference_path == other
+
+
+def test_version_1_files_are_rephoto_sessions(tmp_path):
+    data = {"format": "rephoto-session", "version": 1, "reference": {"path": "a.png"}, "moving": {"path": "b.png"}}
+    (tmp_path / "old.rephoto").write_text(json.dumps(data))
+    s = load(tmp_path / "old.rephoto")
+    assert s.mode == "rephoto" and s.reference_path.name == "a.png" and s.moving_path.name == "b.png"
+
+
+def test_bad_mode_and_framing_are_named(tmp_path):
+    base = {"format": "rephoto-session", "version": 2, "moving": {"path": "b.png"}}
+    (tmp_path / "a.rephoto").write_text(json.dumps({**base, "mode": "panorama"}))
+    with pytest.raises(SessionError, match="mode: expected one of rephoto, perspective"):
+        load(tmp_path / "a.rephoto")
+    (tmp_path / "b.rephoto").write_text(json.dumps({**base, "mode": "perspective", "framing": {"mode": "zoom"}}))
+    with pytest.raises(SessionError, match="framing.mode"):
+        load(tmp_path / "b.rephoto")
+    (tmp_path / "c.rephoto").write_text(json.dumps({**base, "mode": "perspective"}))
+    s = load(tmp_path / "c.rephoto")  # a perspective file may name its photo once
+    assert s.reference_path == s.moving_path and s.framing == Framing()
+
+
+def test_cli_new_and_warp_a_perspective_session(tmp_path, leaning):
+    import cv2
+
+    from asapcore.cli import main
+    from asapcore.photo_io import read_image
+
+    photo = tmp_path / "leaning.png"
+    cv2.imwrite(str(photo), leaning.photo[:, :, ::-1])
+    session = tmp_path / "p.rephoto.json"
+    assert main(["new", "--perspective", str(photo), "-o", str(session), "--quick", "verticals"]) == 0
+    s = load(session)
+    assert s.mode == "perspective" and len(s.line_pairs) >= 5
+    assert main(["new", "--perspective", str(photo), "-o", str(session)]) == 2  # never overwrites
+    out = tmp_path / "fixed.png"
+    assert main(["warp", str(session), "-o", str(out)]) == 0
+    img = read_image(out).pixels
+    assert img.shape[2] == 4 and (img[:, :, 3] == 255).all()  # cropped: not one empty pixel
+    assert img.shape[0] < H and img.shape[1] < W
+    out_h = tmp_path / "fixed-h.png"
+    assert main(["warp", str(session), "-o", str(out_h), "--method", "homography"]) == 0
+    assert (read_image(out_h).pixels[:, :, 3] == 255).all()
+    assert main(["warp", str(session), "-o", str(photo), "--overwrite"]) == 2  # the photo is protected
