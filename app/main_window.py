@@ -32,7 +32,7 @@ from PySide6.QtWidgets import (
 
 import numpy as np
 
-from . import core, edits
+from . import core, edits, perspective_entry
 from .canvas import PhotoView
 from .commands import push_edit
 from .composites import composite
@@ -284,6 +284,7 @@ class MainWindow(QMainWindow):
             f.addAction(a)
         self.recent_menu = f.addMenu("Open &Recent")
         f.addAction(self.act_demo)
+        perspective_entry.install(self, f)  # the single-photo mode's menu entries and welcome buttons
         f.addSeparator()
         for a in (self.act_save, self.act_save_as):
             f.addAction(a)
@@ -810,6 +811,10 @@ class MainWindow(QMainWindow):
         except (core.SessionError, OSError, ValueError) as exc:
             self.show_error("Cannot open the session", f"{path} could not be opened:\n\n{exc}")
             return False
+        if perspective_entry.route(self, session, path, as_template):  # one photo: its own window
+            if not as_template:
+                self._add_recent(path)
+            return True
         if as_template:
             self.start_session(session, None, saved=True)
             return True
@@ -1052,6 +1057,8 @@ class MainWindow(QMainWindow):
     def shutdown(self) -> None:
         """Stop every thread (idempotent)."""
         self._closing = True
+        for win in list(getattr(self, "perspective_windows", ())):
+            win.shutdown()
         self.worker.stop()
         for job in list(self._jobs):
             job.stop()
