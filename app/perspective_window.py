@@ -85,6 +85,12 @@ class _Worker(QThread):
         self._pending = None
         self._solver = PerspectiveSolver()
 
+    def start(self, *args) -> None:
+        from . import worker
+
+        worker._started.add(self)  # so that the app's "no thread left running" checks see it
+        super().start(*args)
+
     def submit(self, request) -> None:
         with self._cond:
             self._pending = request
@@ -210,13 +216,13 @@ class PerspectiveWindow(QMainWindow):
         self.act_open = A("&Open Session\u2026", self.open_dialog, "Ctrl+O", name="act_open")
         self.act_save = A("&Save", self.save, QKeySequence.StandardKey.Save, name="act_save")
         self.act_save_as = A("Save &As\u2026", self.save_as, "Ctrl+Shift+S", name="act_save_as")
-        self.act_export = A("&Export Corrected Photo\u2026", self.export, "Ctrl+E", name="act_export")
+        self.act_export = A("&Export Corrected Photo\u2026", lambda: self.export(), "Ctrl+E", name="act_export")
         self.act_close = A("&Close", self.close, QKeySequence.StandardKey.Close, name="act_close")
         self.act_undo = self.undo_stack.createUndoAction(self, "&Undo")
         self.act_undo.setShortcut(QKeySequence.StandardKey.Undo)
         self.act_undo.setObjectName("act_undo")
         self.act_redo = self.undo_stack.createRedoAction(self, "&Redo")
-        self.act_redo.setShortcut(QKeySequence.StandardKey.Redo)
+        self.act_redo.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
         self.act_redo.setObjectName("act_redo")
         self.act_delete = A("&Delete", self.delete_selected, QKeySequence.StandardKey.Delete, name="act_delete")
         self.act_verticals = A("Make &Verticals Vertical", lambda: self.quick("verticals"), "Ctrl+Shift+V",
@@ -225,7 +231,7 @@ class PerspectiveWindow(QMainWindow):
                                  name="act_quick_horizontals", tip="Level the detected horizontal edges")
         self.act_both = A("&Both", lambda: self.quick("both"), "Ctrl+Shift+B", name="act_quick_both",
                           tip="Straighten verticals and level horizontals")
-        self.act_suggest = A("&Suggest Segments", self.suggest, "Ctrl+Shift+G", name="act_suggest")
+        self.act_suggest = A("&Suggest Segments", lambda: self.suggest(), "Ctrl+Shift+G", name="act_suggest")
         self.act_accept_all = A("&Accept All Suggestions", self.accept_all, name="act_accept_all")
         self.act_reject_all = A("&Reject All Suggestions", self.reject_all, name="act_reject_all")
         self.act_accept = A("Accept Suggestion", self.accept_selected, "Return", name="act_accept")

@@ -1,0 +1,211 @@
+"""The perspective mode as a person uses it: welcome button, quick action or drawn verticals,
+the crop, export through the File menu, undo, save and reopen; real mouse and key events."""
+from __future__ import annotations
+
+import json
+import time
+
+import cv2
+import numpy as np
+import pytest
+from PySide6.QtCore import QPoint, Qt
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QApplication
+
+from asapcore.keystone import facade, facade_lines, keystone
+from asapcore.photo_io import read_image
+from asapcore.upright import apply_homography
+
+W, H = 640, 480
+LEFT = Qt.MouseButton.LeftButton
+
+
+@pytest.fixture(scope="module")
+def leaning_photo():
+    return keystone(facade(1280, 960), (W, H), pitch=-15)
+
+
+@pytest.fixture
+def photo_path(tmp_path, leaning_photo):
+    p = tmp_path / "leaning.png"
+    cv2.imwrite(str(p), leaning_photo.photo[:, :, ::-1])
+    return str(p)
+
+
+def true_verticals(ks):
+    vert, _ = facade_lines(1280, 960)
+    a = apply_homography(ks.to_photo, vert[:, :2])
+    b = apply_homography(ks.to_photo, vert[:, 2:])
+    seg = np.c_[a, b]
+    inside = (seg[:, 0::2].min(1) > 2) & (seg[:, 0::2].max(1) < W - 3) & (seg[:, 1::2].min(1) > 2) & (seg[:, 1::2].max(1) < H - 3)
+    return seg[inside]
+
+
+def lean_deg(transform, seg):
+    p, q = transform(seg[:, :2]), transform(seg[:, 2:])
+    d = q - p
+    return np.degrees(np.arctan2(d[:, 0], d[:, 1]))
+
+
+def wait_solved(qtbot, win, timeout=20000):
+    qtbot.waitUntil(lambda: win.result is not None and win.shown_id == win.last_request_id, timeout=timeout)
+
+
+def open_from_welcome(qtbot, window, photo_path):
+    window.ask_path = lambda *a, **k: photo_path
+    button = window.welcome.new_perspective_button
+    QTest.mouseClick(button, LEFT, pos=button.rect().center())
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=5000)
+    win = window.perspective_windows[0]
+    win.errors = []
+    win.show_error = lambda title, text: win.errors.append((title, text))
+    win.ask_unsaved = lambda: "discard"
+    qtbot.waitExposed(win)
+    activate(qtbot, win)  # the new window has the keyboard, as a window manager would give it
+    return win
+
+
+def activate(qtbot, win):
+    qtbot.waitUntil(lambda: QApplication.activePopupWidget() is None, timeout=3000)
+    win.windowHandle().requestActivate()
+    qtbot.waitUntil(lambda: QApplication.activeWindow() is win, timeout=3000)
+
+
+def drag_on_canvas(win, a, b, steps=8):
+    c = win.canvas
+    pa, pb = c.widget_point(*a), c.widget_point(*b)
+    QTest.mousePress(c, LEFT, Qt.KeyboardModifier.NoModifier, pa.toPoint())
+    for k in range(1, steps + 1):
+        t = k / steps
+        p = QPoint(round(pa.x() + t * (pb.x() - pa.x())), round(pa.y() + t * (pb.y() - pa.y())))
+        QTest.mouseMove(c, p)
+    QTest.mouseRelease(c, LEFT, Qt.KeyboardModifier.NoModifier, pb.toPoint())
+
+
+def export_through_menu(qtbot, win, out_path):
+    win.ask_path = lambda *a, **k: str(out_path)
+    bar = win.menuBar()
+    file_action = next(a for a in bar.actions() if a.text().replace("&", "") == "File")
+    QTest.mouseClick(bar, LEFT, pos=bar.actionGeometry(file_action).center())
+    menu = file_action.menu()
+    qtbot.waitUntil(menu.isVisible, timeout=3000)
+    QTest.mouseClick(menu, LEFT, pos=menu.actionGeometry(win.act_export).center())
+    qtbot.waitUntil(lambda: out_path.exists() and not win.jobs_running(), timeout=30000)
+    qtbot.waitUntil(lambda: not menu.isVisible(), timeout=3000)
+    activate(qtbot, win)  # no window manager here: after a popup the keyboard goes nowhere until then
+
+
+def test_quick_action_crop_export_undo(qtbot, window, photo_path, leaning_photo, tmp_path):
+    win = open_from_welcome(qtbot, window, photo_path)
+    qtbot.waitUntil(lambda: len(win.state.suggestions) > 5, timeout=10000)
+    assert win.state.session.line_pairs == ()
+    QTest.mouseClick(win.verticals_button, LEFT, pos=win.verticals_button.rect().center())
+    wait_solved(qtbot, win)
+    lines = win.state.session.line_pairs
+    assert len(lines) >= 4 and {ln.kind for ln in lines} == {"vertical"}
+    held_out = true_verticals(leaning_photo)
+    before = np.abs(lean_deg(lambda p: p, held_out))
+    after = np.abs(lean_deg(win.result.transform, held_out))
+    assert np.sqrt(np.mean(after**2)) < 0.3 * np.sqrt(np.mean(before**2))
+    crop = win.result.crop
+    assert 0.6 * W * H < crop.area < W * H  # the crop is shown: smaller than the frame, most of it kept
+    assert str(crop.width) in win.statusBar().currentMessage()
+
+    out = tmp_path / "corrected.png"
+    export_through_menu(qtbot, win, out)
+    assert win.errors == []
+    img = read_image(out).pixels
+    assert img.shape[2] == 4 and (img[:, :, 3] == 255).all()  # cropped: no empty pixel
+    # the exported crop is the exact one; the live one lies inside it
+    assert img.shape[0] >= crop.height and img.shape[1] >= crop.width
+    assert img.shape[0] < H + 40 and img.shape[1] < W + 40
+
+    QTest.keyClick(win.canvas, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)  # undo the quick action
+    assert win.state.session.line_pairs == ()
+    assert len(win.state.suggestions) > 5  # the suggestions come back with it
+    QTest.keyClick(win.canvas, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier | Qt.KeyboardModifier.ShiftModifier)
+    assert len(win.state.session.line_pairs) == len(lines)
+
+
+def test_draw_three_verticals_then_save_and_reopen(qtbot, window, photo_path, leaning_photo, tmp_path):
+    win = open_from_welcome(qtbot, window, photo_path)
+    QTest.mouseClick(win.reject_all_button, LEFT, pos=win.reject_all_button.rect().center())
+    qtbot.waitUntil(lambda: win.state.suggestions == (), timeout=5000)
+    activate(qtbot, win)
+    win.canvas.setFocus()
+    QTest.keyClick(win.canvas, Qt.Key.Key_V)  # the vertical-line tool
+    assert win.canvas.tool == "vertical"
+    segs = true_verticals(leaning_photo)
+    picks = [segs[np.argmin(segs[:, 0])], segs[np.argmax(segs[:, 0])], segs[np.argmin(np.abs(segs[:, 0] - W / 2))]]
+    for s in picks:
+        drag_on_canvas(win, s[:2], s[2:])
+    assert len(win.state.session.line_pairs) == 3
+    assert all(ln.kind == "vertical" for ln in win.state.session.line_pairs)
+    wait_solved(qtbot, win)
+    # the drawn lines are vertical to the solver's precision; the photo did not collapse
+    drawn = np.array([[*ln.moving[0], *ln.moving[1]] for ln in win.state.session.line_pairs])
+    assert np.abs(lean_deg(win.result.transform, drawn)).max() < 0.01
+    assert win.result.crop.area > 0.5 * W * H
+    # the drawn ends were aimed at true edges: where the mouse let go is where they are (within a screen pixel)
+    scale = win.canvas.panes()[0].scale
+    assert np.abs(drawn - np.array(picks)).max() < 1.5 / scale
+    # move one end with the select tool: one undo step
+    QTest.keyClick(win.canvas, Qt.Key.Key_S)
+    line = win.state.session.line_pairs[0]
+    n_undo = win.undo_stack.count()
+    drag_on_canvas(win, line.moving[1], (line.moving[1][0] + 20, line.moving[1][1]))
+    assert win.undo_stack.count() == n_undo + 1
+    assert win.state.session.line_pairs[0].moving[1][0] == pytest.approx(line.moving[1][0] + 20, abs=1.5 / scale)
+    QTest.keyClick(win.canvas, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
+    assert win.state.session.line_pairs[0] == line
+    # framing: keep the aspect ratio (an undoable edit), then save and reopen through the main window
+    QTest.mouseClick(win.aspect_box, LEFT, pos=QPoint(8, win.aspect_box.height() // 2))
+    assert win.state.session.framing.keep_aspect
+    wait_solved(qtbot, win)
+    c = win.result.crop
+    assert abs(c.width / c.height - W / H) < 0.02
+    session_path = tmp_path / "leaning-perspective.rephoto.json"
+    win.ask_path = lambda *a, **k: str(session_path)
+    QTest.keyClick(win.canvas, Qt.Key.Key_S, Qt.KeyboardModifier.ControlModifier)
+    data = json.loads(session_path.read_text())
+    assert data["mode"] == "perspective" and data["framing"]["keep_aspect"] is True and len(data["lines"]) == 3
+    assert not win.dirty
+    win.close()
+    qtbot.waitUntil(lambda: window.perspective_windows == [], timeout=3000)
+    assert window.open_session(str(session_path))
+    again = window.perspective_windows[0]
+    again.ask_unsaved = lambda: "discard"
+    assert again.state.session == win.state.session
+    again.close()
+
+
+def test_accept_and_reject_one_by_one(qtbot, window, photo_path):
+    win = open_from_welcome(qtbot, window, photo_path)
+    qtbot.waitUntil(lambda: len(win.state.suggestions) > 3, timeout=10000)
+    n = len(win.state.suggestions)
+    first = win.state.suggestions[0]
+    # click the first suggestion on the canvas, then accept it with Return
+    a, b = np.array(first.segment)
+    mid = (a + b) / 2
+    QTest.mouseClick(win.canvas, LEFT, pos=win.canvas.widget_point(*mid).toPoint())
+    assert win.selected == ("suggestion", 0)
+    QTest.keyClick(win.canvas, Qt.Key.Key_Return)
+    assert len(win.state.suggestions) == n - 1
+    assert win.state.session.line_pairs[0].moving == first.segment and win.state.session.line_pairs[0].kind == first.kind
+    # pick the next from the list and reject it with the button
+    win.suggestion_list.setCurrentRow(0)
+    second = win.state.suggestions[0]
+    QTest.mouseClick(win.reject_button, LEFT, pos=win.reject_button.rect().center())
+    assert second not in win.state.suggestions and len(win.state.session.line_pairs) == 1
+    QTest.mouseClick(win.accept_all_button, LEFT, pos=win.accept_all_button.rect().center())
+    assert win.state.suggestions == () and len(win.state.session.line_pairs) == n - 1
+    for _ in range(3):
+        QTest.keyClick(win.canvas, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
+    assert len(win.state.suggestions) == n and win.state.session.line_pairs == ()
+    # the homography as the comparison method, from the same segments
+    QTest.mouseClick(win.accept_all_button, LEFT, pos=win.accept_all_button.rect().center())
+    win.method_box.setCurrentText("Global homography")
+    win.method_box.activated.emit(win.method_box.currentIndex())
+    wait_solved(qtbot, win)
+    assert type(win.result.transform).__name__ == "HomographyTransform"
+    win.close()
