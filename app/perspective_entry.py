@@ -25,7 +25,7 @@ PHOTO_FILTER = "Photos (*.png *.jpg *.jpeg *.tif *.tiff *.ppm *.pgm *.pnm)"
 def perspective_demo_path() -> Path:
     from .main_window import RESOURCES
 
-    return RESOURCES / "demo" / "text-perspective.rephoto.json"
+    return RESOURCES / "demo" / "dogman-perspective.rephoto.json"
 
 
 def install(main, file_menu) -> None:

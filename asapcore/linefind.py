@@ -202,5 +202,6 @@ def propose(
             # vertical segments run top to bottom, horizontal ones left to right: stable for people
             if (kind == "vertical" and s[1] > s[3]) or (kind == "horizontal" and s[0] > s[2]):
                 s = np.r_[s[2:], s[:2]]
-            out.append(Suggestion(((float(s[0]), float(s[1])), (float(s[2]), float(s[3]))), kind, float(cl[i]), float(ct[i])))
+            r = [round(float(v), 2) for v in s]  # hundredths of a pixel: more is noise, and files stay readable
+            out.append(Suggestion(((r[0], r[1]), (r[2], r[3])), kind, float(cl[i]), float(ct[i])))
     return out

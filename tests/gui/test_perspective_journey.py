@@ -3,6 +3,7 @@ the crop, export through the File menu, undo, save and reopen; real mouse and ke
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import time
 
 import cv2
@@ -208,4 +209,28 @@ def test_accept_and_reject_one_by_one(qtbot, window, photo_path):
     win.method_box.activated.emit(win.method_box.currentIndex())
     wait_solved(qtbot, win)
     assert type(win.result.transform).__name__ == "HomographyTransform"
+    win.close()
+
+
+def test_perspective_demo_from_the_welcome_page(qtbot, window):
+    button = window.welcome.perspective_demo_button
+    assert button.isEnabled()
+    QTest.mouseClick(button, LEFT, pos=button.rect().center())
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=5000)
+    win = window.perspective_windows[0]
+    win.ask_unsaved = lambda: "discard"
+    assert win.path is None  # opened as a template: Save asks where, the shipped file stays as it is
+    assert len(win.state.session.line_pairs) >= 6
+    wait_solved(qtbot, win)
+    # the demo's truth: the flat mural's verticals are vertical after the correction
+    truth = json.loads((Path(win.state.session.moving_path).parent / "dogman_leaning.truth.json").read_text())
+    to_photo = np.linalg.inv(np.array(truth["to_front"]))
+    w, h = truth["size"]
+    xs = np.linspace(0.1 * w, 0.9 * w, 7)
+    flat_a = apply_homography(np.array(truth["to_front"]), np.c_[xs, np.full(7, 0.3 * h)])
+    seg = np.c_[apply_homography(to_photo, flat_a), apply_homography(to_photo, flat_a + [0, 60])]
+    before = np.abs(lean_deg(lambda p: p, seg))
+    after = np.abs(lean_deg(win.result.transform, seg))
+    # only ~10 edges qualify on this mural, most low and right: the lean halves, it does not vanish
+    assert before.mean() > 2 and after.mean() < 0.6 * before.mean()
     win.close()
