@@ -28,6 +28,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from .constraints import DIRECTION_KINDS, LinePair, PointPair
+from .errors import ConstraintConflict
 from .framing import Framing, PixelRect, largest_rectangle, output_rect
 from .grid import Grid
 from .upright import HomographyTransform, upright_homography
@@ -61,6 +62,8 @@ QUICK_ACTIONS = {
 PERSPECTIVE_METHODS = ("grid", "homography")
 #: ids of the pins :func:`gauge_pins` adds (never saved, never shown)
 GAUGE_PREFIX = "_gauge"
+#: a reported disagreement below this (px) is rounding between nearly dependent rows, not a conflict
+INVISIBLE_PX = 0.01
 
 
 def dragged_line(segment, line_id, kind: str = "flexible") -> LinePair:
@@ -129,12 +132,28 @@ def solve(constraints: Sequence, warper, width: int, height: int) -> Warp:
     """
     used = [c for c in constraints if c.enabled]
     pins = gauge_pins(used, width, height, warper.border)
-    warp = warper.solve([*used, *pins])
-    if not pins:
-        return warp
+    left_out: list = []
+    for _ in range(len(used) + 1):
+        try:
+            warp = warper.solve([*used, *pins])
+            break
+        except ConstraintConflict as exc:
+            # Until the engine decides consistency by a criterion (the robustness issue), nearly
+            # dependent detected segments can be called a conflict at a miss no one can see.
+            # Then the constraint owning the dropped row is nearly implied by the others: leave
+            # it out and say so.  A visible disagreement still raises.
+            owner = next((i for i in exc.ids if not str(i).startswith(GAUGE_PREFIX)), None)
+            if not (exc.residual < INVISIBLE_PX) or owner is None:
+                raise
+            left_out.append(owner)
+            used = [c for c in used if c.id != owner]
     residuals = {k: v for k, v in warp.residuals.items() if not str(k).startswith(GAUGE_PREFIX)}
-    return Warp(warp.grid, warp.vertices, warp.energy, residuals, warp.solve_time_ms,
-                {**dict(warp.info), "gauge_pins": len(pins)})
+    if not pins and not left_out:
+        return warp
+    info = {**dict(warp.info), "gauge_pins": len(pins)}
+    if left_out:
+        info["left_out"] = tuple(left_out)
+    return Warp(warp.grid, warp.vertices, warp.energy, residuals, warp.solve_time_ms, info)
 
 
 def solve_homography(constraints: Sequence, width: int, height: int) -> HomographyTransform:
