@@ -302,6 +302,34 @@ def _summary(rows: list[dict]) -> str:
     return "Wins per photo (" + f"{len(by)} photos" + ") - " + "; ".join(parts) + "."
 
 
+def before_after(case: Case, path: Path) -> None:
+    """Leaning photo with its constraints | AAAP, cropped | global homography, cropped (a PNG)."""
+    import cv2
+
+    h, w = case.photo.shape[:2]
+    constraints = P.quick_lines(propose(case.photo), "both", range(1, 10_000))
+    grid = Grid.for_image(w, h, cells=60)
+    m = Method()
+    aaap = P.solve(constraints, Warper(grid, m.alpha, m.beta), w, h)
+    homog = P.solve_homography(constraints, w, h)
+    left = np.ascontiguousarray(case.photo[:, :, :3]).copy()
+    for c in constraints:
+        colour = (40, 220, 90) if c.kind == "vertical" else (60, 160, 255)
+        a, b = (tuple(int(round(v)) for v in p) for p in c.moving)
+        cv2.line(left, a, b, colour, 2, cv2.LINE_AA)
+    panels = [left] + [P.correct(case.photo, t, Framing("crop"), grid=grid).image[:, :, :3] for t in (aaap, homog)]
+    labels = ["leaning photo + quick action", "AAAP, cropped", "global homography, cropped"]
+    height = max(p.shape[0] for p in panels) + 30
+    row = []
+    for img, label in zip(panels, labels):
+        pad = np.full((height, img.shape[1] + 10, 3), 255, np.uint8)
+        pad[30:30 + img.shape[0], :img.shape[1]] = img
+        cv2.putText(pad, label, (4, 21), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+        row.append(pad)
+    out = np.hstack(row)
+    cv2.imwrite(str(path), np.ascontiguousarray(out[:, :, ::-1]), [cv2.IMWRITE_PNG_COMPRESSION, 9])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m asapcore.perspective_eval", description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default="resources/figures", help="folder for perspective-eval.md / .csv")
@@ -310,7 +338,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows = []
-    for case in cases(Path(args.data)):
+    all_cases = cases(Path(args.data))
+    demo = next((c for c in all_cases if c.name.endswith("(demo)")), None)
+    if demo is not None:  # HPatches (MIT): may be shipped
+        Path(args.output).mkdir(parents=True, exist_ok=True)
+        before_after(demo, Path(args.output) / "perspective-before-after.png")
+    for case in all_cases:
         rows += evaluate(case)
         r = rows[-3:]
         print(f"{case.name:<32} " + "  ".join(
