@@ -678,6 +678,10 @@ class PerspectiveWindow(QMainWindow):
         kept = 100.0 * c.area / (w * h) if c is not None else 0.0
         how = "homography" if self.method == "homography" else self.state.session.method.name.upper()
         folded = f", {result.folded} folded cells" if result.folded else ""
+        conflicts = dict(getattr(result.transform, "conflicts", {}) or {})
+        if conflicts:  # the engine met them in the least-squares sense: say which, and by how much
+            worst = max(conflicts.values())
+            folded += f", {len(conflicts)} constraints disagree (up to {worst:.1f} px)"
         self.statusBar().showMessage(
             f"{how}: {len(self.state.session.enabled_pairs())} constraints, output {c.width} x {c.height} px "
             f"({kept:.0f} % of the frame){folded}, {result.elapsed_ms:.0f} ms")

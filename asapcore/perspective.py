@@ -9,12 +9,10 @@ lives in the same pixel coordinates.  What a person marks:
   equal to its moving side (:func:`dragged_line`) and is then moved;
 - pinned points: a point mapped to itself (:func:`pinned_point`).
 
-Direction lines alone leave the warp's scale, rotation and position open, and the cheapest
-warp is then the one that shrinks the photo to a point.  Until the engine's own no-collapse
-rule decides this, :func:`gauge_pins` closes that freedom here: two points near the centre
-are pinned where the global (camera rotation) homography of the same lines sends them, which
-keeps the photo's scale and position at its centre and its rotation as the lines ask.  Only as
-many pins are added as the person's own positional constraints leave open.
+The border is free by default: a fixed or sliding border holds the frame's corners, so
+verticals near the frame stay leaning, while the crop takes care of the empty corners a free
+border leaves.  Direction lines alone leave the warp's scale open (the cheapest warp would
+shrink the photo to a point); the engine's no-collapse rule holds it at the photo's own.
 
 :func:`correct` renders with one of the framings of :mod:`asapcore.framing`.
 """
@@ -27,8 +25,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .constraints import DIRECTION_KINDS, LinePair, PointPair
-from .errors import ConstraintConflict
+from .constraints import LinePair, PointPair
 from .framing import Framing, PixelRect, largest_rectangle, output_rect
 from .grid import Grid
 from .upright import HomographyTransform, upright_homography
@@ -37,11 +34,9 @@ from .warp import Warp
 __all__ = [
     "QUICK_ACTIONS",
     "PERSPECTIVE_METHODS",
-    "GAUGE_PREFIX",
     "dragged_line",
     "pinned_point",
     "quick_lines",
-    "gauge_pins",
     "solve",
     "solve_homography",
     "Corrected",
@@ -60,10 +55,6 @@ QUICK_ACTIONS = {
 }
 #: what a perspective session can be solved with: the grid warp of its method, or the homography
 PERSPECTIVE_METHODS = ("grid", "homography")
-#: ids of the pins :func:`gauge_pins` adds (never saved, never shown)
-GAUGE_PREFIX = "_gauge"
-#: a reported disagreement below this (px) is rounding between nearly dependent rows, not a conflict
-INVISIBLE_PX = 0.01
 
 
 def dragged_line(segment, line_id, kind: str = "flexible") -> LinePair:
@@ -86,74 +77,16 @@ def quick_lines(suggestions: Iterable, action: str, ids: Iterable) -> list[LineP
     return [LinePair(moving=s.segment, kind=s.kind, id=next(it)) for s in suggestions if s.kind in kinds]
 
 
-def _positional_points(constraints: Sequence) -> int:
-    """How many points' worth of position (0, 1 or 2+) the person's constraints fix."""
-    n = 0
-    for c in constraints:
-        if not c.enabled:
-            continue
-        if isinstance(c, PointPair):
-            n += 1
-        elif c.kind not in DIRECTION_KINDS:
-            n += 2
-    return n
-
-
-def gauge_pins(constraints: Sequence, width: int, height: int, border: str = "free",
-               homography: HomographyTransform | None = None) -> list[PointPair]:
-    """Pins that keep a free-border warp from shrinking or drifting (see the module notes).
-
-    Returns no pins when the border holds the photo or the constraints already fix two points.
-    """
-    if border != "free":
-        return []
-    have = _positional_points(constraints)
-    if have >= 2:
-        return []
-    H = homography if homography is not None else upright_homography(constraints, width, height)
-    c = np.array([(width - 1) / 2.0, (height - 1) / 2.0])
-    d = 0.25 * min(width, height)
-    candidates = [c - [d, 0], c + [d, 0]]
-    targets = H(np.array(candidates))
-    if have == 1:
-        pin = next(p for p in constraints if p.enabled and isinstance(p, PointPair))
-        # keep the person's pin where they put it: shift the homography's answer onto it
-        shift = np.asarray(pin.reference) - H(np.asarray(pin.moving)[None])[0]
-        far = int(np.argmax([np.hypot(*(q - pin.moving)) for q in candidates]))
-        return [PointPair(tuple(candidates[far]), tuple(targets[far] + shift), id=f"{GAUGE_PREFIX}0")]
-    return [PointPair(tuple(p), tuple(q), id=f"{GAUGE_PREFIX}{k}") for k, (p, q) in enumerate(zip(candidates, targets))]
-
-
 def solve(constraints: Sequence, warper, width: int, height: int) -> Warp:
-    """The grid warp of one photo under ``constraints`` (pins of :func:`gauge_pins` added).
+    """The grid warp of one photo under ``constraints`` (the enabled ones).
 
-    ``warper`` is an :class:`asapcore.Warper` over the photo's grid; its residuals list only
-    the person's constraints.
+    ``warper`` is an :class:`asapcore.Warper` over the photo's grid.  Direction lines alone
+    leave the scale open; the engine's no-collapse rule then holds the warp's scale component
+    at the identity's (docs/architecture.md), so the free border needs nothing from here.
+    Contradicting constraints give a least-squares warp whose ``conflicts`` name them.
     """
-    used = [c for c in constraints if c.enabled]
-    pins = gauge_pins(used, width, height, warper.border)
-    left_out: list = []
-    for _ in range(len(used) + 1):
-        try:
-            warp = warper.solve([*used, *pins])
-            break
-        except ConstraintConflict as exc:
-            # Until the engine decides consistency by a criterion (the robustness issue), nearly
-            # dependent detected segments can be called a conflict at a miss no one can see.
-            # Then the constraint owning the dropped row is nearly implied by the others: leave
-            # it out and say so.  A visible disagreement still raises.
-            owner = next((i for i in exc.ids if not str(i).startswith(GAUGE_PREFIX)), None)
-            if not (exc.residual < INVISIBLE_PX) or owner is None:
-                raise
-            left_out.append(owner)
-            used = [c for c in used if c.id != owner]
-    residuals = {k: v for k, v in warp.residuals.items() if not str(k).startswith(GAUGE_PREFIX)}
-    if not pins and not left_out:
-        return warp
-    info = {**dict(warp.info), "gauge_pins": len(pins)}
-    if left_out:
-        info["left_out"] = tuple(left_out)
-    return Warp(warp.grid, warp.vertices, warp.energy, residuals, warp.solve_time_ms, info)
+    del width, height  # the grid knows the photo; kept so every method is called alike
+    return warper.solve([c for c in constraints if c.enabled])
 
 
 def solve_homography(constraints: Sequence, width: int, height: int) -> HomographyTransform:

@@ -111,7 +111,7 @@ def test_quick_action_makes_the_true_verticals_vertical(leaning):
     assert np.sqrt(np.mean(after**2)) < 0.25 * np.sqrt(np.mean(before**2))
     assert len(warp.folded_cells) == 0
     area = np.prod(np.subtract(warp.bounds()[2:], warp.bounds()[:2]))
-    assert 0.5 < area / (W * H) < 2  # no collapse: the gauge pins hold the scale
+    assert 0.5 < area / (W * H) < 2  # no collapse (the engine holds the scale)
 
 
 def test_constrained_verticals_are_exactly_vertical(leaning):
@@ -119,7 +119,7 @@ def test_constrained_verticals_are_exactly_vertical(leaning):
     lines = [LinePair(((s[0], s[1]), (s[2], s[3])), kind="vertical", id=k) for k, s in enumerate(segs)]
     warp = P.solve(lines, Warper(Grid.for_image(W, H, cells=60), 1.0, 1e-3), W, H)
     assert np.abs(angles_deg(warp, segs, "vertical")).max() < 0.01
-    assert set(warp.residuals) == set(range(len(segs)))  # the gauge pins are not the person's
+    assert set(warp.residuals) == set(range(len(segs)))
 
 
 def test_the_homography_recovers_the_camera_tilt(leaning):
@@ -190,12 +190,19 @@ def test_live_crop_is_inside_the_exact_one(leaning):
     assert live.area > 0.9 * exact.area
 
 
-def test_gauge_pins_only_where_the_constraints_leave_room():
-    v = LinePair(((100, 50), (110, 500)), kind="vertical", id=1)
-    assert len(P.gauge_pins([v], W, H)) == 2
-    assert len(P.gauge_pins([v, P.pinned_point((300, 300), 2)], W, H)) == 1
-    assert P.gauge_pins([v, P.dragged_line(((10, 10), (200, 20)), 3)], W, H) == []
-    assert P.gauge_pins([v], W, H, border="sliding") == []
+def test_converging_verticals_with_a_free_border_do_not_collapse(leaning):
+    """The engine's no-collapse rule, as this mode relies on it: with and without a person's pin."""
+    segs = true_segments(leaning, "vertical")[::6]
+    lines = [LinePair(((s[0], s[1]), (s[2], s[3])), kind="vertical", id=k) for k, s in enumerate(segs)]
+    grid = Grid.for_image(W, H, cells=40)
+    for extra in ([], [P.pinned_point((200.0, 400.0), "pin")]):
+        warp = P.solve(lines + extra, Warper(grid, 1.0, 1e-3), W, H)
+        x0, y0, x1, y1 = warp.bounds()
+        assert 0.5 < (x1 - x0) * (y1 - y0) / (W * H) < 2
+        assert len(warp.folded_cells) == 0
+        assert np.abs(angles_deg(warp, segs, "vertical")).max() < 0.01
+        if extra:
+            np.testing.assert_allclose(warp(np.array([[200.0, 400.0]])), [[200.0, 400.0]], atol=1e-5)
 
 
 def test_dragged_line_and_pinned_point_do_what_they_say():
@@ -207,7 +214,6 @@ def test_dragged_line_and_pinned_point_do_what_they_say():
     warp = P.solve([moved, pin], Warper(grid, 1.0, 1e-3), W, H)
     np.testing.assert_allclose(warp(np.array([[100.0, 100.0], [100, 400], [600, 300]])),
                                [[120, 100], [120, 400], [600, 300]], atol=1e-5)
-    assert "gauge_pins" not in warp.info
 
 
 # --- session, CLI ------------------------------------------------------------------------------------
