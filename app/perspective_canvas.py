@@ -76,6 +76,8 @@ class PerspectiveCanvas(QWidget):
         self.window_ = window
         self.tool = "select"
         self.beside = True
+        self.over = False  # the corrected photo drawn over the original (same pixel frame), half opaque
+        self.over_opacity = 0.6
         self.setMouseTracking(True)
         self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
@@ -138,6 +140,15 @@ class PerspectiveCanvas(QWidget):
             return
         if self._photo_img is not None:
             p.drawImage(left.target, self._photo_img)
+        res = self.window_.result
+        if self.over and res is not None and res.frame is not None and self._result_img is not None:
+            # the corrected photo lives in the photo's own pixel frame: draw it where it lands
+            fr = res.frame
+            tl = left.to_widget(fr.x0 - 0.5, fr.y0 - 0.5)
+            br = left.to_widget(fr.x1 - 0.5, fr.y1 - 0.5)
+            p.setOpacity(self.over_opacity)
+            p.drawImage(QRectF(tl, br), self._result_img)
+            p.setOpacity(1.0)
         self._paint_constraints(p, left)
         if right is not None:
             self._paint_result(p, right)

@@ -248,6 +248,7 @@ class PerspectiveWindow(QMainWindow):
         self.canvas.toolChanged.connect(lambda t: self.tool_actions[t].setChecked(True))
         self.act_beside = A("Corrected Photo &Beside", self._toggle_beside, "B", checkable=True, name="act_beside")
         self.act_beside.setChecked(True)
+        self.act_over = A("Corrected Photo &Over the Original", self._toggle_over, "O", checkable=True, name="act_over")
 
     def _build_dock(self) -> None:
         panel = QWidget()
@@ -341,6 +342,7 @@ class PerspectiveWindow(QMainWindow):
             t.addAction(a)
         v = mb.addMenu("&View")
         v.addAction(self.act_beside)
+        v.addAction(self.act_over)
         tb = QToolBar("Perspective")
         tb.setObjectName("perspective_toolbar")
         for a in (self.act_undo, self.act_redo, None, *self.tool_actions.values(), None, self.act_verticals,
@@ -353,10 +355,18 @@ class PerspectiveWindow(QMainWindow):
         import cv2
 
         path = self.state.session.moving_path
+        if not Path(path).is_file():
+            # the photo moved: ask for it, keep the constraints (saving records the new place)
+            found = self.ask_path("open", f"Locate the photo {Path(path).name}", str(Path(path).parent),
+                                  "Photos (*.png *.jpg *.jpeg *.tif *.tiff *.ppm *.pgm *.pnm)")
+            if found:
+                self.state = PerspectiveState(self.state.session.with_images(moving=found), self.state.suggestions)
+                path = self.state.session.moving_path
         try:
             photo = core.read_image(path)
         except Exception as exc:  # PhotoError, or whatever a broken file raises
-            self.show_error("Cannot open the photo", f"{path} could not be read:\n\n{exc}")
+            self.show_error("Cannot open the photo", f"{path} could not be read:\n\n{exc}\n\n"
+                            "The constraints are kept; File > Save As keeps them for later.")
             return
         self.photo = photo
         px = photo.pixels
@@ -641,6 +651,10 @@ class PerspectiveWindow(QMainWindow):
 
     def _toggle_beside(self) -> None:
         self.canvas.beside = self.act_beside.isChecked()
+        self.canvas.update()
+
+    def _toggle_over(self) -> None:
+        self.canvas.over = self.act_over.isChecked()
         self.canvas.update()
 
     # =================================================================== solving

@@ -234,3 +234,87 @@ def test_perspective_demo_from_the_welcome_page(qtbot, window):
     # only ~10 edges qualify on this mural, most low and right: the lean halves, it does not vanish
     assert before.mean() > 2 and after.mean() < 0.6 * before.mean()
     win.close()
+
+
+def test_angle_move_line_and_pin_tools(qtbot, window, photo_path):
+    win = open_from_welcome(qtbot, window, photo_path)
+    QTest.mouseClick(win.reject_all_button, LEFT, pos=win.reject_all_button.rect().center())
+    activate(qtbot, win)
+    win.canvas.setFocus()
+    # a line at an angle: drawn at about 30 degrees, rounded to a whole degree, then typed
+    QTest.keyClick(win.canvas, Qt.Key.Key_A)
+    drag_on_canvas(win, (100, 300), (100 + 173.2, 200))
+    line = win.state.session.line_pairs[-1]
+    assert line.kind == "angle" and line.angle == pytest.approx(30.0, abs=1.0)
+    win.angle_box.setValue(25.0)
+    win.angle_box.editingFinished.emit()
+    assert win.state.session.line_pairs[-1].angle == 25.0
+    # a line to move: drawn, then its target end dragged 30 px right with the select tool
+    QTest.keyClick(win.canvas, Qt.Key.Key_M)
+    drag_on_canvas(win, (500, 100), (500, 400))
+    moved = win.state.session.line_pairs[-1]
+    assert moved.kind == "flexible" and moved.reference == moved.moving
+    QTest.keyClick(win.canvas, Qt.Key.Key_S)
+    drag_on_canvas(win, moved.reference[0], (moved.reference[0][0] + 30, moved.reference[0][1]))
+    after = win.state.session.line_pairs[-1]
+    assert after.moving == moved.moving and after.reference[0][0] == pytest.approx(moved.reference[0][0] + 30, abs=2)
+    # a pin
+    QTest.keyClick(win.canvas, Qt.Key.Key_P)
+    pin_at = win.canvas.widget_point(320, 240).toPoint()
+    QTest.mouseClick(win.canvas, LEFT, pos=pin_at)
+    pin = win.state.session.point_pairs[-1]
+    assert pin.moving == pin.reference and abs(pin.moving[0] - 320) < 2 and abs(pin.moving[1] - 240) < 2
+    wait_solved(qtbot, win)
+    t = win.result.transform
+    np.testing.assert_allclose(t(np.array([pin.moving])), [pin.reference], atol=1e-4)
+    ra = np.asarray(t(np.array(after.moving, dtype=float)))
+    np.testing.assert_allclose(ra, np.array(after.reference), atol=1e-4)  # the moved line went where dragged
+    d = np.asarray(t(np.array(win.state.session.line_pairs[0].moving, dtype=float)))
+    assert np.degrees(np.arctan2(-(d[1, 1] - d[0, 1]), d[1, 0] - d[0, 0])) == pytest.approx(25.0, abs=0.01)
+    # Delete removes the selected pin, one undo step brings it back
+    QTest.keyClick(win.canvas, Qt.Key.Key_S)
+    QTest.mouseClick(win.canvas, LEFT, pos=pin_at)
+    QTest.keyClick(win.canvas, Qt.Key.Key_Delete)
+    assert win.state.session.point_pairs == ()
+    QTest.keyClick(win.canvas, Qt.Key.Key_Z, Qt.KeyboardModifier.ControlModifier)
+    assert win.state.session.point_pairs == (pin,)
+    # the corrected photo over the original, one pane
+    QTest.keyClick(win.canvas, Qt.Key.Key_B)
+    QTest.keyClick(win.canvas, Qt.Key.Key_O)
+    assert not win.canvas.beside and win.canvas.over
+    assert win.canvas.panes()[1] is None
+    win.close()
+
+
+def test_a_moved_photo_is_asked_for_and_relinked(qtbot, window, photo_path, tmp_path):
+    from asapcore import perspective as P
+    from asapcore.session import save
+
+    s = P.new_session(photo_path).with_line(
+        __import__("asapcore").LinePair(((100, 100), (104, 300)), kind="vertical", id=1))
+    session_path = tmp_path / "p.rephoto.json"
+    save(s, session_path)
+    moved = tmp_path / "elsewhere.png"
+    Path(photo_path).rename(moved)
+    window.errors = []
+    asked = []
+    from app import perspective_window as pw
+
+    original = pw.PerspectiveWindow.ask_path
+
+    def ask(self, kind, caption, start="", flt=""):
+        asked.append(caption)
+        return str(moved)
+
+    pw.PerspectiveWindow.ask_path = ask
+    try:
+        assert window.open_session(str(session_path))
+    finally:
+        pw.PerspectiveWindow.ask_path = original
+    win = window.perspective_windows[0]
+    win.ask_unsaved = lambda: "discard"
+    assert asked and "Locate the photo" in asked[0]
+    assert win.state.session.moving_path == moved and win.state.session.line_pairs == s.line_pairs
+    assert win.dirty  # the new place is saved when the person saves
+    wait_solved(qtbot, win)
+    win.close()
