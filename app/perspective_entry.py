@@ -94,7 +94,10 @@ def new_perspective(main, parent=None, photo: str | None = None):
     if not photo:
         return None
     try:
-        core.image_size(photo)
+        w, h = core.image_size(photo)
+        limit = core.photo_io.DEFAULT_MAX_PIXELS
+        if w * h > limit:
+            raise ValueError(f"at {w} x {h} pixels it is larger than the {limit / 1e6:.0f} megapixels Rephoto opens")
     except Exception as exc:
         asker.show_error("Cannot open the photo", f"{photo} could not be read:\n\n{exc}")
         return None

@@ -43,8 +43,13 @@ def cmd_new(args, out_stream, err_stream) -> int:
     if args.perspective is not None and args.photos:
         raise _CliError("--perspective takes one photo; leave out the others")
     photos = [Path(args.perspective)] if args.perspective else [Path(p) for p in args.photos]
+    from .photo_io import DEFAULT_MAX_PIXELS
+
     for photo in photos:
-        image_size(photo)  # a clear message now rather than when the session is opened
+        w, h = image_size(photo)  # a clear message now rather than when the session is opened
+        if w * h > DEFAULT_MAX_PIXELS:
+            raise _CliError(f"{photo} is {w} x {h} pixels, more than the {DEFAULT_MAX_PIXELS / 1e6:.0f} megapixels "
+                            "Rephoto opens; reduce it first")
         if out.resolve() == photo.resolve():
             raise _CliError(f"refusing to write {out}: it is one of the photos")
     if out.exists() and not args.overwrite:

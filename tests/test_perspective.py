@@ -285,3 +285,53 @@ def test_cli_new_and_warp_a_perspective_session(tmp_path, leaning):
     assert main(["warp", str(session), "-o", str(out_h), "--method", "homography"]) == 0
     assert (read_image(out_h).pixels[:, :, 3] == 255).all()
     assert main(["warp", str(session), "-o", str(photo), "--overwrite"]) == 2  # the photo is protected
+
+
+# --- hostile input (child processes under a memory cap) ---------------------------------------------
+
+
+def _capped_cli(args, cwd):
+    import resource
+    import subprocess
+    import sys
+
+    def cap():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+
+    return subprocess.run([sys.executable, "-m", "asapcore.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          preexec_fn=cap, timeout=120)
+
+
+def _huge_png(path, width=60_000, height=50_000):
+    """A valid PNG header declaring a 3-gigapixel photo, with almost no data."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 100)) + chunk(b"IEND", b""))
+
+
+def test_hostile_photos_get_one_line_and_leave_files_alone(tmp_path):
+    import pathlib
+
+    repo = pathlib.Path(__file__).resolve().parents[1]
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"\x89PNG\r\n\x1a\n not really")
+    huge = tmp_path / "huge.png"
+    _huge_png(huge)
+    for photo in (broken, huge):
+        out = tmp_path / f"{photo.stem}.rephoto.json"
+        r = _capped_cli(["new", "--perspective", str(photo), "-o", str(out)], repo)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+        assert not out.exists()
+        # a session written by hand that points at it: warp refuses in one line, writes nothing
+        out.write_text(json.dumps({"format": "rephoto-session", "version": 2, "mode": "perspective",
+                                   "moving": {"path": photo.name},
+                                   "lines": [{"id": 1, "kind": "vertical", "moving": [[1, 1], [2, 50]]}]}))
+        before = out.read_bytes()
+        r = _capped_cli(["warp", str(out), "-o", str(tmp_path / f"{photo.stem}-fixed.png")], repo)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+        assert not (tmp_path / f"{photo.stem}-fixed.png").exists() and out.read_bytes() == before
