@@ -248,13 +248,13 @@ def coverage_mask(outline: np.ndarray, rect: PixelRect, scale: float = 1.0, marg
     mask = np.zeros((h, w), dtype=np.uint8)
     cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=shift)
     inside = mask.astype(bool)
-    # fillPoly's rule for centres on the edge is its own: drop every mask pixel the polygon's
-    # edge passes through (and more for a requested margin), so what is left is surely inside
-    k = 1 + int(math.ceil(margin * scale)) * 2
+    # fillPoly's rule for centres on the edge is its own, and its line steps may skip a pixel
+    # the edge grazes: drop the pixels the edge is drawn through and their neighbours (and more
+    # for a requested margin), so that every pixel left lies inside with its whole square
+    k = 3 + int(math.ceil(margin * scale)) * 2
     edge = np.zeros((h, w), dtype=np.uint8)
     cv2.polylines(edge, [pts], True, 1, thickness=1, lineType=cv2.LINE_8, shift=shift)
-    if k > 1:
-        edge = cv2.dilate(edge, np.ones((k, k), np.uint8))
+    edge = cv2.dilate(edge, np.ones((k, k), np.uint8))
     return inside & ~edge.astype(bool)
 
 
@@ -284,10 +284,11 @@ def output_rect(
         return PixelRect(frame.x0, frame.y0, frame.x0 + 1, frame.y0 + 1)
     if scale == 1.0:
         return PixelRect(best.x0 + frame.x0, best.y0 + frame.y0, best.x1 + frame.x0, best.y1 + frame.y0)
-    # back to full pixels, shrunk inward so no full-resolution pixel leaves the mask pixel it came from
+    # back to full pixels: those whose centres lie in the union of the chosen mask pixels' squares
+    # (mask pixel i is centred on frame.x0 + i / scale and spans 1 / scale)
     f = 1.0 / scale
-    x0 = frame.x0 + int(math.ceil(best.x0 * f))
-    y0 = frame.y0 + int(math.ceil(best.y0 * f))
-    x1 = frame.x0 + int(math.floor(best.x1 * f))
-    y1 = frame.y0 + int(math.floor(best.y1 * f))
+    x0 = frame.x0 + int(math.ceil((best.x0 - 0.5) * f))
+    y0 = frame.y0 + int(math.ceil((best.y0 - 0.5) * f))
+    x1 = frame.x0 + int(math.floor((best.x1 - 0.5) * f)) + 1
+    y1 = frame.y0 + int(math.floor((best.y1 - 0.5) * f)) + 1
     return PixelRect(x0, y0, max(x1, x0 + 1), max(y1, y0 + 1))

@@ -157,7 +157,7 @@ def propose(
     size: tuple[int, int] | None = None,
     max_tilt: float = 20.0,
     min_length: float | None = None,
-    count: int = 12,
+    count: int = 24,
     vp_tolerance: float = 1.0,
 ) -> list[Suggestion]:
     """Proposed vertical / horizontal constraints, best first within each kind.

@@ -181,13 +181,16 @@ def test_crop_has_no_empty_pixel_and_is_maximal(leaning):
     assert P.correct(leaning.photo, warp, Framing("keep")).rect == PixelRect(0, 0, W, H)
 
 
-def test_live_crop_is_inside_the_exact_one(leaning):
+def test_live_crop_has_no_empty_pixel_and_is_near_the_largest(leaning):
     lines = P.quick_lines(propose(leaning.photo), "verticals", range(1, 100))
     warp = P.solve(lines, Warper(Grid.for_image(W, H, cells=60), 1.0, 1e-3), W, H)
+    fit = P.correct(leaning.photo, warp, Framing("fit"))
     exact = P.correct(leaning.photo, warp, Framing("crop")).rect
-    live = output_rect(warp, W, H, Framing("crop"), step=warp.grid.cell_size, scale=0.25)
-    assert exact.x0 <= live.x0 and exact.y0 <= live.y0 and live.x1 <= exact.x1 and live.y1 <= exact.y1
-    assert live.area > 0.9 * exact.area
+    for scale in (0.25, 0.5, 1.0):
+        live = output_rect(warp, W, H, Framing("crop"), step=warp.grid.cell_size, scale=scale)
+        ox, oy = fit.rect.x0, fit.rect.y0
+        assert fit.mask[live.y0 - oy:live.y1 - oy, live.x0 - ox:live.x1 - ox].all()  # as the renderer sees it
+        assert live.area > 0.9 * exact.area
 
 
 def test_converging_verticals_with_a_free_border_do_not_collapse(leaning):
