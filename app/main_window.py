@@ -1035,6 +1035,9 @@ class MainWindow(QMainWindow):
 
     def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None) -> None:
         """Save a picture of the window once the first solve and render are on screen."""
+        if getattr(self, "perspective_windows", None):  # a perspective session: picture its window
+            self.perspective_windows[-1].screenshot_when_ready(path, timeout_s, on_done)
+            return
         state = {"done": False}
 
         def finish(ok: bool) -> None:

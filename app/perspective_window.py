@@ -838,6 +838,27 @@ class PerspectiveWindow(QMainWindow):
 
     parent_main = None  # the MainWindow that opened this one, if any
 
+    def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None) -> None:
+        """Save a picture of this window once the latest solve is on screen (``rephoto gui --screenshot``)."""
+        from PySide6.QtCore import QElapsedTimer, QTimer
+
+        clock = QElapsedTimer()
+        clock.start()
+        timer = QTimer(self)
+
+        def check() -> None:
+            ready = self.result is not None and self.shown_id == self.last_request_id and not self.jobs_running()
+            if not ready and clock.elapsed() < timeout_s * 1000:
+                return
+            timer.stop()
+            ok = ready and self.grab().save(path)
+            self.saved_state = self.state  # a scripted look: nothing to ask about on closing
+            if on_done is not None:
+                on_done(bool(ok))
+
+        timer.timeout.connect(check)
+        timer.start(100)
+
     # =================================================================== closing
     def shutdown(self) -> None:
         for j in self._jobs:

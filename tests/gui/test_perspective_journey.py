@@ -318,3 +318,21 @@ def test_a_moved_photo_is_asked_for_and_relinked(qtbot, window, photo_path, tmp_
     assert win.dirty  # the new place is saved when the person saves
     wait_solved(qtbot, win)
     win.close()
+
+
+def test_screenshot_of_a_perspective_session_from_the_command_line(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[2]
+    shot = tmp_path / "shot.png"
+    env = {**os.environ, "QT_QPA_PLATFORM": "offscreen", "HOME": str(tmp_path)}
+    r = subprocess.run([sys.executable, "-m", "app.launcher", "gui", str(repo / "resources/demo/dogman-perspective.rephoto.json"),
+                        "--screenshot", str(shot)], cwd=repo, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    img = cv2.imread(str(shot))
+    assert img is not None and img.shape[1] >= 1000
+    # the corrected pane (right half of the canvas) is drawn: not the empty background colour
+    right = img[200:500, 480:860]
+    assert right.std() > 20
