@@ -132,6 +132,10 @@ class _Relay(QObject):
     def on_result(self, result) -> None:
         self._w._on_result(result)
 
+    @Slot(float)
+    def on_progress(self, fraction: float) -> None:
+        self._w.statusBar().showMessage(f"Exporting at full resolution\u2026 {100 * fraction:.0f} %")
+
     @Slot(object, object)
     def on_job_done(self, job, value) -> None:
         self._w._on_job_done(job, value)
@@ -777,6 +781,9 @@ class PerspectiveWindow(QMainWindow):
         self.saved_state = self.state
         self._update_title()
         self.statusBar().showMessage(f"Saved {path}", 6000)
+        main = self.parent_main
+        if main is not None and hasattr(main, "_add_recent"):
+            main._add_recent(os.path.abspath(path))  # the welcome page lists it with the others
         return True
 
     def maybe_save(self) -> bool:
@@ -820,6 +827,7 @@ class PerspectiveWindow(QMainWindow):
             return path
 
         job = Job(work, "export")
+        job.progressed.connect(self._relay.on_progress, Qt.ConnectionType.QueuedConnection)
         self._start_job(job)
         self.statusBar().showMessage(f"Exporting {os.path.basename(path)}\u2026")
         return job
