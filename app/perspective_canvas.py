@@ -84,6 +84,8 @@ class PerspectiveCanvas(QWidget):
         self.setMinimumSize(400, 300)
         self._photo_img: QImage | None = None
         self._result_img: QImage | None = None
+        self._compare_img: QImage | None = None
+        self.compare = False  # a third pane: the global homography from the same segments
         self._drawing = None  # (start, end) in photo pixels while a segment is drawn
         self._drag = None  # (kind, id, part, start_state) while a handle moves
 
@@ -92,9 +94,10 @@ class PerspectiveCanvas(QWidget):
         self._photo_img = None if display is None else _qimage(display)
         self.update()
 
-    def set_result(self, image: np.ndarray | None) -> None:
+    def set_result(self, image: np.ndarray | None, compare: np.ndarray | None = None) -> None:
         if image is not None:
             self._result_img = _qimage(image)
+        self._compare_img = None if compare is None else _qimage(compare)
         self.update()
 
     def set_tool(self, tool: str) -> None:
@@ -105,6 +108,18 @@ class PerspectiveCanvas(QWidget):
         self.toolChanged.emit(tool)
 
     # --- geometry -------------------------------------------------------------------------------
+    def compare_pane(self):
+        """The pane of the homography's result when the comparison is shown, else None."""
+        w = self.window_
+        res = w.result
+        if not (self.beside and self.compare and res is not None and res.compare is not None and res.compare.frame):
+            return None
+        r = QRectF(self.rect()).adjusted(MARGIN, MARGIN, -MARGIN, -MARGIN)
+        third = (r.width() - 2 * MARGIN) / 3
+        fr = res.compare.frame
+        return _Pane(QRectF(r.left() + 2 * (third + MARGIN), r.top(), third, r.height()), fr.x0 - 0.5, fr.y0 - 0.5,
+                     fr.width, fr.height)
+
     def panes(self):
         """(left pane over the photo, right pane over the corrected frame or None)."""
         w = self.window_
@@ -114,10 +129,11 @@ class PerspectiveCanvas(QWidget):
         r = QRectF(self.rect()).adjusted(MARGIN, MARGIN, -MARGIN, -MARGIN)
         if not self.beside:
             return _Pane(r, 0, 0, pw, ph), None
-        half = (r.width() - MARGIN) / 2
+        res = w.result
+        thirds = self.compare and res is not None and res.compare is not None
+        half = (r.width() - 2 * MARGIN) / 3 if thirds else (r.width() - MARGIN) / 2
         left = _Pane(QRectF(r.left(), r.top(), half, r.height()), -0.5, -0.5, pw, ph)
         right = None
-        res = w.result
         if res is not None and res.frame is not None:
             fr = res.frame
             right = _Pane(QRectF(r.left() + half + MARGIN, r.top(), half, r.height()), fr.x0 - 0.5, fr.y0 - 0.5, fr.width, fr.height)
@@ -151,7 +167,10 @@ class PerspectiveCanvas(QWidget):
             p.setOpacity(1.0)
         self._paint_constraints(p, left)
         if right is not None:
-            self._paint_result(p, right)
+            self._paint_result(p, right, res, self._result_img, "AAAP" if self.window_.method == "grid" else "")
+        third = self.compare_pane()
+        if third is not None and self._compare_img is not None:
+            self._paint_result(p, third, res.compare, self._compare_img, "global homography")
         p.end()
 
     def _pen(self, colour: QColor, width: float = 2.0, dashed: bool = False) -> QPen:
@@ -204,10 +223,12 @@ class PerspectiveCanvas(QWidget):
             p.setPen(self._pen(KIND_COLOURS.get(kind, QColor(255, 255, 255)), 2.0))
             p.drawLine(pane.to_widget(*a), pane.to_widget(*b))
 
-    def _paint_result(self, p: QPainter, pane: _Pane) -> None:
-        res = self.window_.result
-        if self._result_img is not None:
-            p.drawImage(pane.target, self._result_img)
+    def _paint_result(self, p: QPainter, pane: _Pane, res, image, label: str = "") -> None:
+        if image is not None:
+            p.drawImage(pane.target, image)
+        if label:
+            p.setPen(QColor(230, 230, 230))
+            p.drawText(pane.target.topLeft() + QPointF(4, -3), label)
         if res.crop is None:
             return
         c = res.crop

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -53,6 +53,7 @@ class PerspectiveRequest:
     method: str
     preview: np.ndarray
     preview_factor: float
+    compare: bool = False  # also solve the global homography, for a view beside the grid warp
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,6 +79,7 @@ class PerspectiveResult:
     error: str = ""
     elapsed_ms: float = 0.0
     folded: int = 0
+    compare: "PerspectiveResult | None" = None  # the homography's result when asked for
 
 
 def scaled_warp(warp: Warp, factor: float) -> Warp:
@@ -103,11 +105,17 @@ class PerspectiveSolver:
         return self._warper
 
     def run(self, req: PerspectiveRequest) -> PerspectiveResult:
+        result = self._run(req, req.method)
+        if req.compare and req.method != "homography" and not result.error:
+            result = replace(result, compare=self._run(req, "homography"))
+        return result
+
+    def _run(self, req: PerspectiveRequest, method: str) -> PerspectiveResult:
         t0 = time.perf_counter()
         w, h = req.size
         try:
             warper = self.warper(req)
-            if req.method == "homography":
+            if method == "homography":
                 transform = P.solve_homography(req.constraints, w, h)
                 warp = transform.as_warp(warper.grid)
             else:

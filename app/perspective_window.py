@@ -252,6 +252,8 @@ class PerspectiveWindow(QMainWindow):
         self.canvas.toolChanged.connect(lambda t: self.tool_actions[t].setChecked(True))
         self.act_beside = A("Corrected Photo &Beside", self._toggle_beside, "B", checkable=True, name="act_beside")
         self.act_beside.setChecked(True)
+        self.act_compare = A("&Compare with the Global Homography", self._toggle_compare, "G", checkable=True,
+                             name="act_compare", tip="A third view: the homography a perspective tool computes")
         self.act_over = A("Corrected Photo &Over the Original", self._toggle_over, "O", checkable=True, name="act_over")
 
     def _build_dock(self) -> None:
@@ -347,6 +349,7 @@ class PerspectiveWindow(QMainWindow):
         v = mb.addMenu("&View")
         v.addAction(self.act_beside)
         v.addAction(self.act_over)
+        v.addAction(self.act_compare)
         tb = QToolBar("Perspective")
         tb.setObjectName("perspective_toolbar")
         for a in (self.act_undo, self.act_redo, None, *self.tool_actions.values(), None, self.act_verticals,
@@ -657,6 +660,11 @@ class PerspectiveWindow(QMainWindow):
         self.canvas.beside = self.act_beside.isChecked()
         self.canvas.update()
 
+    def _toggle_compare(self) -> None:
+        self.canvas.compare = self.act_compare.isChecked()
+        self.request_solve()
+        self.canvas.update()
+
     def _toggle_over(self) -> None:
         self.canvas.over = self.act_over.isChecked()
         self.canvas.update()
@@ -670,7 +678,8 @@ class PerspectiveWindow(QMainWindow):
         self._request_id += 1
         self._worker.submit(PerspectiveRequest(
             self._request_id, self.photo_size, tuple(s.enabled_pairs()), m.alpha, m.beta, m.cells, m.border,
-            m.samples_per_cell, s.framing, self.method, self.preview, self.preview_factor))
+            m.samples_per_cell, s.framing, self.method, self.preview, self.preview_factor,
+            compare=self.canvas.compare))
         return self._request_id
 
     @property
@@ -690,7 +699,7 @@ class PerspectiveWindow(QMainWindow):
             return
         self.result = result
         self._shown_id = result.request_id
-        self.canvas.set_result(result.image)
+        self.canvas.set_result(result.image, None if result.compare is None else result.compare.image)
         c = result.crop
         w, h = self.photo_size
         kept = 100.0 * c.area / (w * h) if c is not None else 0.0

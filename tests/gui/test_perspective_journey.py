@@ -209,6 +209,20 @@ def test_accept_and_reject_one_by_one(qtbot, window, photo_path):
     win.method_box.activated.emit(win.method_box.currentIndex())
     wait_solved(qtbot, win)
     assert type(win.result.transform).__name__ == "HomographyTransform"
+    # the comparison view: AAAP and the homography beside the photo (G)
+    win.method_box.setCurrentText("AAAP (grid)")
+    win.method_box.activated.emit(win.method_box.currentIndex())
+    win.canvas.setFocus()
+    QTest.keyClick(win.canvas, Qt.Key.Key_G)
+    assert win.canvas.compare
+    wait_solved(qtbot, win)
+    assert type(win.result.transform).__name__ == "Warp"
+    assert type(win.result.compare.transform).__name__ == "HomographyTransform"
+    third = win.canvas.compare_pane()
+    assert third is not None and third.target.left() > win.canvas.panes()[1].target.right()
+    img = win.canvas.grab().toImage()
+    c = third.target.center().toPoint()
+    assert img.pixelColor(c).name() != "#303034"  # the homography's picture is drawn there
     win.close()
 
 
