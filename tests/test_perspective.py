@@ -338,3 +338,37 @@ def test_hostile_photos_get_one_line_and_leave_files_alone(tmp_path):
         r = _capped_cli(["warp", str(out), "-o", str(tmp_path / f"{photo.stem}-fixed.png")], repo)
         assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
         assert not (tmp_path / f"{photo.stem}-fixed.png").exists() and out.read_bytes() == before
+
+
+# --- proposals and the homography's interface ---------------------------------------------------------
+
+
+def test_proposals_keep_one_vanishing_point_and_spread():
+    w, h = 800, 600
+    vp = np.array([400.0, -3000.0])  # verticals converging far above the photo
+    segs = []
+    for x in np.linspace(60, 740, 9):
+        bottom = np.array([x, 560.0])
+        top = bottom + (vp - bottom) * (400 / np.hypot(*(vp - bottom)))
+        segs.append([*top, *bottom])
+    lamp = [300.0, 100.0, 330.0, 500.0]  # near-vertical (4.3 deg) but not through the point
+    twin = [segs[4][0] + 3, segs[4][1], segs[4][2] + 3, segs[4][3]]  # 3 px beside a chosen one
+    found = propose(segments=np.array(segs + [lamp, twin]), size=(w, h), kinds=("vertical",))
+    got = [np.r_[s.segment[0], s.segment[1]] for s in found]
+    assert not any(np.allclose(g, lamp) for g in got)  # off the vanishing point: left out
+    assert len(got) == 9  # the nine verticals, and not the near-twin of one of them
+    assert all(s.kind == "vertical" and s.segment[0][1] < s.segment[1][1] for s in found)  # top to bottom
+
+
+def test_homography_transform_interface():
+    lines = [LinePair(((100, 100), (120, 500)), kind="vertical", id="a"),
+             LinePair(((700, 100), (680, 500)), kind="vertical", id="b"),
+             LinePair(((100, 300), (700, 310)), kind="angle", angle=0.0, id="c")]
+    Hm = upright_homography(lines, W, H)
+    pts = np.array([[10.0, 20.0], [400, 300], [790, 590]])
+    np.testing.assert_allclose(Hm.inverse(Hm(pts)), pts, atol=1e-9)
+    np.testing.assert_allclose(Hm(np.array([[(W - 1) / 2, (H - 1) / 2]])), [[(W - 1) / 2, (H - 1) / 2]], atol=1e-9)
+    assert set(Hm.residuals) == {"a", "b", "c"} and max(Hm.residuals.values()) < 0.05 and dict(Hm.conflicts) == {}
+    grid = Grid.for_image(W, H, cells=20)
+    np.testing.assert_allclose(Hm.as_warp(grid).vertices, Hm(grid.vertices))
+    assert np.allclose(upright_homography([], W, H).matrix, np.eye(3))
