@@ -812,9 +812,12 @@ class PerspectiveWindow(QMainWindow):
                                  "Images (*.png *.jpg *.jpeg *.tif *.tiff)")
         if not path:
             return None
-        if os.path.realpath(path) in {os.path.realpath(p) for p in self._protected()} or (
-                self.path and os.path.realpath(path) == os.path.realpath(self.path)):
-            self.show_error("Export refused", f"{path} is the photo or the session itself; choose another name.")
+        from asapcore.outputs import OutputError, check_output
+
+        try:  # the shared output guard; the file dialog has already asked about replacing a file
+            check_output(path, overwrite=True, protected=(*self._protected(), self.path), kinds="image")
+        except OutputError as exc:
+            self.show_error("Export refused", f"{exc}.")
             return None
         session = self.state.session
         photo = self.photo
@@ -855,8 +858,9 @@ class PerspectiveWindow(QMainWindow):
 
     parent_main = None  # the MainWindow that opened this one, if any
 
-    def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None) -> None:
-        """Save a picture of this window once the latest solve is on screen (``rephoto gui --screenshot``)."""
+    def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None, save: bool = True) -> None:
+        """Save a picture of this window once the latest solve is on screen (``rephoto gui --screenshot``);
+        ``save=False``: only call ``on_done(ok)``, the caller saves."""
         from PySide6.QtCore import QElapsedTimer, QTimer
 
         clock = QElapsedTimer()
@@ -868,7 +872,7 @@ class PerspectiveWindow(QMainWindow):
             if not ready and clock.elapsed() < timeout_s * 1000:
                 return
             timer.stop()
-            ok = ready and self.grab().save(path)
+            ok = ready and (self.grab().save(path) if save else True)
             self.saved_state = self.state  # a scripted look: nothing to ask about on closing
             if on_done is not None:
                 on_done(bool(ok))

@@ -64,17 +64,18 @@ def _load(path: str, method: str | None = None, beta: float | None = None):
     return s
 
 
-def _check_output(out: Path, overwrite: bool, inputs) -> None:
-    for original in inputs:
-        try:
-            if out.resolve() == Path(original).resolve():
-                raise CliError(f"refusing to write {out}: it is one of the session's photos")
-        except OSError:
-            pass
-    if out.exists() and not overwrite:
-        raise CliError(f"{out} exists; choose another name or pass --overwrite")
-    if not out.parent.exists():
-        raise CliError(f"the folder {out.parent} does not exist")
+def _check_output(out: Path, overwrite: bool, inputs, kinds=("image",)) -> Path:
+    """The shared output guard (:mod:`asapcore.outputs`): inputs are the job's photos and session."""
+    from .outputs import check_output
+
+    return check_output(out, overwrite=overwrite, protected=inputs, kinds=kinds)
+
+
+def _refuse_empty(warp, mask) -> None:
+    """A collapsed warp or an empty render is not a result: say so instead of writing it."""
+    from .degenerate import check_warp
+
+    check_warp(warp, mask)
 
 
 def _warped(s, args, stream) -> tuple:
@@ -107,9 +108,9 @@ def cmd_warp(args, out_stream, err_stream) -> int:
         from .perspective_cli import cmd_warp_perspective
 
         return cmd_warp_perspective(s, args, out_stream, err_stream, _check_output)
-    out = Path(args.output)
-    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
     warp, moving, image, mask = _warped(s, args, err_stream)
+    _refuse_empty(warp, mask)
     if out.suffix.lower() in (".jpg", ".jpeg") and image.dtype == np.uint16:
         image = (image // 257).astype(np.uint8)  # JPEG is 8-bit; say so
         print("rephoto: JPEG holds 8 bits per channel; the 16-bit render was reduced", file=err_stream)
@@ -136,11 +137,11 @@ def cmd_composite(args, out_stream, err_stream) -> int:
     from .photo_io import read_image, to_uint8, write_image
 
     s = _load(args.session, args.method, args.beta)
-    out = Path(args.output)
-    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
     if not 0.0 <= args.opacity <= 1.0:
         raise CliError("--opacity must be between 0 and 1")
-    _, _, image, mask = _warped(s, args, err_stream)
+    warp, _, image, mask = _warped(s, args, err_stream)
+    _refuse_empty(warp, mask)
     reference = read_image(s.reference_path)
     picture = composite(reference.pixels, image, mask, mode=args.mode, opacity=args.opacity, size=args.checker_size)
     if out.suffix.lower() in (".jpg", ".jpeg"):
@@ -224,11 +225,10 @@ def cmd_export_mesh(args, out_stream, err_stream) -> int:
     from .render import sample_map
 
     s = _load(args.session, args.method, args.beta)
-    out = Path(args.output)
-    if out.suffix.lower() not in (".json", ".npz"):
-        raise CliError(f"cannot write {out.name}: use a name ending in .json or .npz")
-    _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
+    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session),
+                        kinds=("mesh",))
     warp = s.solve()
+    _refuse_empty(warp, None)
     g = warp.grid
     mesh = {
         "format": "rephoto-mesh",
@@ -276,7 +276,16 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rephoto",
         description="Re-photography with AAAP warping. Without a command (or with 'gui'), opens the app.",
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"rephoto {__version__}")
+    # handled by app.launcher before this parser runs (it needs Qt); listed so that the help shows it
+    parser.add_argument("--selftest", action="store_true",
+                        help="check that this installation is whole (Qt, icons, demo session, export), then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    # handled by app.launcher before this parser runs; listed so that the help shows it
+    sub.add_parser("gui", help="open the desktop application: rephoto gui [SESSION] [--screenshot OUT.png]",
+                   add_help=False)
 
     def with_session(p):
         p.add_argument("session", help="a .rephoto.json session file")
@@ -307,8 +316,17 @@ def build_parser() -> argparse.ArgumentParser:
     from .perspective_cli import add_new_parser
 
     add_new_parser(sub)
+    ev = sub.add_parser("evaluate", help="every method against ground-truth pairs and parallax scenes")
+    ev.add_argument("datadir", help="the data folder (hpatches_v_dogman, oxford_graf, cmp_homogr_subset)")
+    ev.add_argument("--quick", action="store_true", help="two pairs, one small scene, 4 and 8 lines (seconds)")
+    ev.add_argument("--output-dir", help="where evaluation.csv/.md go (default: the checkout's resources/figures)")
+    ev.add_argument("--seed", type=int, default=0, help="other held-out points and noise draws (files get a -seedN suffix)")
+    ex = sub.add_parser("experiments", help="the paper's figures and numbers as PNGs and results.md")
+    ex.add_argument("outdir", help="folder to write into (created if missing)")
+    ex.add_argument("--quick", action="store_true", help="smaller grids and renders (seconds)")
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
+    demo.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     return parser
 
 
@@ -323,6 +341,8 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
     except SystemExit as exc:  # argparse already printed its one-line usage error
         return 0 if exc.code == 0 else 2
     try:
+        if args.selftest:
+            raise CliError("--selftest needs the desktop application: run it as 'rephoto --selftest'")
         if args.command == "warp":
             return cmd_warp(args, out_stream, err_stream)
         if args.command == "composite":
@@ -337,10 +357,20 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             from .perspective_cli import cmd_new
 
             return cmd_new(args, out_stream, err_stream)
+        if args.command == "evaluate":
+            from .evaluation import run as evaluation
+
+            return evaluation.main(args, out_stream, err_stream)
+        if args.command == "experiments":
+            from .experiments import run as experiments
+
+            return experiments.main(args, out_stream, err_stream)
         if args.command == "demo":
             from . import demo
 
-            return demo.main(["-o", args.output])
+            return demo.main(["-o", args.output] + (["--overwrite"] if args.overwrite else []), out_stream, err_stream)
+        if args.command == "gui":
+            raise CliError("the desktop application starts with the rephoto command: rephoto gui [SESSION]")
         parser.print_help(out_stream)
         return 0
     except RephotoError as exc:

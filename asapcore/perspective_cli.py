@@ -37,7 +37,8 @@ def cmd_new(args, out_stream, err_stream) -> int:
     from .photo_io import image_size, read_image
     from .session import Session, save
 
-    out = Path(args.output)
+    from .outputs import check_output
+
     if args.perspective is None and len(args.photos) != 2:
         raise _CliError("give two photos (REFERENCE MOVING) or --perspective PHOTO")
     if args.perspective is not None and args.photos:
@@ -50,12 +51,8 @@ def cmd_new(args, out_stream, err_stream) -> int:
         if w * h > DEFAULT_MAX_PIXELS:
             raise _CliError(f"{photo} is {w} x {h} pixels, more than the {DEFAULT_MAX_PIXELS / 1e6:.0f} megapixels "
                             "Rephoto opens; reduce it first")
-        if out.resolve() == photo.resolve():
-            raise _CliError(f"refusing to write {out}: it is one of the photos")
-    if out.exists() and not args.overwrite:
-        raise _CliError(f"{out} exists; choose another name or pass --overwrite")
-    if not out.parent.exists():
-        raise _CliError(f"the folder {out.parent} does not exist")
+    # the shared output guard: never over a photo, never over an existing file unasked
+    out = check_output(args.output, overwrite=args.overwrite, protected=photos, kinds="session")
     if args.perspective is None:
         if args.quick:
             raise _CliError("--quick is for perspective sessions")
@@ -81,8 +78,7 @@ def cmd_warp_perspective(s, args, out_stream, err_stream, check_output, progress
     from . import perspective as P
     from .photo_io import write_image
 
-    out = Path(args.output)
-    check_output(out, args.overwrite, (s.moving_path,))
+    out = check_output(Path(args.output), args.overwrite, (s.moving_path, args.session))
     method = "homography" if args.method == "homography" else "grid"
     quality = "preview" if getattr(args, "preview", False) else "exact"
     result, transform, photo = P.correct_session(s, method=method, quality=quality,
