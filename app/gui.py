@@ -19,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", default="1500x900", help="window size WxH for --screenshot (default 1500x900)")
     p.add_argument("--timeout", type=float, default=90.0, help="seconds --screenshot waits at most (default 90)")
     p.add_argument("--overwrite", action="store_true", help="--screenshot may replace an existing picture")
-    p.add_argument("--selftest", action="store_true", help="start the window, then quit (for packaging checks)")
+    p.add_argument("--selftest", action="store_true", help="the same as 'rephoto --selftest'")
     return p
 
 
@@ -136,6 +136,10 @@ def _quit_on_sigint(app, window) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.selftest:  # also `rephoto SESSION --selftest`: there is one self-test
+        from .selftest import run
+
+        return run()
     size = None
     if args.screenshot:
         try:

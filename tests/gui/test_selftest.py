@@ -110,3 +110,11 @@ def test_gui_selftest_is_the_same_selftest(tmp_path):
                          cwd=ROOT, env=env, timeout=60)
     assert run.returncode == 1
     assert "self-test" in run.stdout and "Qt platform plugin 'nosuchplatform' is missing" in run.stdout
+
+
+def test_selftest_after_a_session_argument_is_the_same_selftest(tmp_path):
+    env = {**os.environ, "QT_QPA_PLATFORM": "nosuchplatform", "XDG_CONFIG_HOME": str(tmp_path / "config")}
+    run = subprocess.run([sys.executable, "-m", "app.launcher", str(assets.demo_session()), "--selftest"],
+                         capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
+    assert run.returncode == 1
+    assert "Qt platform plugin 'nosuchplatform' is missing" in run.stdout
