@@ -172,7 +172,10 @@ def run(timeout_s: float = 60.0, out=None) -> int:
 
     app = make_application()
     with tempfile.TemporaryDirectory(prefix="rephoto-selftest-") as folder:
-        # settings in the temporary folder: the user's recent list and layout stay untouched
+        # settings, recovery files and locks in the temporary folder: the user's stay untouched
+        # (the XDG variables steer Qt's standard paths on Linux; this process ends after the test)
+        for var in ("XDG_DATA_HOME", "XDG_CONFIG_HOME", "XDG_CACHE_HOME"):
+            os.environ[var] = os.path.join(folder, var.lower())
         settings = QSettings(os.path.join(folder, "settings.ini"), QSettings.Format.IniFormat)
         report("icons", _check_icons)
         window = MainWindow(settings=settings)

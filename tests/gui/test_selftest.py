@@ -73,7 +73,8 @@ def test_selftest_passes_and_names_each_check(tmp_path):
         assert f"ok    {check}:" in run.stdout
     assert "16 icons" in run.stdout and "24 line pairs" in run.stdout
     assert "self-test passed" in run.stdout
-    assert not (tmp_path / "config" / "Rephoto").exists()  # the user's settings are not touched
+    # the user's settings, recovery folder and locks are not touched
+    assert not (tmp_path / "config").exists() and not (tmp_path / "data").exists()
 
 
 @pytest.mark.gui
