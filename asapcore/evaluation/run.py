@@ -200,6 +200,8 @@ def _fmt(v, digits=2):
         return v
     if not math.isfinite(v):
         return "fail"
+    if abs(v) >= 1e5:  # a blown-up solve: keep the magnitude readable
+        return f"{v:.1e}"
     return f"{v:.{digits}f}"
 
 

@@ -462,6 +462,16 @@ def main(args, out_stream, err_stream) -> int:
         L += ["", f"Paper: quad ASAP gives an excellent result, AAAP slightly less perfect, MLS the worst. Measured: "
               f"ASAP {ok7['asap']:.2f} px, AAAP {ok7['aaap']:.2f} px: "
               f"{'agrees (ASAP better)' if ok7['asap'] < ok7['aaap'] else 'DISAGREES (AAAP better than ASAP)'}."]
+        if "aaap kind=linear" in ok7:
+            better = ok7["aaap kind=linear"] < ok7["aaap"]
+            L.append(f"On this cube linearly sampled AAAP lines give {ok7['aaap kind=linear']:.2f} px against "
+                     f"{ok7['aaap']:.2f} px for flexible ones: {'linear sampling wins here, unlike Fig. 5' if better else 'flexible wins, as in Fig. 5'}.")
+        mls = {m: r for m, r in ok7.items() if m.startswith("mls")}
+        if mls:
+            worst = max(ok7, key=ok7.get)
+            L.append(f"MLS: {', '.join(f'{m} {r:.2f} px' for m, r in mls.items())}; the worst method here is {worst}.")
+        else:
+            L.append("MLS is not measured here: the method registry (asapcore.methods) is not installed.")
     L.append("")
     mats, mv = appendix()
     L += ["## Appendix: conformal energy of barycentric maps", "",
