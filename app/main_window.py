@@ -32,7 +32,8 @@ from PySide6.QtWidgets import (
 
 import numpy as np
 
-from . import core, edits
+from . import core, edits, perspective_entry
+from .autosave import Autosaver
 from .canvas import PhotoView
 from .assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
 from .commands import push_edit
@@ -116,6 +117,7 @@ class MainWindow(QMainWindow):
         self._build_actions()
         self._build_menus_and_toolbars()
         self._build_status_bar()
+        self.autosave = Autosaver(self)  # recovery file a moment after edits; offered back after a crash
 
         m = self.model
         m.events.session.connect(self._on_session)
@@ -290,6 +292,7 @@ class MainWindow(QMainWindow):
             f.addAction(a)
         self.recent_menu = f.addMenu("Open &Recent")
         f.addAction(self.act_demo)
+        perspective_entry.install(self, f)  # the single-photo mode's menu entries and welcome buttons
         f.addSeparator()
         for a in (self.act_save, self.act_save_as):
             f.addAction(a)
@@ -846,12 +849,17 @@ class MainWindow(QMainWindow):
         except (core.SessionError, OSError, ValueError) as exc:
             self.show_error("Cannot open the session", f"{path} could not be opened:\n\n{exc}")
             return False
+        if perspective_entry.route(self, session, path, as_template):  # one photo: its own window
+            if not as_template:
+                self._add_recent(path)
+            return True
         if as_template:
             self.start_session(session, None, saved=True)
             return True
         self._remember_folder(path)
         self._add_recent(path)
         self.start_session(session, os.path.abspath(path))
+        self.autosave.warn_if_open_elsewhere(path)
         return True
 
     def start_session(self, session, path: str | None, saved: bool | None = None) -> None:
@@ -1088,6 +1096,9 @@ class MainWindow(QMainWindow):
     def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None, save: bool = True) -> None:
         """Save a picture of the window once the first solve and render are on screen
         (``save=False``: only call ``on_done(ok)``, the caller saves)."""
+        if getattr(self, "perspective_windows", None):  # a perspective session: picture its window
+            self.perspective_windows[-1].screenshot_when_ready(path, timeout_s, on_done, save)
+            return
         state = {"done": False}
 
         def finish(ok: bool) -> None:
@@ -1110,6 +1121,8 @@ class MainWindow(QMainWindow):
     def shutdown(self) -> None:
         """Stop every thread (idempotent)."""
         self._closing = True
+        for win in list(getattr(self, "perspective_windows", ())):
+            win.shutdown()
         self.worker.stop()
         for job in list(self._jobs):
             job.stop()
@@ -1125,6 +1138,7 @@ class MainWindow(QMainWindow):
         self.pair_table.disconnect_model()
         self.method_panel.disconnect_model()
         self.shutdown()
+        self.autosave.close()
         event.accept()
 
 

@@ -84,7 +84,9 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
         if state["code"] is not None:
             return
         try:
-            save_window_picture(window, out, overwrite, protected)
+            # a perspective session opens in its own window: that is the picture
+            target = (getattr(window, "perspective_windows", None) or [window])[-1]
+            save_window_picture(target, out, overwrite, protected)
         except Exception as exc:  # OutputError, OSError: the real cause, in one line
             finish(2, f"could not save the screenshot: {exc}")
             return
@@ -103,7 +105,8 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
                 if state["code"] is None:
                     finish(2, f"cannot open {session_path}")
                 return state["code"]
-            session = window.model.session
+            perspective = getattr(window, "perspective_windows", None)
+            session = perspective[-1].state.session if perspective else window.model.session
             protected += [str(session.reference_path), str(session.moving_path)]
             missing = dict(getattr(session, "missing", {}))
             if missing:

@@ -9,6 +9,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -49,6 +50,11 @@ def _load(path: str, method: str | None = None, beta: float | None = None):
     from . import session as sessions
 
     s = sessions.load(path)
+    for role, photo in s.missing.items():
+        if os.path.lexists(photo):  # there, but a folder, a FIFO, a device, a dangling link
+            from .limits import check_regular_file
+
+            check_regular_file(photo)
     if s.missing:
         names = ", ".join(f"the {role} photo {p}" for role, p in s.missing.items())
         raise CliError(f"cannot find {names} (open the session in the app to relink it)")
@@ -80,12 +86,13 @@ def _refuse_empty(warp, mask) -> None:
 
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
-    from .photo_io import image_size, read_image
+    from .limits import photo_size
+    from .photo_io import read_image
     from .render import render
 
     warp = s.solve()
     moving = read_image(s.moving_path)
-    width, height = image_size(s.reference_path)
+    width, height = photo_size(s.reference_path, "reference")
     progress = None
     if stream.isatty() and width * height > PROGRESS_PIXELS:
         progress = _progress_bar(stream, "rendering")
@@ -98,7 +105,16 @@ def _warped(s, args, stream) -> tuple:
 def cmd_warp(args, out_stream, err_stream) -> int:
     from .photo_io import write_image
 
-    s = _load(args.session, args.method, args.beta)
+    if args.method == "homography":  # the perspective mode's global answer, not an energy preset
+        s = _load(args.session, None, args.beta)
+        if s.mode != "perspective":
+            raise CliError("--method homography is for perspective sessions")
+    else:
+        s = _load(args.session, args.method, args.beta)
+    if s.mode == "perspective":
+        from .perspective_cli import cmd_warp_perspective
+
+        return cmd_warp_perspective(s, args, out_stream, err_stream, _check_output)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
     warp, moving, image, mask = _warped(s, args, err_stream)
     _refuse_empty(warp, mask)
@@ -182,6 +198,7 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
 
 def cmd_info(args, out_stream, err_stream) -> int:
     s = _load(args.session, args.method, args.beta)
+    s.check_limits()
     t0 = time.perf_counter()
     warper = s.warper()
     build_ms = (time.perf_counter() - t0) * 1e3
@@ -212,7 +229,8 @@ def cmd_info(args, out_stream, err_stream) -> int:
 
 
 def cmd_export_mesh(args, out_stream, err_stream) -> int:
-    from .photo_io import atomic_write, image_size
+    from .limits import photo_size
+    from .photo_io import atomic_write
     from .render import sample_map
 
     s = _load(args.session, args.method, args.beta)
@@ -237,8 +255,8 @@ def cmd_export_mesh(args, out_stream, err_stream) -> int:
         atomic_write(out, lambda f: f.write(text))
         print(f"wrote {out} ({g.n_vertices} vertices)", file=out_stream)
         return 0
-    width, height = image_size(s.reference_path)
-    mw, mh = image_size(s.moving_path)
+    width, height = photo_size(s.reference_path, "reference")
+    mw, mh = photo_size(s.moving_path, "moving")
     map_x, map_y, mask = sample_map(warp, (height, width), "exact", image_shape=(mh, mw))
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
 
@@ -304,14 +322,19 @@ def build_parser() -> argparse.ArgumentParser:
     em = with_session(sub.add_parser("export-mesh", help="the deformed grid (.json) and a displacement map (.npz)"))
     em.add_argument("-o", "--output", required=True, help="mesh.json or mesh.npz")
     em.add_argument("--overwrite", action="store_true")
+    from .perspective_cli import add_new_parser
+
+    add_new_parser(sub)
     ev = sub.add_parser("evaluate", help="every method against ground-truth pairs and parallax scenes")
     ev.add_argument("datadir", help="the data folder (hpatches_v_dogman, oxford_graf, cmp_homogr_subset)")
     ev.add_argument("--quick", action="store_true", help="two pairs, one small scene, 4 and 8 lines (seconds)")
     ev.add_argument("--output-dir", help="where evaluation.csv/.md go (default: the checkout's resources/figures)")
     ev.add_argument("--seed", type=int, default=0, help="other held-out points and noise draws (files get a -seedN suffix)")
+    ev.add_argument("--overwrite", action="store_true", help="replace existing tables in --output-dir")
     ex = sub.add_parser("experiments", help="the paper's figures and numbers as PNGs and results.md")
     ex.add_argument("outdir", help="folder to write into (created if missing)")
     ex.add_argument("--quick", action="store_true", help="smaller grids and renders (seconds)")
+    ex.add_argument("--overwrite", action="store_true", help="replace figures already in OUTDIR")
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
     demo.add_argument("--overwrite", action="store_true", help="replace an existing output file")
@@ -341,6 +364,10 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             return cmd_info(args, out_stream, err_stream)
         if args.command == "export-mesh":
             return cmd_export_mesh(args, out_stream, err_stream)
+        if args.command == "new":
+            from .perspective_cli import cmd_new
+
+            return cmd_new(args, out_stream, err_stream)
         if args.command == "evaluate":
             from .evaluation import run as evaluation
 
@@ -369,6 +396,9 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
     except KeyboardInterrupt:
         print("rephoto: interrupted", file=err_stream)
         return 130
+    except MemoryError:
+        print("rephoto: not enough memory for this; use fewer cells, fewer lines or smaller photos", file=err_stream)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover
