@@ -16,7 +16,14 @@ __all__ = ["screenshot_run", "save_window_picture"]
 
 
 def _say(text: str) -> None:
-    print(f"rephoto: {text}", file=sys.stderr)
+    # photo_io points file descriptor 2 at a scratch file while a loader thread decodes a photo
+    # (to catch libpng's complaints): printing meanwhile would lose the message, so wait for it
+    import contextlib
+
+    from asapcore import photo_io
+
+    with getattr(photo_io, "_STDERR_LOCK", None) or contextlib.nullcontext():
+        print(f"rephoto: {text}", file=sys.stderr, flush=True)
 
 
 def save_window_picture(window, path: str, overwrite: bool, protected=()) -> None:
