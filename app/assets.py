@@ -22,8 +22,9 @@ ENV_VAR = "REPHOTO_RESOURCES"
 ICONS = ("app", "new", "open", "save", "export", "undo", "redo", "delete", "fit", "one_to_one",
          "link", "mesh", "residuals", "overlay", "line_tool", "point_tool")
 
-#: the demo session, its two photos and their licence notice
-DEMO_FILES = ("demo.rephoto.json", "dogman_front.png", "dogman_angle.png", "NOTICE.md")
+#: the demo session, its two photos and their licence notice; the perspective demo and its photo
+DEMO_FILES = ("demo.rephoto.json", "dogman_front.png", "dogman_angle.png", "NOTICE.md",
+              "dogman-perspective.rephoto.json", "dogman_leaning.png")
 
 
 def root() -> Path:
