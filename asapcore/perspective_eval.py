@@ -46,6 +46,8 @@ from .upright import apply_homography
 __all__ = ["Case", "cases", "evaluate", "main"]
 
 METHODS = ("aaap", "asap", "homography")
+#: the checkout's own figures folder, whose tables this command keeps up to date
+_CHECKOUT_FIGURES = Path(__file__).resolve().parents[1] / "resources" / "figures"
 
 
 @dataclass
@@ -250,7 +252,6 @@ def _fmt(v, digits=2) -> str:
 
 
 def write_table(rows: list[dict], out: Path, elapsed_s: float) -> None:
-    out.mkdir(parents=True, exist_ok=True)
     with open(out / "perspective-eval.csv", "w", newline="") as f:
         wr = csv.DictWriter(f, fieldnames=list(rows[0]))
         wr.writeheader()
@@ -332,16 +333,30 @@ def before_after(case: Case, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m asapcore.perspective_eval", description=__doc__.splitlines()[0])
-    ap.add_argument("-o", "--output", default="resources/figures", help="folder for perspective-eval.md / .csv")
+    ap.add_argument("-o", "--output", default=str(_CHECKOUT_FIGURES), help="folder for perspective-eval.md / .csv / the figure")
+    ap.add_argument("--overwrite", action="store_true", help="replace existing files (the checkout's own tables are always replaced)")
     ap.add_argument("--data", default=str(Path(__file__).resolve().parents[2] / "shared" / "data"),
                     help="the shared data folder (default ../shared/data beside the repository)")
     args = ap.parse_args(argv)
+    from .errors import RephotoError
+    from .outputs import check_output
+
+    out_dir = Path(args.output)
+    if not out_dir.is_dir():
+        print(f"perspective_eval: the folder {out_dir} does not exist", file=sys.stderr)
+        return 2
+    own = out_dir.resolve() == _CHECKOUT_FIGURES.resolve()
+    try:  # the shared output guard, before any work
+        for name in ("perspective-eval.md", "perspective-eval.csv", "perspective-before-after.png"):
+            check_output(out_dir / name, overwrite=args.overwrite or own, suffixes=(".md", ".csv", ".png"))
+    except RephotoError as exc:
+        print(f"perspective_eval: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     rows = []
     all_cases = cases(Path(args.data))
     demo = next((c for c in all_cases if c.name.endswith("(demo)")), None)
     if demo is not None:  # HPatches (MIT): may be shipped
-        Path(args.output).mkdir(parents=True, exist_ok=True)
         before_after(demo, Path(args.output) / "perspective-before-after.png")
     for case in all_cases:
         rows += evaluate(case)

@@ -372,3 +372,24 @@ def test_homography_transform_interface():
     grid = Grid.for_image(W, H, cells=20)
     np.testing.assert_allclose(Hm.as_warp(grid).vertices, Hm(grid.vertices))
     assert np.allclose(upright_homography([], W, H).matrix, np.eye(3))
+
+
+def test_evaluation_command_goes_through_the_output_guard(tmp_path):
+    from asapcore import perspective_eval
+
+    (tmp_path / "perspective-eval.md").write_text("mine")
+    assert perspective_eval.main(["-o", str(tmp_path), "--data", str(tmp_path / "nothing")]) == 2
+    assert (tmp_path / "perspective-eval.md").read_text() == "mine"
+    assert perspective_eval.main(["-o", str(tmp_path / "missing")]) == 2
+
+
+def test_evaluation_rows_on_a_synthetic_facade(leaning):
+    from asapcore.perspective_eval import Case, evaluate
+
+    rows = {r["method"]: r for r in evaluate(Case("facade", leaning.photo, leaning.to_front))}
+    assert set(rows) == {"aaap", "asap", "homography"}
+    assert rows["homography"]["truth_px"] < 0.5  # a pure camera tilt is the homography's own model
+    for r in rows.values():
+        assert r["angle_deg"] < r["angle_before_deg"] and r["held_out"] > 20 and r["folded"] == 0
+        assert 0.5 < r["crop_kept"] <= 1.0
+    assert rows["aaap"]["distortion"] < rows["homography"]["distortion"]
