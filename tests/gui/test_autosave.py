@@ -252,3 +252,45 @@ def test_an_endpoint_dragged_onto_its_other_end_stays_a_line(qtbot, window, save
     window.autosave.write_now()
     s = RecoveryStore.read(type("O", (), {"recovery": window.autosave.store.recovery_path}))
     assert s.find(1).reference[1] == pytest.approx(b2)
+
+
+def test_the_app_start_offers_the_crashed_work(qtbot, qapp, saved_session, tmp_path, app_data, monkeypatch):
+    """``rephoto`` as started from the menu: after a kill, the start-up dialog restores the work
+    (answered through its Restore button), then closing it asks about the unsaved work."""
+    from app import gui
+
+    crash_child(saved_session, tmp_path, app_data)
+    monkeypatch.setattr(sys, "excepthook", sys.excepthook)
+    monkeypatch.setattr(signal, "signal", lambda *a: None)  # keep pytest's Ctrl+C
+    seen, state = [], {}
+
+    def windows():
+        return [w for w in QApplication.topLevelWidgets() if w.objectName() == "main_window" and w.isVisible()]
+
+    def step():
+        # the next look is booked first: a click below may open a dialog with its own loop
+        if time.monotonic() < state.setdefault("deadline", time.monotonic() + 30):
+            QTimer.singleShot(100, step)
+        else:
+            qapp.quit()
+        box = QApplication.activeModalWidget()
+        if isinstance(box, QMessageBox) and box.findChild(QPushButton, "restore_button") is not None:
+            seen.append(box.text())
+            QTest.mouseClick(box.findChild(QPushButton, "restore_button"), Qt.MouseButton.LeftButton)
+        elif isinstance(box, QMessageBox):  # "Save the changes ...?" on close
+            seen.append(box.text())
+            QTest.mouseClick(box.button(QMessageBox.StandardButton.Discard), Qt.MouseButton.LeftButton)
+        elif windows() and seen and "session" not in state:
+            win = windows()[0]
+            state.update(session=win.model.session, path=win.model.path, dirty=win.model.dirty)
+            win.close()
+        elif "session" in state and not windows():
+            state["deadline"] = 0  # closed: let the loop end
+
+    QTimer.singleShot(100, step)
+    code = gui.main([])
+    assert code == 0
+    assert seen and "Rephoto did not close properly" in seen[0] and "mural.rephoto.json" in seen[0]
+    assert state["path"] == str(saved_session) and state["dirty"]
+    assert state["session"].find(2) is None  # the edit made before the kill is back
+    assert any("Save the changes" in text for text in seen[1:])
