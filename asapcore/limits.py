@@ -40,6 +40,7 @@ __all__ = [
     "MIN_SEGMENT_PX",
     "MAX_DEPTH",
     "too_deep",
+    "bad_text",
     "photo_size",
     "check_regular_file",
     "check_coordinates",
@@ -95,6 +96,33 @@ def too_deep(value, limit: int = MAX_DEPTH, where: str = "") -> str | None:
                 stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in item.items())
             else:
                 stack.extend((v, f"{path}[{k}]", depth + 1) for k, v in enumerate(item))
+    return None
+
+
+def _encodable(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:  # a lone surrogate: JSON can spell it (\\ud800), UTF-8 cannot
+        return False
+    return True
+
+
+def bad_text(value, where: str = "") -> str | None:
+    """The JSON path of the first text (key or value) that is not valid Unicode, or None."""
+    stack = [(value, where)]
+    while stack:
+        item, path = stack.pop()
+        if isinstance(item, str):
+            if not _encodable(item):
+                return path or "(top)"
+        elif isinstance(item, dict):
+            for k, v in item.items():
+                sub = f"{path}.{k}" if path else str(k)
+                if isinstance(k, str) and not _encodable(k):
+                    return path or "(top)"
+                stack.append((v, sub))
+        elif isinstance(item, list):
+            stack.extend((v, f"{path}[{k}]") for k, v in enumerate(item))
     return None
 
 

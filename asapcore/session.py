@@ -658,6 +658,9 @@ def from_dict(data: Any, folder: os.PathLike | str) -> Session:
     deep = limits.too_deep(data)
     if deep is not None:  # copying and saving recurse: refuse before either
         raise _problem(deep, f"nested more than {limits.MAX_DEPTH} levels deep")
+    broken = limits.bad_text(data)
+    if broken is not None:  # it could never be saved again
+        raise _problem(broken, "holds a text that is not valid Unicode (a lone surrogate such as \\ud800)")
     fmt = data.get("format")
     if fmt != FORMAT:
         got = "missing" if "format" not in data else f"expected {_show(FORMAT)}, got {_show(fmt)}"
@@ -902,7 +905,11 @@ def save(session: Session, path: os.PathLike | str) -> None:
     if is_read_only(path):
         raise SessionError(f"{head}: the file is read-only.", path=path)
     try:
-        atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+        encoded = text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise SessionError(f"{head}: the view or kept fields hold a text that is not valid Unicode.", path=path) from None
+    try:
+        atomic_write(path, lambda f: f.write(encoded))
     except IsADirectoryError:
         raise SessionError(f"{head}: a folder has that name.", path=path) from None
     except PermissionError:

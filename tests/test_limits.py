@@ -333,3 +333,19 @@ def test_libpng_messages_go_into_the_error_not_on_stderr(folder):
     assert done.stderr == ""
     assert "damaged and cannot be read (libpng error:" in done.stdout
     assert done.stdout.count("\n") == 1
+
+
+def test_lone_surrogates_anywhere_refused_at_load_and_at_save(folder):
+    """JSON can spell \\ud800, UTF-8 cannot: such a file could be opened but never saved again."""
+    data = base()
+    data["view"] = {"zoom": {"a": {"b": "\ud800.png"}}}
+    path = folder / "s.rephoto.json"
+    path.write_text(json.dumps(data))  # ensure_ascii: the file holds the \\ud800 escape
+    with pytest.raises(SessionError) as info:
+        load(path)
+    assert info.value.json_path == "view.zoom.a.b" and "not valid Unicode" in str(info.value)
+    s = Session(folder / "ref.png", folder / "mov.png", view={"note": "\udc80"})
+    with pytest.raises(SessionError, match="not valid Unicode"):
+        save(s, folder / "out.rephoto.json")
+    assert not (folder / "out.rephoto.json").exists()
+    assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]
