@@ -179,7 +179,8 @@ class Autosaver(QObject):
                     orphan.lock.unlink()
                 except OSError:
                     pass
-        self.window.statusBar().showMessage(f"Restored {orphan.edits} unsaved edits of {orphan.name}", 8000)
+        edits = f"{orphan.edits} unsaved edit{'s' if orphan.edits != 1 else ''}"
+        self.window.statusBar().showMessage(f"Restored {edits} of {orphan.name}", 8000)
         return True
 
     def warn_if_open_elsewhere(self, path: str) -> None:
