@@ -14,7 +14,7 @@ from typing import Iterable, Union
 import numpy as np
 
 from .errors import ConstraintError
-from .limits import MIN_SEGMENT_PX
+from .limits import MAX_SAMPLES, MIN_SEGMENT_PX
 
 __all__ = [
     "LinePair",
@@ -244,6 +244,9 @@ def compile_constraint(c: Constraint, box, cell_size: float, samples_per_cell: f
     t0, t1 = interval
     spc = c.samples_per_cell if c.samples_per_cell is not None else samples_per_cell
     count = max(1, math.ceil((t1 - t0) * length / cell_size * spc - 1e-9))  # l in the paper
+    if count > MAX_SAMPLES:
+        raise ConstraintError(f"constraint {cid}: {count} samples along the line, more than the {MAX_SAMPLES} one "
+                              "solve can hold; lower its samples_per_cell", (cid,))
     t = t0 + (t1 - t0) * np.arange(count + 1) / count
     pa, pb = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     samples = pa[None, :] * (1 - t[:, None]) + pb[None, :] * t[:, None]

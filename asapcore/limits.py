@@ -46,6 +46,7 @@ __all__ = [
     "check_coordinates",
     "check_load",
     "samples_of",
+    "check_solver_load",
 ]
 
 #: grid cells along the long side of the moving photo
@@ -264,3 +265,26 @@ def check_load(pairs_with_paths, grid, samples_per_cell: float) -> None:
                 f"the enabled lines and points touch {touched} grid vertices, more than the "
                 f"{MAX_TOUCHED_VERTICES} one solve can hold in memory; use fewer cells or fewer lines",
             )
+
+
+def check_solver_load(sample_counts, vertex_sets) -> None:
+    """The solver's own bound, for callers that skip the session: refuse before the dense work.
+
+    ``sample_counts``: samples of each compiled constraint; ``vertex_sets``: the grid vertices
+    each one touches.
+
+    Raises
+    ------
+    ConstraintError : more samples or touched vertices than the limits.
+    """
+    from .errors import ConstraintError
+
+    total = int(sum(sample_counts))
+    if total > MAX_SAMPLES:
+        raise ConstraintError(f"the constraints take {total} samples, more than the {MAX_SAMPLES} one solve can hold "
+                              "in memory; lower samples_per_cell or use fewer constraints")
+    sets = list(vertex_sets)
+    touched = len(np.unique(np.concatenate(sets))) if sets else 0
+    if touched > MAX_TOUCHED_VERTICES:
+        raise ConstraintError(f"the constraints touch {touched} grid vertices, more than the {MAX_TOUCHED_VERTICES} "
+                              "one solve can hold in memory; use fewer cells or fewer constraints")

@@ -43,6 +43,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
+from . import limits
 from .assembly import assemble_grid, real_form
 from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
 from .errors import ConstraintConflict, ConstraintError
@@ -477,7 +478,9 @@ class Warper:
         t_start = time.perf_counter()
         items = check_ids(constraints)
         compiled = [self._compile(c) for c in items]
+        limits.check_solver_load([len(cc.samples) for cc in compiled], [])  # before any dense block
         smps = [self._sample_data(cc) for cc in compiled]
+        limits.check_solver_load([], [s.vertices for s in smps])
         t_compile = time.perf_counter()
         keys = tuple(cc.moving_key for cc in compiled)
         if keys == self._a0_keys and not self._gamma_reset:

@@ -349,3 +349,23 @@ def test_lone_surrogates_anywhere_refused_at_load_and_at_save(folder):
         save(s, folder / "out.rephoto.json")
     assert not (folder / "out.rephoto.json").exists()
     assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_the_solver_refuses_a_dense_problem_beyond_its_bound_without_a_session():
+    """Warper.solve called directly (as the app does) with 10,000 points: refused before the dense
+    blocks (which would be 20,000 x 20,000 and more), in a child capped at 2 GiB."""
+    code = (
+        "import resource; resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))\n"
+        "from asapcore import Grid, Warper, PointPair, LinePair\n"
+        "from asapcore.errors import ConstraintError\n"
+        "w = Warper(Grid.for_image(400, 300, cells=100))\n"
+        "pts = [PointPair((k % 400, (k // 400) % 300), (k % 400 + 1, (k // 400) % 300), id=k) for k in range(10000)]\n"
+        "for case in (pts, [LinePair(((0, 0), (399, 299)), ((0, 0), (399, 299)), id=1, samples_per_cell=1e9)]):\n"
+        "    try:\n        w.solve(case)\n    except ConstraintError as e:\n        print('refused:', e)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert done.returncode == 0, done.stderr[-1500:]
+    lines = done.stdout.splitlines()
+    assert len(lines) == 2 and all(line.startswith("refused:") for line in lines)
+    assert "more than the 2000" in lines[0] and "samples along the line" in lines[1]
