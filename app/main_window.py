@@ -32,7 +32,7 @@ from PySide6.QtWidgets import (
 
 import numpy as np
 
-from . import core, edits
+from . import core, edits, perspective_entry
 from .autosave import Autosaver
 from .canvas import PhotoView
 from .assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
@@ -292,6 +292,7 @@ class MainWindow(QMainWindow):
             f.addAction(a)
         self.recent_menu = f.addMenu("Open &Recent")
         f.addAction(self.act_demo)
+        perspective_entry.install(self, f)  # the single-photo mode's menu entries and welcome buttons
         f.addSeparator()
         for a in (self.act_save, self.act_save_as):
             f.addAction(a)
@@ -848,6 +849,10 @@ class MainWindow(QMainWindow):
         except (core.SessionError, OSError, ValueError) as exc:
             self.show_error("Cannot open the session", f"{path} could not be opened:\n\n{exc}")
             return False
+        if perspective_entry.route(self, session, path, as_template):  # one photo: its own window
+            if not as_template:
+                self._add_recent(path)
+            return True
         if as_template:
             self.start_session(session, None, saved=True)
             return True
@@ -1091,6 +1096,9 @@ class MainWindow(QMainWindow):
     def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None, save: bool = True) -> None:
         """Save a picture of the window once the first solve and render are on screen
         (``save=False``: only call ``on_done(ok)``, the caller saves)."""
+        if getattr(self, "perspective_windows", None):  # a perspective session: picture its window
+            self.perspective_windows[-1].screenshot_when_ready(path, timeout_s, on_done, save)
+            return
         state = {"done": False}
 
         def finish(ok: bool) -> None:
@@ -1113,6 +1121,8 @@ class MainWindow(QMainWindow):
     def shutdown(self) -> None:
         """Stop every thread (idempotent)."""
         self._closing = True
+        for win in list(getattr(self, "perspective_windows", ())):
+            win.shutdown()
         self.worker.stop()
         for job in list(self._jobs):
             job.stop()

@@ -16,7 +16,14 @@ __all__ = ["screenshot_run", "save_window_picture"]
 
 
 def _say(text: str) -> None:
-    print(f"rephoto: {text}", file=sys.stderr)
+    # photo_io points file descriptor 2 at a scratch file while a loader thread decodes a photo
+    # (to catch libpng's complaints): printing meanwhile would lose the message, so wait for it
+    import contextlib
+
+    from asapcore import photo_io
+
+    with getattr(photo_io, "_STDERR_LOCK", None) or contextlib.nullcontext():
+        print(f"rephoto: {text}", file=sys.stderr, flush=True)
 
 
 def save_window_picture(window, path: str, overwrite: bool, protected=()) -> None:
@@ -84,7 +91,9 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
         if state["code"] is not None:
             return
         try:
-            save_window_picture(window, out, overwrite, protected)
+            # a perspective session opens in its own window: that is the picture
+            target = (getattr(window, "perspective_windows", None) or [window])[-1]
+            save_window_picture(target, out, overwrite, protected)
         except Exception as exc:  # OutputError, OSError: the real cause, in one line
             finish(2, f"could not save the screenshot: {exc}")
             return
@@ -103,7 +112,8 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
                 if state["code"] is None:
                     finish(2, f"cannot open {session_path}")
                 return state["code"]
-            session = window.model.session
+            perspective = getattr(window, "perspective_windows", None)
+            session = perspective[-1].state.session if perspective else window.model.session
             protected += [str(session.reference_path), str(session.moving_path)]
             missing = dict(getattr(session, "missing", {}))
             if missing:
