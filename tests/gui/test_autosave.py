@@ -90,12 +90,17 @@ def test_untitled_work_goes_to_the_app_data_folder(qtbot, window, photos, app_da
 
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     window.autosave.idle_s = 0.1
-    drag_endpoint(qtbot, window)
+    moved_to = drag_endpoint(qtbot, window)
     recovery = window.autosave.store.recovery_path
     assert recovery.parent == app_data / "recovery"
-    qtbot.waitUntil(recovery.exists, timeout=5000)
+
+    def holds_the_drag():  # a new session is unsaved work at once: an earlier write may be there
+        assert recovery.exists()
+        s = RecoveryStore.read(type("O", (), {"recovery": recovery}))
+        assert s.find(1).reference[1] == pytest.approx(moved_to)
+
+    qtbot.waitUntil(holds_the_drag, timeout=5000)
     assert [p.name for p in Path(photos[0]).parent.iterdir() if "recovery" in p.name] == []  # nothing beside the photos
-    assert RecoveryStore.read(type("O", (), {"recovery": recovery})).line_pairs != _pairs()  # the drag is in it
 
 
 def test_a_clean_close_removes_recovery_and_lock(qtbot, window, saved_session):
