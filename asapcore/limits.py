@@ -40,11 +40,13 @@ __all__ = [
     "MIN_SEGMENT_PX",
     "MAX_DEPTH",
     "too_deep",
+    "bad_text",
     "photo_size",
     "check_regular_file",
     "check_coordinates",
     "check_load",
     "samples_of",
+    "check_solver_load",
 ]
 
 #: grid cells along the long side of the moving photo
@@ -95,6 +97,33 @@ def too_deep(value, limit: int = MAX_DEPTH, where: str = "") -> str | None:
                 stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in item.items())
             else:
                 stack.extend((v, f"{path}[{k}]", depth + 1) for k, v in enumerate(item))
+    return None
+
+
+def _encodable(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:  # a lone surrogate: JSON can spell it (\\ud800), UTF-8 cannot
+        return False
+    return True
+
+
+def bad_text(value, where: str = "") -> str | None:
+    """The JSON path of the first text (key or value) that is not valid Unicode, or None."""
+    stack = [(value, where)]
+    while stack:
+        item, path = stack.pop()
+        if isinstance(item, str):
+            if not _encodable(item):
+                return path or "(top)"
+        elif isinstance(item, dict):
+            for k, v in item.items():
+                sub = f"{path}.{k}" if path else str(k)
+                if isinstance(k, str) and not _encodable(k):
+                    return path or "(top)"
+                stack.append((v, sub))
+        elif isinstance(item, list):
+            stack.extend((v, f"{path}[{k}]") for k, v in enumerate(item))
     return None
 
 
@@ -236,3 +265,26 @@ def check_load(pairs_with_paths, grid, samples_per_cell: float) -> None:
                 f"the enabled lines and points touch {touched} grid vertices, more than the "
                 f"{MAX_TOUCHED_VERTICES} one solve can hold in memory; use fewer cells or fewer lines",
             )
+
+
+def check_solver_load(sample_counts, vertex_sets) -> None:
+    """The solver's own bound, for callers that skip the session: refuse before the dense work.
+
+    ``sample_counts``: samples of each compiled constraint; ``vertex_sets``: the grid vertices
+    each one touches.
+
+    Raises
+    ------
+    ConstraintError : more samples or touched vertices than the limits.
+    """
+    from .errors import ConstraintError
+
+    total = int(sum(sample_counts))
+    if total > MAX_SAMPLES:
+        raise ConstraintError(f"the constraints take {total} samples, more than the {MAX_SAMPLES} one solve can hold "
+                              "in memory; lower samples_per_cell or use fewer constraints")
+    sets = list(vertex_sets)
+    touched = len(np.unique(np.concatenate(sets))) if sets else 0
+    if touched > MAX_TOUCHED_VERTICES:
+        raise ConstraintError(f"the constraints touch {touched} grid vertices, more than the {MAX_TOUCHED_VERTICES} "
+                              "one solve can hold in memory; use fewer cells or fewer constraints")
