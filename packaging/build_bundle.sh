@@ -4,7 +4,7 @@
 #   packaging/build_bundle.sh            # uses .venv (scripts/setup.sh makes it)
 #   PYTHON=/path/to/python DIST=out packaging/build_bundle.sh
 #
-# Measured here (Debian 12, 2 shared cores): 45 to 100 s and 484 MB; see packaging/README.md.
+# Measured here (Debian 12, 2 shared cores): 45 to 120 s and 490 MB; see packaging/README.md.
 # Build on a machine with Qt's xcb libraries installed (scripts/setup.sh installs them): PyInstaller
 # copies the ones it finds, and the bundle needs them on machines that lack them.
 set -euo pipefail
