@@ -333,7 +333,7 @@ REFUSALS = [
     (_set("lines[0].id", 1.5), "lines[0].id", "expected a text or a whole number, got 1.5"),
     (_set("lines[0].id", None), "lines[0].id", "expected a text or a whole number, got null"),
     (_set("lines[1].kind", "curvy"), "lines[1].kind",
-     'expected one of flexible, linear, vertical, horizontal, angle, got "curvy"'),
+     'expected one of flexible, linear, vertical, horizontal, angle, on-line, got "curvy"'),
     (_set("lines[2].angle", DELETE), "lines[2].angle", "an angle line needs its angle in degrees"),
     (_set("lines[2].angle", "30"), "lines[2].angle", 'expected a number, got "30"'),
     (_set("lines[0].enabled", "yes"), "lines[0].enabled", 'expected true or false, got "yes"'),
