@@ -49,6 +49,9 @@ def make_application(argv=None):
     """The QApplication (created once), with names for QSettings and the dark Fusion look."""
     from PySide6.QtWidgets import QApplication
 
+    from asapcore import photo_io
+
+    photo_io.capture_library_messages = False  # fd 2 is shared with Qt and the app's threads
     app = QApplication.instance()
     if app is None:
         app = QApplication(list(argv) if argv is not None else [sys.argv[0]])

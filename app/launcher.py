@@ -28,9 +28,13 @@ def main(argv: list[str] | None = None) -> int:
 
         return selftest_main(argv[2:] if argv[0] == "gui" else argv[1:])
     if wants_gui(argv):
-        from .gui import main as gui_main  # Qt is imported only here
+        try:
+            from .gui import main as gui_main  # Qt is imported only here
 
-        return gui_main(argv[1:] if argv and argv[0] == "gui" else argv)
+            return gui_main(argv[1:] if argv and argv[0] == "gui" else argv)
+        except KeyboardInterrupt:  # Ctrl+C before the window's own handler is in place
+            print("rephoto: interrupted", file=sys.stderr)
+            return 130
     from asapcore import cli
 
     return cli.main(argv)

@@ -16,14 +16,7 @@ __all__ = ["screenshot_run", "save_window_picture"]
 
 
 def _say(text: str) -> None:
-    # photo_io points file descriptor 2 at a scratch file while a loader thread decodes a photo
-    # (to catch libpng's complaints): printing meanwhile would lose the message, so wait for it
-    import contextlib
-
-    from asapcore import photo_io
-
-    with getattr(photo_io, "_STDERR_LOCK", None) or contextlib.nullcontext():
-        print(f"rephoto: {text}", file=sys.stderr, flush=True)
+    print(f"rephoto: {text}", file=sys.stderr, flush=True)
 
 
 def save_window_picture(window, path: str, overwrite: bool, protected=()) -> None:

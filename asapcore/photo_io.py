@@ -591,6 +591,12 @@ def image_size(path: os.PathLike | str) -> tuple[int, int]:
 
 _STDERR_LOCK = threading.Lock()
 
+#: Whether decoding points file descriptor 2 at a scratch file to catch libpng/libjpeg's own
+#: lines.  fd 2 belongs to the whole process, so a program whose other threads print (the
+#: GUI: Qt, its workers, its messages) turns this off; there a library line may reach the
+#: terminal, and the PhotoError still says the file is damaged.
+capture_library_messages = True
+
 
 @contextlib.contextmanager
 def _c_stderr_captured():
@@ -601,6 +607,9 @@ def _c_stderr_captured():
     receives the captured text.
     """
     out: list[str] = []
+    if not capture_library_messages:
+        yield out
+        return
     with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
         try:
             sys.stderr.flush()
