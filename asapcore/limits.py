@@ -18,6 +18,7 @@ The costs behind them (measured on this class of machine; see the module tests):
 """
 from __future__ import annotations
 
+import json
 import math
 import os
 import stat
@@ -82,6 +83,14 @@ def _problem(where: str, text: str):
     return SessionError(f"{where}: {text}" if where else text, where)
 
 
+def _child(path: str, key) -> str:
+    """``path.key``, or ``path["key"]`` (JSON-escaped) for a key that is not a plain name, so that a
+    hostile key (a newline, a lone surrogate) cannot break the one-line message."""
+    if isinstance(key, str) and key.isidentifier() and key.isascii():
+        return f"{path}.{key}" if path else key
+    return f"{path}[{json.dumps(key)}]"
+
+
 def too_deep(value, limit: int = MAX_DEPTH, where: str = "") -> str | None:
     """The JSON path of the first place nested deeper than ``limit``, or None.
 
@@ -94,7 +103,7 @@ def too_deep(value, limit: int = MAX_DEPTH, where: str = "") -> str | None:
             if depth >= limit:
                 return path or "(top)"
             if isinstance(item, dict):
-                stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in item.items())
+                stack.extend((v, _child(path, k), depth + 1) for k, v in item.items())
             else:
                 stack.extend((v, f"{path}[{k}]", depth + 1) for k, v in enumerate(item))
     return None
@@ -118,7 +127,7 @@ def bad_text(value, where: str = "") -> str | None:
                 return path or "(top)"
         elif isinstance(item, dict):
             for k, v in item.items():
-                sub = f"{path}.{k}" if path else str(k)
+                sub = _child(path, k)
                 if isinstance(k, str) and not _encodable(k):
                     return path or "(top)"
                 stack.append((v, sub))

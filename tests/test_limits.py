@@ -369,3 +369,15 @@ def test_the_solver_refuses_a_dense_problem_beyond_its_bound_without_a_session()
     lines = done.stdout.splitlines()
     assert len(lines) == 2 and all(line.startswith("refused:") for line in lines)
     assert "more than the 2000" in lines[0] and "samples along the line" in lines[1]
+
+
+def test_a_hostile_key_cannot_break_the_one_line_message(folder):
+    """Found by the 10,000-case fuzz run: a key holding a newline ended up raw in the JSON path."""
+    data = base()
+    data["moving"]["x\ny"] = ["\ud800"]
+    path = folder / "k.rephoto.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(SessionError) as info:
+        load(path)
+    assert "\n" not in str(info.value)
+    assert info.value.json_path == 'moving["x\\ny"][0]'
