@@ -176,6 +176,8 @@ def _preview_rings(warp: Warp, scale: float, step: int) -> int:
 def _photo_box(warp: Warp, image_shape) -> tuple[tuple[float, float], tuple[float, float]]:
     """Lower and upper corner of the source area: the photo's pixels and the grid."""
     h, w = image_shape[:2]
+    if not isinstance(warp, Warp):  # any transform: the photo's area only
+        return (-0.5, -0.5), (w - 0.5, h - 0.5)
     x0, y0, x1, y1 = warp.grid.extent
     lo = (max(-0.5, x0), max(-0.5, y0))
     hi = (min(w - 0.5, x1), min(h - 0.5, y1))
@@ -285,7 +287,27 @@ def _preview_source(warp: Warp, height: int, width: int, scale: float, box):
     return _bands(height, rows), band
 
 
+def _grid_warp(warp):
+    """The quad-grid Warp behind ``warp`` (itself, or a transform's ``grid_warp``), or None."""
+    return warp if isinstance(warp, Warp) else getattr(warp, "grid_warp", None)
+
+
+def _transform_source(transform, height: int, width: int, scale: float, tile: Optional[int]):
+    """As :func:`_exact_source` for any transform: its own sampling map of each band
+    (``transform.sample_map(r0, r1, width, scale)``, NaN where nothing maps)."""
+    rows = int(tile) if tile is not None else max(1, BAND_PIXELS // width)
+
+    def band(r0: int, r1: int):
+        map_xy = np.asarray(transform.sample_map(r0, r1, width, scale), dtype=np.float32)
+        # far outside every photo: masked out, and cv2.remap gets no NaN
+        return np.nan_to_num(map_xy, nan=-1e6, posinf=-1e6, neginf=-1e6), 0, False
+
+    return _bands(height, rows), band
+
+
 def _map_source(warp, height, width, quality, scale, tile, box):
+    if not isinstance(warp, Warp):
+        return _transform_source(warp, height, width, float(scale), tile)
     if quality == "preview":
         return _preview_source(warp, height, width, float(scale), box)
     return _exact_source(warp, height, width, float(scale), tile)
@@ -317,6 +339,9 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
     mask : bool ndarray of shape (height, width), as for :func:`render`.
     """
     height, width = _check_args(out_shape, quality, scale, tile)
+    warp = _grid_warp(warp) or warp
+    if image_shape is None and not isinstance(warp, Warp):
+        raise ValueError("sample_map of a transform without a grid needs image_shape")
     box = _photo_box(warp, image_shape) if image_shape is not None else (warp.grid.extent[:2], warp.grid.extent[2:])
     bands, band_map = _map_source(warp, height, width, quality, scale, tile, box)
     map_x = np.empty((height, width), dtype=np.float32)
@@ -413,6 +438,7 @@ def render_with_info(
     """:func:`render`, also returning a :class:`RenderInfo`."""
     t0 = time.perf_counter()
     height, width = _check_args(out_shape, quality, scale, tile)
+    transform, warp = warp, (_grid_warp(warp) or warp)  # the grid fast path when there is a grid
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation must be one of {tuple(INTERPOLATIONS)}, got {interpolation!r}")
     shape_in = np.shape(moving_image)
@@ -436,7 +462,7 @@ def render_with_info(
     if len(shape_in) == 3 and shape_in[2] == 1:
         out_image = out_image[:, :, None]
     info = RenderInfo(
-        folded_cells=int(len(warp.folded_cells)),
+        folded_cells=int(len(getattr(transform, "folded_cells", ()))),
         overlap_pixels=int(overlap),
         covered_pixels=int(covered),
         bands=len(bands),
@@ -462,7 +488,9 @@ def render(
     ----------
     moving_image : ndarray of shape (h, w) or (h, w, c), c in 1..4; uint8, uint16, int16 or
         float32.  Its pixels are the unit squares around integer centres, as OpenCV.
-    warp : Warp whose grid lies over the moving image.
+    warp : Warp whose grid lies over the moving image, or any transform of
+        :mod:`asapcore.methods` (rendered from its ``grid_warp`` when it has one, else from
+        its ``sample_map``).
     out_shape : (height, width) of the output.
     quality : "exact" (every pixel inverts its cell) or "preview" (lattice, for live edits).
     interpolation : "bilinear" or "bicubic".

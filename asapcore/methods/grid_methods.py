@@ -1,0 +1,69 @@
+"""The engine's quad-grid presets (AAAP, ASAP, ...) behind the registry."""
+from __future__ import annotations
+
+import inspect
+import time
+
+from ..energy import preset
+from ..grid import Grid
+from ..solver import Warper
+from .transform import GridTransform
+
+__all__ = ["GridMethod", "warper_takes_precision"]
+
+
+def warper_takes_precision() -> bool:
+    """True once the engine's Warper solves soft constraints itself (``precision=``)."""
+    return "precision" in inspect.signature(Warper.solve).parameters or "precision" in inspect.signature(Warper).parameters
+
+
+class GridMethod:
+    """A prepared engine warp for one photo size: the grid and its factorisation.
+
+    Parameters
+    ----------
+    image_size : (width, height) of the moving photo.
+    preset_name : energy preset (``aaap``, ``asap``, ``two-triangle``, ``bilinear``, ``mean-value``).
+    alpha, beta : override the preset's energy weights.
+    cells : cells along the long side.
+    border, samples_per_cell : as :class:`~asapcore.Warper`.
+    precision : None for exact constraints (the paper), or the stated precision of the lines
+        in px (soft constraints).  The engine's own soft solve is used when it has one; until
+        then the same energy is solved softly by :class:`~asapcore.methods.mesh.MeshSolver`.
+    """
+
+    def __init__(self, image_size, preset_name: str = "aaap", alpha=None, beta=None, cells: int = 60,
+                 border: str = "free", samples_per_cell: float = 1.0, precision=None):
+        energy = preset(preset_name)
+        self.name = preset_name
+        self.alpha = float(energy.alpha if alpha is None else alpha)
+        self.beta = float(energy.beta if beta is None else beta)
+        self.precision = None if precision in (None, 0, "exact") else float(precision)
+        if self.precision is not None and not self.precision > 0:
+            raise ValueError(f"precision must be a positive number of px, or None for exact, got {precision!r}")
+        w, h = image_size
+        self.grid = Grid.for_image(int(w), int(h), cells=int(cells))
+        self.params = {"alpha": self.alpha, "beta": self.beta, "cells": int(cells), "border": border,
+                       "samples_per_cell": float(samples_per_cell), "precision": self.precision}
+        self._soft = None
+        if self.precision is not None and not warper_takes_precision():
+            from .mesh import MeshSolver, grid_mesh_solver
+
+            self._soft: MeshSolver | None = grid_mesh_solver(self.grid, self.alpha, self.beta, border, samples_per_cell)
+            self.warper = None
+        else:
+            kwargs = {}
+            if self.precision is not None and "precision" in inspect.signature(Warper).parameters:
+                kwargs["precision"] = self.precision
+            self.warper = Warper(self.grid, self.alpha, self.beta, border=border,
+                                 samples_per_cell=samples_per_cell, **kwargs)
+
+    def solve(self, pairs, points=()):
+        t0 = time.perf_counter()
+        constraints = [*pairs, *points]
+        if self._soft is not None:
+            warp = self._soft.solve_grid(constraints, precision=self.precision)
+        else:
+            warp = self.warper.solve(constraints)
+        return GridTransform(warp, method=self.name, params=self.params,
+                             solve_time_ms=(time.perf_counter() - t0) * 1e3, info=dict(warp.info))

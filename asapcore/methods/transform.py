@@ -1,0 +1,405 @@
+"""The transform interface every method returns, and its common implementations.
+
+A transform maps moving-photo points to the reference frame (``__call__``) and back
+(``inverse``), in scikit-image's spirit.  It also carries what a solve reports: ``residuals``
+(constraint id -> largest miss in px), ``conflicts`` (constraint id -> miss in px of the hard
+constraints that could not all hold; empty when consistent), ``solve_time_ms`` and ``info``.
+
+Rendering needs a sampling map for a pixel grid: :meth:`Transform.sample_map` gives one from
+``inverse`` for any transform; a transform backed by a quad grid exposes it as ``grid_warp``,
+and :mod:`asapcore.render` then takes its exact, banded grid path.
+"""
+from __future__ import annotations
+
+import math
+from functools import cached_property
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..constraints import LinePair, PointPair, check_ids, compile_constraint
+from ..errors import ConstraintError
+from ..grid import Grid
+from ..warp import Warp
+
+__all__ = [
+    "Transform",
+    "GridTransform",
+    "HomographyTransform",
+    "LatticeTransform",
+    "MeshTransform",
+    "constraint_residuals",
+    "pixel_centres",
+]
+
+
+def pixel_centres(r0: int, r1: int, width: int, scale: float = 1.0) -> np.ndarray:
+    """Reference-frame points shown by output rows ``r0:r1`` (shape (r1 - r0, width, 2)).
+
+    Output pixel ``(x_o, y_o)`` shows ``((x_o + 0.5) / scale - 0.5, (y_o + 0.5) / scale - 0.5)``,
+    as in :mod:`asapcore.render`.
+    """
+    xs = (np.arange(width) + 0.5) / scale - 0.5
+    ys = (np.arange(r0, r1) + 0.5) / scale - 0.5
+    out = np.empty((r1 - r0, width, 2))
+    out[..., 0] = xs[None, :]
+    out[..., 1] = ys[:, None]
+    return out
+
+
+class Transform:
+    """Base class: a map from the moving photo to the reference frame.
+
+    Subclasses implement :meth:`_forward` and :meth:`_inverse` on (n, 2) arrays.
+
+    Attributes
+    ----------
+    method : registry name of the method that made it.
+    params : the method's parameters (a read-only mapping).
+    residuals : constraint id -> largest distance (px) between where the constraint wants its
+        samples and where the transform puts them.
+    conflicts : constraint id -> miss (px) of exact constraints that could not all hold.
+    solve_time_ms : wall time of the solve.
+    info : anything else the method reports (e.g. ``interpolation_error_px``).
+    """
+
+    #: the quad-grid warp behind this transform, when there is one (the render's fast path)
+    grid_warp: Warp | None = None
+
+    def __init__(self, method: str = "", params: Mapping | None = None, residuals: Mapping | None = None,
+                 conflicts: Mapping | None = None, solve_time_ms: float = math.nan, info: Mapping | None = None):
+        self.method = method
+        self.params = MappingProxyType(dict(params or {}))
+        self.residuals = MappingProxyType(dict(residuals or {}))
+        self.conflicts = MappingProxyType(dict(conflicts or {}))
+        self.solve_time_ms = float(solve_time_ms)
+        self.info = MappingProxyType(dict(info or {}))
+
+    def _with_report(self, **changes) -> "Transform":
+        for key, value in changes.items():
+            if key in ("params", "residuals", "conflicts", "info"):
+                value = MappingProxyType(dict(value))
+            setattr(self, key, value)
+        return self
+
+    # --- mapping ---------------------------------------------------------------------------
+    def __call__(self, points) -> np.ndarray:
+        """Map moving-photo points (..., 2) into the reference frame."""
+        p = np.asarray(points, dtype=float)
+        return self._forward(p.reshape(-1, 2)).reshape(p.shape)
+
+    def inverse(self, points) -> np.ndarray:
+        """Map reference-frame points (..., 2) back into the moving photo; NaN where none."""
+        p = np.asarray(points, dtype=float)
+        return self._inverse(p.reshape(-1, 2)).reshape(p.shape)
+
+    def _forward(self, p: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _inverse(self, p: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    @property
+    def max_residual(self) -> float:
+        return max(self.residuals.values(), default=0.0)
+
+    @property
+    def folded_cells(self) -> np.ndarray:
+        return self.grid_warp.folded_cells if self.grid_warp is not None else np.zeros(0, dtype=np.int64)
+
+    # --- rendering -------------------------------------------------------------------------
+    def sample_map(self, r0: int, r1: int, width: int, scale: float = 1.0) -> np.ndarray:
+        """Moving-photo positions sampled by output rows ``r0:r1``: float32 (rows, width, 2).
+
+        NaN where no moving point maps there.  The default inverts every pixel centre.
+        """
+        q = pixel_centres(r0, r1, width, scale)
+        return self.inverse(q).astype(np.float32)
+
+    def bounds(self, image_size) -> tuple[float, float, float, float]:
+        """``(x_min, y_min, x_max, y_max)`` of the image of the moving photo's area."""
+        w, h = image_size
+        t = np.linspace(0.0, 1.0, 33)
+        x0, y0, x1, y1 = -0.5, -0.5, w - 0.5, h - 0.5
+        edge = np.concatenate([
+            np.stack([x0 + (x1 - x0) * t, np.full_like(t, y0)], 1),
+            np.stack([x0 + (x1 - x0) * t, np.full_like(t, y1)], 1),
+            np.stack([np.full_like(t, x0), y0 + (y1 - y0) * t], 1),
+            np.stack([np.full_like(t, x1), y0 + (y1 - y0) * t], 1),
+        ])
+        q = self(edge)
+        q = q[np.all(np.isfinite(q), axis=1)]
+        lo, hi = q.min(axis=0), q.max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+class GridTransform(Transform):
+    """A quad-grid :class:`~asapcore.warp.Warp` (the engine's presets, AAAP-h's deviation)."""
+
+    def __init__(self, warp: Warp, **kwargs):
+        kwargs.setdefault("residuals", warp.residuals)
+        kwargs.setdefault("solve_time_ms", warp.solve_time_ms)
+        kwargs.setdefault("conflicts", getattr(warp, "conflicts", {}))
+        super().__init__(**kwargs)
+        self.grid_warp = warp
+
+    @property
+    def vertices(self) -> np.ndarray:
+        return self.grid_warp.vertices
+
+    def _forward(self, p):
+        return self.grid_warp(p)
+
+    def _inverse(self, p):
+        return self.grid_warp.inverse(p)
+
+
+# --- homographies ---------------------------------------------------------------------------
+def apply_homography(H: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``H`` (3 x 3) applied to points (n, 2); NaN where a point maps to infinity."""
+    q = p @ H[:, :2].T + H[:, 2]
+    w = q[:, 2:3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = q[:, :2] / w
+    out[np.abs(w[:, 0]) < 1e-14] = np.nan
+    return out
+
+
+class HomographyTransform(Transform):
+    """One global homography ``H`` (moving -> reference, acting on ``(x, y, 1)``)."""
+
+    def __init__(self, H, **kwargs):
+        super().__init__(**kwargs)
+        H = np.array(H, dtype=float)
+        if H.shape != (3, 3) or not np.all(np.isfinite(H)):
+            raise ValueError("a homography is a finite 3 x 3 matrix")
+        self.H = H / (np.linalg.norm(H) or 1.0)
+        self.H.setflags(write=False)
+        self.H_inv = np.linalg.inv(self.H)
+
+    def _forward(self, p):
+        return apply_homography(self.H, p)
+
+    def _inverse(self, p):
+        return apply_homography(self.H_inv, p)
+
+
+# --- maps evaluated on a lattice ------------------------------------------------------------
+class LatticeTransform(Transform):
+    """A smooth map ``fn`` (MLS, TPS, moving DLT), exact at any point, rendered from a lattice.
+
+    ``fn`` is evaluated at the vertices of a square lattice over the moving photo and
+    interpolated bilinearly in between; the lattice is halved until the interpolation error,
+    measured against ``fn`` at every cell centre and edge midpoint, is below ``tolerance`` px
+    (or the lattice reaches ``max_cells`` along the long side; ``info`` says which).
+    ``__call__`` evaluates ``fn`` itself; ``inverse`` starts from the lattice's inverse and
+    corrects it with ``fn`` (a fixed-point step per iteration), so it agrees with ``__call__``.
+    """
+
+    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], image_size, tolerance: float = 0.1,
+                 start_cells: int = 32, max_cells: int = 256, **kwargs):
+        super().__init__(**kwargs)
+        self._fn = fn
+        w, h = image_size
+        cells = max(2, int(start_cells))
+        while True:
+            grid = Grid.for_image(w, h, cells=cells)
+            vertices = fn(grid.vertices)
+            bad = ~np.all(np.isfinite(vertices), axis=1)
+            if bad.any():
+                raise ConstraintError(f"the map is undefined at {int(bad.sum())} lattice points "
+                                      "(too few or degenerate constraints)")
+            warp = Warp(grid, vertices)
+            error = _lattice_error(fn, warp)
+            if error <= tolerance or cells * 2 > max_cells:
+                break
+            cells *= 2
+        self.grid_warp = warp
+        self.info = MappingProxyType({**self.info, "lattice_cells": cells, "lattice_spacing_px": grid.cell_size,
+                                      "interpolation_error_px": error, "interpolation_tolerance_px": tolerance,
+                                      "within_tolerance": bool(error <= tolerance)})
+
+    def _forward(self, p):
+        return self._fn(p)
+
+    def _inverse(self, q, iterations: int = 3):
+        p = self.grid_warp.inverse(q)
+        for _ in range(iterations):
+            ok = np.all(np.isfinite(p), axis=1)
+            if not ok.any():
+                break
+            # p <- p + L^-1(q) - L^-1(fn(p)): the lattice's inverse as the approximate Jacobian
+            step = self.grid_warp.inverse(q[ok]) - self.grid_warp.inverse(self._fn(p[ok]))
+            good = np.all(np.isfinite(step), axis=1)
+            sub = p[ok]
+            sub[good] += step[good]
+            p[ok] = sub
+        return p
+
+    def sample_map(self, r0, r1, width, scale=1.0):  # the lattice map, as rendered
+        return self.grid_warp.inverse(pixel_centres(r0, r1, width, scale)).astype(np.float32)
+
+
+def _lattice_error(fn, warp: Warp) -> float:
+    """Largest distance between ``fn`` and the lattice's bilinear map at cell centres and edge
+    midpoints (where bilinear interpolation is furthest from its nodes)."""
+    g = warp.grid
+    cs = g.cell_size
+    v = g.vertices
+    probes = [v + [cs / 2, cs / 2], v + [cs / 2, 0.0], v + [0.0, cs / 2]]
+    x0, y0, x1, y1 = g.extent
+    p = np.concatenate(probes)
+    p = p[(p[:, 0] <= x1) & (p[:, 1] <= y1)]
+    diff = fn(p) - warp(p)
+    return float(np.nanmax(np.linalg.norm(diff, axis=1))) if len(p) else 0.0
+
+
+# --- triangle meshes ------------------------------------------------------------------------
+class TriangleLocator:
+    """Which triangle of a mesh holds each point, by a uniform bucket grid over their boxes."""
+
+    def __init__(self, vertices: np.ndarray, triangles: np.ndarray):
+        self.vertices = np.asarray(vertices, dtype=float)
+        self.triangles = np.asarray(triangles, dtype=np.int64)
+        tri = self.vertices[self.triangles]  # (t, 3, 2)
+        self._tri = tri
+        lo, hi = tri.min(axis=1), tri.max(axis=1)
+        self._lo = lo.min(axis=0)
+        span = np.maximum(hi.max(axis=0) - self._lo, 1e-9)
+        size = max(float(np.median((hi - lo).max(axis=1))), 1e-9)
+        self._nb = np.minimum(np.maximum(1, np.ceil(span / size)).astype(np.int64), 2048)
+        self._size = span / self._nb
+        b0 = np.clip(((lo - self._lo) / self._size).astype(np.int64), 0, self._nb - 1)
+        b1 = np.clip(((hi - self._lo) / self._size).astype(np.int64), 0, self._nb - 1)
+        wx, wy = b1[:, 0] - b0[:, 0] + 1, b1[:, 1] - b0[:, 1] + 1
+        counts = wx * wy
+        owner = np.repeat(np.arange(len(tri)), counts)
+        k = np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
+        bx = b0[owner, 0] + k % wx[owner]
+        by = b0[owner, 1] + k // wx[owner]
+        bucket = by * self._nb[0] + bx
+        order = np.lexsort((owner, bucket))
+        self._owner = owner[order]
+        self._indptr = np.searchsorted(bucket[order], np.arange(self._nb[0] * self._nb[1] + 1))
+        # barycentric frames: lambda_{1,2} = Minv (p - v0)
+        e1 = tri[:, 1] - tri[:, 0]
+        e2 = tri[:, 2] - tri[:, 0]
+        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self._minv = np.stack([np.stack([e2[:, 1], -e2[:, 0]], 1), np.stack([-e1[:, 1], e1[:, 0]], 1)], 1) / det[:, None, None]
+
+    def locate(self, p: np.ndarray, tol: float = 1e-9):
+        """Triangle index (-1 where none) and barycentric coordinates (n, 3) of points (n, 2).
+
+        Points on a shared edge go to the lowest-index triangle holding them.
+        """
+        n = len(p)
+        tri_of = np.full(n, -1, dtype=np.int64)
+        bary = np.full((n, 3), np.nan)
+        b = np.floor((p - self._lo) / self._size)
+        inside = np.all(np.isfinite(b), axis=1) & np.all((b >= -1) & (b <= self._nb), axis=1)
+        b = np.clip(np.nan_to_num(b), 0, self._nb - 1).astype(np.int64)
+        idx = np.flatnonzero(inside)
+        if not len(idx):
+            return tri_of, bary
+        bucket = b[idx, 1] * self._nb[0] + b[idx, 0]
+        start = self._indptr[bucket]
+        count = self._indptr[bucket + 1] - start
+        pt = np.repeat(idx, count)
+        cand = self._owner[np.repeat(start, count) + np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)]
+        lam = np.einsum("nij,nj->ni", self._minv[cand], p[pt] - self._tri[cand, 0])
+        l0 = 1 - lam[:, 0] - lam[:, 1]
+        hit = (lam[:, 0] >= -tol) & (lam[:, 1] >= -tol) & (l0 >= -tol)
+        pt, cand, lam, l0 = pt[hit], cand[hit], lam[hit], l0[hit]
+        order = np.lexsort((cand, pt))
+        pt, cand, lam, l0 = pt[order], cand[order], lam[order], l0[order]
+        first = np.ones(len(pt), dtype=bool)
+        first[1:] = pt[1:] != pt[:-1]
+        pt, cand = pt[first], cand[first]
+        tri_of[pt] = cand
+        bary[pt] = np.stack([l0[first], lam[first, 0], lam[first, 1]], 1)
+        return tri_of, bary
+
+
+class MeshTransform(Transform):
+    """A piecewise affine map of a triangle mesh: ``rest`` vertices go to ``vertices``.
+
+    Points outside the rest mesh (forward) or the deformed mesh (inverse) get NaN.
+    """
+
+    def __init__(self, rest: np.ndarray, triangles: np.ndarray, vertices: np.ndarray, **kwargs):
+        super().__init__(**kwargs)
+        self.rest = np.array(rest, dtype=float)
+        self.triangles = np.array(triangles, dtype=np.int64)
+        self.vertices = np.array(vertices, dtype=float)
+        for a in (self.rest, self.triangles, self.vertices):
+            a.setflags(write=False)
+
+    @cached_property
+    def _rest_locator(self):
+        return TriangleLocator(self.rest, self.triangles)
+
+    @cached_property
+    def _deformed_locator(self):
+        return TriangleLocator(self.vertices, self.triangles)
+
+    def _forward(self, p):
+        tri, bary = self._rest_locator.locate(p)
+        out = np.full_like(p, np.nan)
+        ok = tri >= 0
+        out[ok] = np.einsum("nk,nkd->nd", bary[ok], self.vertices[self.triangles[tri[ok]]])
+        return out
+
+    def _inverse(self, q):
+        tri, bary = self._deformed_locator.locate(q)
+        out = np.full_like(q, np.nan)
+        ok = tri >= 0
+        out[ok] = np.einsum("nk,nkd->nd", bary[ok], self.rest[self.triangles[tri[ok]]])
+        return out
+
+    @cached_property
+    def folded_triangles(self) -> np.ndarray:
+        t = self.vertices[self.triangles]
+        e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+        r = self.rest[self.triangles]
+        f1, f2 = r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]
+        sign = np.sign(f1[:, 0] * f2[:, 1] - f1[:, 1] * f2[:, 0])
+        return np.flatnonzero(sign * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) <= 0)
+
+    @property
+    def folded_cells(self) -> np.ndarray:
+        return self.folded_triangles
+
+
+# --- residuals of any map -------------------------------------------------------------------
+def constraint_residuals(fn: Callable[[np.ndarray], np.ndarray], constraints, image_size,
+                         spacing: float | None = None) -> dict:
+    """Largest miss (px) of each enabled constraint under the map ``fn``.
+
+    The constraint is sampled as the engine samples it (about one sample per ``spacing`` px,
+    default 1/60 of the long side) and its rows ``T p = d`` are evaluated at the mapped
+    samples; the rows are in px (unit normals), so the miss is a distance.
+    """
+    w, h = image_size
+    box = (-0.5, -0.5, w - 0.5, h - 0.5)
+    spacing = spacing or max(w, h) / 60.0
+    out = {}
+    for c in check_ids(constraints):
+        try:
+            cc = compile_constraint(c, box, spacing)
+        except ConstraintError:
+            continue
+        p = fn(cc.samples)
+        if not np.all(np.isfinite(p)):
+            out[c.id] = math.inf
+            continue
+        miss = cc.T @ p.ravel() - cc.d
+        out[c.id] = float(np.abs(miss).max()) if len(miss) else 0.0
+    return out
+
+
+def split_constraints(items) -> tuple[list, list]:
+    """The enabled line pairs and point pairs of ``items`` (ids filled in), in two lists."""
+    items = check_ids(items)
+    return [c for c in items if isinstance(c, LinePair)], [c for c in items if isinstance(c, PointPair)]
