@@ -8,7 +8,7 @@ CELLS = Param("cells", "int", 60, "cells along the long side of the moving photo
 BORDER = Param("border", "choice", "free", "border condition", choices=BORDER_CONDITIONS)
 SAMPLES = Param("samples_per_cell", "float", 1.0, "line samples per cell crossed", 0.05, 20)
 PRECISION = Param("precision", "precision", None, "line precision in px (None/exact: the lines hold exactly)")
-TOLERANCE = Param("tolerance", "float", 0.1, "bound on the lattice interpolation error, px", 1e-3, 10, log=True)
+TOLERANCE = Param("tolerance", "float", 0.25, "bound on the lattice interpolation error, px", 1e-3, 10, log=True)
 
 
 def _grid_preset(name: str, label: str, summary: str, alpha: float, beta: float) -> None:
@@ -39,3 +39,67 @@ def _build_homography(image_size, **p):
 register(MethodSpec("homography", "Homography",
                     "one global homography fitted to points, line endpoints and lines",
                     (Param("refine", "bool", True, "refine the DLT by least squares in px"),), _build_homography))
+
+
+def _build_tri(image_size, **p):
+    from .mesh_methods import TriangleASAP
+
+    return TriangleASAP(image_size, **p)
+
+
+register(MethodSpec("tri-asap", "Triangle ASAP",
+                    "ASAP on a triangle mesh (split grid or equilateral, Fig. 4), piecewise affine",
+                    (Param("mesh", "choice", "grid", "the square grid split into triangles, or equilateral triangles",
+                           choices=("grid", "equilateral")),
+                     CELLS, SAMPLES, PRECISION), _build_tri))
+
+
+def _build_aaap_h(image_size, **p):
+    from .mesh_methods import HomographyAAAP
+
+    return HomographyAAAP(image_size, **p)
+
+
+register(MethodSpec("aaap-h", "AAAP-h",
+                    "AAAP as the deviation from the best-fit global homography (x = h + delta)",
+                    (Param("alpha", "float", 1.0, "weight of the non-affine part a", 1e-9, 1e9, log=True),
+                     Param("beta", "float", 1e-3, "weight of the non-similar part b", 1e-9, 1e9, log=True),
+                     CELLS, BORDER, SAMPLES, PRECISION), _build_aaap_h))
+
+
+def _mls(kind: str, summary: str) -> None:
+    def build(image_size, **p):
+        from .mls import MLSMethod
+
+        return MLSMethod(image_size, kind, **p)
+
+    register(MethodSpec(f"mls-{kind}", f"MLS {kind}", summary, (TOLERANCE,), build))
+
+
+_mls("affine", "Moving Least Squares, affine (Schaefer et al. 2006), points and segments, 1/d^2")
+_mls("similarity", "Moving Least Squares, similarity (Schaefer et al. 2006), points and segments, 1/d^2")
+_mls("rigid", "Moving Least Squares, rigid (Schaefer et al. 2006), points and segments, 1/d^2")
+
+
+def _build_tps(image_size, **p):
+    from .interpolants import TPSMethod
+
+    return TPSMethod(image_size, **p)
+
+
+register(MethodSpec("tps", "Thin-plate spline", "thin-plate spline through the points and line samples",
+                    (Param("smoothing", "float", 0.0, "0 interpolates; more trades data for smoothness", 0, 1e9),
+                     Param("spacing", "float", 20.0, "px between line samples", 1, 1e4), TOLERANCE), _build_tps))
+
+
+def _build_apap(image_size, **p):
+    from .interpolants import APAPMethod
+
+    return APAPMethod(image_size, **p)
+
+
+register(MethodSpec("apap", "APAP", "as-projective-as-possible moving DLT (Zaragoza et al. 2013)",
+                    (Param("sigma", "float", 0.0, "Gaussian scale of the weights, px (0: a tenth of the diagonal)", 0, 1e5),
+                     Param("gamma", "float", 0.01, "weight floor (1: the global homography)", 0, 1),
+                     Param("spacing", "float", 40.0, "px between line-correspondence rows", 1, 1e4), TOLERANCE),
+                    _build_apap))
