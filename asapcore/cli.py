@@ -45,13 +45,48 @@ def _progress_bar(stream: TextIO, label: str) -> Callable[[float], None]:
     return report
 
 
-def _load(path: str, method: str | None = None, beta: float | None = None):
+def _load_args(args):
+    """The session of ``args.session`` with the method options applied."""
+    return _load(args.session, args.method, args.beta, getattr(args, "param", None), getattr(args, "precision", None))
+
+
+def _method_options(s, method, params, precision):
+    """``--method`` (any registered method), ``--param KEY=VALUE`` and ``--precision``."""
+    from . import methods
+    from .methods.for_session import method_with
+
+    values = {}
+    for item in params or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise CliError(f"--param expects KEY=VALUE, got {item!r}")
+        values[key.strip()] = value.strip()
+    if precision is not None:
+        values["precision"] = precision
+    name = method if method is not None else (s.method.name if s.method.name in methods.names() else "aaap")
+    try:
+        checked = {k: methods.spec(name).param(k).check(v) for k, v in values.items()}
+    except KeyError as exc:
+        known = ", ".join(p.name for p in methods.spec(name).params) or "none"
+        raise CliError(f"method {name!r} has no parameter {exc.args[0]!r}; its parameters: {known}") from None
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    return dataclasses.replace(s, method=method_with(s.method, name, **checked))
+
+
+def _load(path: str, method: str | None = None, beta: float | None = None, params=None, precision=None):
+    from . import methods
     from . import session as sessions
 
     s = sessions.load(path)
     if s.missing:
         names = ", ".join(f"the {role} photo {p}" for role, p in s.missing.items())
         raise CliError(f"cannot find {names} (open the session in the app to relink it)")
+    if method is not None and method not in methods.names() and method != "mean-value":
+        raise CliError(f"unknown method {method!r}; known: {', '.join(methods.names())}, mean-value")
+    if (method is not None and method in methods.names()) or params or precision is not None:
+        s = _method_options(s, method, params, precision)
+        method = None
     if method is not None:
         s = dataclasses.replace(
             s,
@@ -77,12 +112,22 @@ def _check_output(out: Path, overwrite: bool, inputs) -> None:
         raise CliError(f"the folder {out.parent} does not exist")
 
 
+def _solve(s):
+    """The session's transform from the method registry (the quad grid's Warp behind the presets)."""
+    from .methods.for_session import solve_session
+
+    try:
+        return solve_session(s)
+    except ValueError as exc:  # a method parameter out of range, from the registry
+        raise CliError(str(exc)) from None
+
+
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
     from .photo_io import image_size, read_image
     from .render import render
 
-    warp = s.solve()
+    warp = _solve(s)
     moving = read_image(s.moving_path)
     width, height = image_size(s.reference_path)
     progress = None
@@ -97,7 +142,7 @@ def _warped(s, args, stream) -> tuple:
 def cmd_warp(args, out_stream, err_stream) -> int:
     from .photo_io import write_image
 
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     out = Path(args.output)
     _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
     warp, moving, image, mask = _warped(s, args, err_stream)
@@ -126,7 +171,7 @@ def cmd_composite(args, out_stream, err_stream) -> int:
     from .composite import composite
     from .photo_io import read_image, to_uint8, write_image
 
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     out = Path(args.output)
     _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
     if not 0.0 <= args.opacity <= 1.0:
@@ -163,7 +208,7 @@ def _read_points(source: TextIO, name: str) -> np.ndarray:
 
 
 def cmd_map(args, out_stream, err_stream, in_stream) -> int:
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     if args.points in (None, "-"):
         pts = _read_points(in_stream, "standard input")
     else:
@@ -172,7 +217,7 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
                 pts = _read_points(f, args.points)
         except OSError as exc:
             raise CliError(f"cannot read {args.points}: {exc.strerror or exc}") from None
-    warp = s.solve()
+    warp = _solve(s)
     mapped = warp.inverse(pts) if args.inverse else warp(pts)
     for x, y in mapped:
         out_stream.write("nan,nan\n" if not np.isfinite(x) else f"{x:.4f},{y:.4f}\n")
@@ -180,7 +225,11 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
 
 
 def cmd_info(args, out_stream, err_stream) -> int:
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
+    from .energy import PRESETS
+
+    if not (s.method.name in PRESETS or s.method.name == "mean-value") or s.method.params:
+        return _info_of_transform(s, args, out_stream)
     t0 = time.perf_counter()
     warper = s.warper()
     build_ms = (time.perf_counter() - t0) * 1e3
@@ -210,16 +259,51 @@ def cmd_info(args, out_stream, err_stream) -> int:
     return 0
 
 
+def _info_of_transform(s, args, out_stream) -> int:
+    """``info`` for a method of the registry other than a plain grid preset."""
+    from .methods.for_session import registry_call
+
+    name, params = registry_call(s.method)
+    t = _solve(s)
+    w = out_stream.write
+    w(f"session    {args.session}\n")
+    w(f"reference  {s.reference_path}\n")
+    w(f"moving     {s.moving_path}\n")
+    shown = ", ".join(f"{k} {v}" for k, v in params.items()) or "defaults"
+    w(f"method     {name} ({shown})\n")
+    w(f"timing     solve {t.solve_time_ms:.1f} ms\n")
+    for key, value in t.info.items():
+        if isinstance(value, float):
+            w(f"info       {key} {value:.4g}\n")
+        elif isinstance(value, (int, str, bool)):
+            w(f"info       {key} {value}\n")
+    folded = len(t.folded_cells)
+    w(f"folded     {folded} cell{'s' if folded != 1 else ''}{'  <- the warp folds over' if folded else ''}\n")
+    if t.conflicts:
+        w(f"conflicts  {', '.join(f'{k} ({v:.3g} px)' for k, v in t.conflicts.items())}\n")
+    w(f"constraints ({len(s.enabled_pairs())} enabled of {len(s.pairs)}):\n")
+    w(f"  {'id':>6}  {'kind':<10} {'enabled':<7} {'residual px':>12}\n")
+    for p in s.pairs:
+        kind = getattr(p, "kind", "point")
+        res = t.residuals.get(p.id)
+        w(f"  {str(p.id):>6}  {kind:<10} {'yes' if p.enabled else 'no':<7} "
+          f"{'-' if res is None else f'{res:.2e}':>12}\n")
+    w(f"largest residual {t.max_residual:.2e} px\n")
+    return 0
+
+
 def cmd_export_mesh(args, out_stream, err_stream) -> int:
     from .photo_io import atomic_write, image_size
     from .render import sample_map
 
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     out = Path(args.output)
     if out.suffix.lower() not in (".json", ".npz"):
         raise CliError(f"cannot write {out.name}: use a name ending in .json or .npz")
     _check_output(out, args.overwrite, (s.reference_path, s.moving_path))
-    warp = s.solve()
+    warp = _solve(s).grid_warp
+    if warp is None:
+        raise CliError(f"the method {s.method.name!r} has no quad mesh to export; use a grid method (aaap, asap, aaap ...)")
     g = warp.grid
     mesh = {
         "format": "rephoto-mesh",
@@ -271,8 +355,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     def with_session(p):
         p.add_argument("session", help="a .rephoto.json session file")
-        p.add_argument("--method", help="energy preset instead of the session's: aaap, asap, two-triangle, bilinear, mean-value")
+        from . import methods
+
+        p.add_argument("--method", metavar="NAME",
+                       help=f"method instead of the session's: {', '.join(methods.names())} (or the mean-value energy)")
         p.add_argument("--beta", type=float, help="beta instead of the session's")
+        p.add_argument("--param", action="append", metavar="KEY=VALUE",
+                       help="a parameter of the method, e.g. --param mesh=equilateral (repeatable; "
+                            "'rephoto methods' lists them)")
+        p.add_argument("--precision", metavar="PX",
+                       help="line precision in px for the grid methods ('exact' or a number: soft lines)")
         return p
 
     def with_output(p, default_quality=95):
@@ -297,7 +389,20 @@ def build_parser() -> argparse.ArgumentParser:
     em.add_argument("--overwrite", action="store_true")
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
+    sub.add_parser("methods", help="the warping methods and their parameters")
     return parser
+
+
+def cmd_methods(out_stream) -> int:
+    from . import methods
+
+    for s in methods.specs():
+        out_stream.write(f"{s.name:<15} {s.summary}\n")
+        for p in s.params:
+            choices = f" ({'|'.join(map(str, p.choices))})" if p.choices else ""
+            out_stream.write(f"    {p.name}={'exact' if p.kind == 'precision' and p.default is None else p.default}"
+                             f"{choices}  {p.help}\n")
+    return 0
 
 
 def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_stream: TextIO | None = None,
@@ -321,6 +426,8 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             return cmd_info(args, out_stream, err_stream)
         if args.command == "export-mesh":
             return cmd_export_mesh(args, out_stream, err_stream)
+        if args.command == "methods":
+            return cmd_methods(out_stream)
         if args.command == "demo":
             from . import demo
 

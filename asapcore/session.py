@@ -48,7 +48,10 @@ Fields
     ``name`` (``"aaap"``; a preset of :func:`asapcore.energy.preset` or any label),
     ``alpha`` and ``beta`` (positive; default: the preset's values), ``cells`` (whole number
     1-1000, cells along the long side of the moving photo, 60), ``samples_per_cell`` (positive,
-    1.0), ``border`` (``free``, ``fixed`` or ``sliding``; ``free``).
+    1.0), ``border`` (``free``, ``fixed`` or ``sliding``; ``free``).  ``name`` may be any
+    method of :mod:`asapcore.methods` (``mls-rigid``, ``homography``, ...); ``params``
+    (optional object) holds that method's own parameters (``precision``, ``mesh``, ...), the
+    fields above being used where the method has them.
 ``view`` (optional)
     Any JSON object, for the user interface (zoom, scroll, ...); kept as it is.
 
@@ -99,7 +102,7 @@ MAX_CELLS = 1000
 
 _LINE_KEYS = ("id", "kind", "moving", "reference", "angle", "enabled", "samples_per_cell")
 _POINT_KEYS = ("id", "moving", "reference", "enabled")
-_METHOD_KEYS = ("name", "alpha", "beta", "cells", "samples_per_cell", "border")
+_METHOD_KEYS = ("name", "alpha", "beta", "cells", "samples_per_cell", "border", "params")
 _IMAGE_KEYS = ("path",)
 _TOP_KEYS = ("format", "version", "reference", "moving", "lines", "points", "method", "view")
 
@@ -225,6 +228,17 @@ def _required(obj: dict, key: str, where: str) -> Any:
 # --- values ------------------------------------------------------------------------------------
 
 
+def _method_params(value: Any) -> Mapping:
+    """``method.params``: an object of plain values (numbers, text, true/false, null)."""
+    obj = _object(value if not isinstance(value, MappingProxyType) else dict(value), "method.params")
+    for key, v in obj.items():
+        if not isinstance(key, str):
+            raise _problem("method.params", f"keys must be text, got {_show(key)}")
+        if not (v is None or isinstance(v, (str, bool)) or _is_number(v)):
+            raise _problem(f"method.params.{key}", f"expected a number, text, true/false or null, got {_show(v)}")
+    return MappingProxyType(dict(obj))
+
+
 @dataclass(frozen=True)
 class Method:
     """How to solve: the energy (alpha, beta), the grid density and the border condition.
@@ -249,8 +263,10 @@ class Method:
     cells: int = 60
     samples_per_cell: float = 1.0
     border: str = "free"
+    params: Mapping = field(default_factory=dict)  # method-specific (asapcore.methods), e.g. precision
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "params", _method_params(self.params))
         object.__setattr__(self, "name", _text(self.name, "method.name"))
         object.__setattr__(self, "alpha", _number(self.alpha, "method.alpha", positive=True))
         object.__setattr__(self, "beta", _number(self.beta, "method.beta", positive=True))
@@ -258,6 +274,10 @@ class Method:
         spc = _number(self.samples_per_cell, "method.samples_per_cell", positive=True)
         object.__setattr__(self, "samples_per_cell", spc)
         object.__setattr__(self, "border", _choice(self.border, "method.border", BORDER_CONDITIONS))
+
+    def __hash__(self) -> int:  # params is a mapping: hash its items
+        return hash((self.name, self.alpha, self.beta, self.cells, self.samples_per_cell, self.border,
+                     tuple(sorted(self.params.items(), key=lambda kv: kv[0]))))
 
     @classmethod
     def from_preset(cls, name: str, **changes) -> "Method":
@@ -533,6 +553,8 @@ def _method_from(value: Any) -> Method:
     obj = _object(value, "method")
     name = _text(obj.get("name", "aaap"), "method.name")
     alpha, beta = obj.get("alpha"), obj.get("beta")
+    if (alpha is None or beta is None) and name not in PRESETS and name != "mean-value" and _registered(name):
+        alpha, beta = (1.0 if alpha is None else alpha), (1e-3 if beta is None else beta)  # not an energy
     if alpha is None or beta is None:
         if name != "mean-value" and name not in PRESETS:
             raise _problem(f"method.{'alpha' if alpha is None else 'beta'}", f"missing, and {name!r} is not a preset")
@@ -546,7 +568,15 @@ def _method_from(value: Any) -> Method:
         cells=obj.get("cells", 60),
         samples_per_cell=obj.get("samples_per_cell", 1.0),
         border=obj.get("border", "free"),
+        params=obj.get("params", {}),
     )
+
+
+def _registered(name: str) -> bool:
+    """True if ``name`` is a method of :mod:`asapcore.methods` (imported only when needed)."""
+    from . import methods
+
+    return name in methods.names()
 
 
 def _image_from(data: dict, role: str, folder: Path) -> tuple[Path, dict]:
@@ -699,6 +729,8 @@ def to_dict(session: Session, folder: os.PathLike | str) -> dict:
         "samples_per_cell": m.samples_per_cell,
         "border": m.border,
     }
+    if m.params:  # written only when set, so files of the grid presets stay as they were
+        method["params"] = dict(m.params)
     known = {
         "format": FORMAT,
         # a newer file keeps its number, so that older versions keep warning about it

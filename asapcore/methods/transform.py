@@ -199,7 +199,7 @@ class LatticeTransform(Transform):
     """
 
     def __init__(self, fn: Callable[[np.ndarray], np.ndarray], image_size, tolerance: float = 0.1,
-                 start_cells: int = 32, max_cells: int = 256, singular_points=None, **kwargs):
+                 start_cells: int = 32, max_cells: int = 256, singular_points=None, refine: int = 4, **kwargs):
         super().__init__(**kwargs)
         self._fn = fn
         w, h = image_size
@@ -214,15 +214,46 @@ class LatticeTransform(Transform):
                 raise ConstraintError(f"the map is undefined at {int(bad.sum())} lattice points "
                                       "(too few or degenerate constraints)")
             warp = Warp(grid, vertices)
-            error, error_all = _lattice_error(fn, warp, sing, 2 * grid.cell_size)
+            error, error_all, cell_error = _lattice_error(fn, warp, sing, 2 * grid.cell_size)
             # stop when within tolerance, at the cap, or when halving no longer helps (a kink of
             # the map itself, e.g. MLS across a constraint segment: reported, not hidden)
             if error <= tolerance or cells * 2 > max_cells or error > 0.8 * previous:
                 break
             previous = error
             cells *= 2
+        # where the lattice misses fn by more than the tolerance (kinks of the map: MLS across its
+        # segments), the cells and their neighbours get a finer lattice, 4x denser, of fn's
+        # exact values; elsewhere the finer lattice just repeats the coarse one
+        rough = (cell_error > tolerance).reshape(grid.ny, grid.nx)
+        grown = rough.copy()
+        grown[1:] |= rough[:-1]
+        grown[:-1] |= rough[1:]
+        grown[:, 1:] |= grown[:, :-1].copy()
+        grown[:, :-1] |= grown[:, 1:].copy()
+        fine_error = 0.0
+        if grown.any() and refine > 1:
+            factor = max(2, min(int(refine), 1024 // cells))
+            fine = Grid.for_image(w, h, cells=cells * factor)
+            fv = fine.vertices
+            cell, _, _ = grid.locate(fv)
+            exact = grown.ravel()[cell]
+            vertices = warp(fv)
+            vertices[exact] = fn(fv[exact])
+            fine_warp = Warp(fine, vertices)
+            centres = fv.reshape(fine.ny + 1, fine.nx + 1, 2)[:-1, :-1].reshape(-1, 2) + fine.cell_size / 2
+            inside = grown.ravel()[grid.locate(centres)[0]]
+            if inside.any():
+                err = np.linalg.norm(fn(centres[inside]) - fine_warp(centres[inside]), axis=1)
+                far = np.ones(len(err), dtype=bool)
+                for sp in sing:
+                    far &= np.sum((centres[inside] - sp) ** 2, axis=1) > (2 * grid.cell_size) ** 2
+                fine_error = float(err[far].max()) if far.any() else 0.0
+            coarse_ok = cell_error[~grown.ravel()]
+            error = max(float(coarse_ok.max()) if len(coarse_ok) else 0.0, fine_error)
+            warp = fine_warp
         self.grid_warp = warp
         self.info = MappingProxyType({**self.info, "lattice_cells": cells, "lattice_spacing_px": grid.cell_size,
+                                      "refined_cells": int(grown.sum()),
                                       "interpolation_error_px": error, "interpolation_error_max_px": error_all,
                                       "interpolation_tolerance_px": tolerance,
                                       "within_tolerance": bool(error <= tolerance)})
@@ -278,15 +309,13 @@ def _lattice_error(fn, warp: Warp, singular=np.zeros((0, 2)), radius: float = 0.
     v = g.vertices
     probes = [v + [cs / 2, cs / 2]]  # cell centres: bilinear's largest error for smooth maps
     x0, y0, x1, y1 = g.extent
-    p = np.concatenate(probes)
-    p = p[(p[:, 0] <= x1) & (p[:, 1] <= y1)]
-    if not len(p):
-        return 0.0, 0.0
+    p = np.concatenate(probes)[: g.n_vertices]
+    p = p.reshape(g.ny + 1, g.nx + 1, 2)[:-1, :-1].reshape(-1, 2)  # one per cell, in cell order
     err = np.linalg.norm(fn(p) - warp(p), axis=1)
     far = np.ones(len(p), dtype=bool)
     for s in singular:
         far &= np.sum((p - s) ** 2, axis=1) > radius * radius
-    return (float(np.nanmax(err[far])) if far.any() else 0.0), float(np.nanmax(err))
+    return (float(np.nanmax(err[far])) if far.any() else 0.0), float(np.nanmax(err)), err
 
 
 # --- triangle meshes ------------------------------------------------------------------------

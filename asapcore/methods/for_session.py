@@ -1,0 +1,62 @@
+"""A session's method as a registry call: which method, with which parameters."""
+from __future__ import annotations
+
+from . import names, prepare, solve, spec
+
+__all__ = ["registry_call", "solve_session", "prepare_session", "method_with"]
+
+#: the session's Method fields that are also parameters of the grid methods
+_FIELDS = ("alpha", "beta", "cells", "samples_per_cell", "border")
+
+
+def registry_call(method) -> tuple[str, dict]:
+    """``(name, params)`` for :func:`asapcore.methods.solve` from a session's
+    :class:`~asapcore.session.Method`.
+
+    A name the registry does not know (a label for custom alpha and beta) is the quad grid with
+    those weights, as before the registry.  The Method's fields fill the parameters the method
+    has; ``method.params`` adds the rest.  Parameters the method does not have are left out
+    (a newer file's), so that such a session still solves.
+    """
+    name = method.name if method.name in names() else "aaap"
+    known = {p.name for p in spec(name).params}
+    params = {f: getattr(method, f) for f in _FIELDS if f in known}
+    params.update({k: v for k, v in method.params.items() if k in known})
+    return name, params
+
+
+def prepare_session(session, image_size):
+    name, params = registry_call(session.method)
+    return prepare(name, image_size, **params)
+
+
+def solve_session(session, image_size=None):
+    """The transform of a session's enabled pairs with its method."""
+    if image_size is None:
+        from ..photo_io import image_size as read_size
+
+        image_size = read_size(session.moving_path)
+    name, params = registry_call(session.method)
+    return solve(name, image_size, session.enabled_pairs(), (), **params)
+
+
+def method_with(method, name: str, **params):
+    """``method`` switched to registry method ``name`` with ``params`` (checked), keeping its grid
+    fields; a grid preset's alpha and beta come from the preset unless given."""
+    from dataclasses import replace
+
+    from ..energy import PRESETS
+
+    s = spec(name)
+    known = {p.name for p in s.params}
+    fields = {f: params.pop(f) for f in _FIELDS if f in params}
+    if name in PRESETS:
+        fields.setdefault("alpha", PRESETS[name].alpha)
+        fields.setdefault("beta", PRESETS[name].beta)
+    extra = {k: v for k, v in dict(method.params).items() if k in known and k not in _FIELDS}
+    extra.update(params)
+    from . import check_params
+
+    checked = check_params(name, {**{f: getattr(method, f) for f in _FIELDS if f in known}, **fields, **extra})
+    return replace(method, name=name, **fields,
+                   params={k: checked[k] for k in extra})
