@@ -314,3 +314,21 @@ def test_render_of_each_kind_of_transform_matches_its_inverse():
         ok &= np.all((back >= 0) & (back <= [SIZE[0] - 1, SIZE[1] - 1]), axis=1)
         # bilinear sampling of a linear ramp is exact, so the render shows the inverse map
         assert np.abs(got[ok] - back[ok]).max() < 1e-2, name
+
+
+def test_mesh_solver_agrees_with_the_engine_exact_and_soft():
+    """Two independent solves of the same problem: the engine's incremental Warper and the
+    registry's general MeshSolver on the same grid energy (used by aaap-h)."""
+    from asapcore import Grid, Warper
+    from asapcore.methods.mesh import grid_mesh_solver
+
+    rng = np.random.default_rng(4)
+    pairs = [LinePair(tuple(map(tuple, s)), tuple(map(tuple, homography(s) + rng.normal(0, 1.0, (2, 2)))), id=k)
+             for k, s in enumerate(_segments(8))]
+    grid = Grid.for_image(*SIZE, cells=30)
+    ours = grid_mesh_solver(grid, 1.0, 1e-3)
+    for precision in (None, 1.0, 3.0):
+        kwargs = {} if precision is None else {"precision": precision}
+        engine = Warper(grid, 1.0, 1e-3, **kwargs).solve(pairs)
+        mine = ours.solve_grid(pairs, precision=precision)
+        assert np.abs(engine.vertices - mine.vertices).max() < 1e-6, precision
