@@ -157,6 +157,10 @@ class MeshItem(_ModelItem):
         key = (id(warp), self.view.side)
         if key == self._cache_key:
             return True
+        if not hasattr(warp, "grid"):  # a method's transform: draw its quad grid when it has one
+            warp = getattr(warp, "grid_warp", None)
+            if warp is None:
+                return None
         g = warp.grid
         verts = warp.vertices if self.view.side == "reference" else g.vertices
         rows = verts.reshape(g.ny + 1, g.nx + 1, 2)

@@ -8,6 +8,7 @@ from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QColor, QIcon, QPixmap
 from PySide6.QtWidgets import (
     QAbstractItemView,
+    QCheckBox,
     QComboBox,
     QDoubleSpinBox,
     QFormLayout,
@@ -23,7 +24,9 @@ from PySide6.QtWidgets import (
 
 from asapcore import LinePair
 from asapcore.constraints import BORDER_CONDITIONS
+from asapcore import methods as registry
 from asapcore.energy import PRESETS, preset
+from asapcore.methods.for_session import method_with
 
 from . import edits
 from .canvas import pair_colour
@@ -31,7 +34,9 @@ from .model import Selection, SessionModel
 
 __all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
 
-METHOD_NAMES = (*PRESETS, "mean-value")
+METHOD_NAMES = (*registry.names(), "mean-value")
+#: Method fields shown by their own widgets; the other parameters of a method get a generated row
+_FIELD_ROWS = ("alpha", "beta", "cells", "samples_per_cell", "border")
 BETA_LOG_RANGE = (-5.0, 1.0)
 
 
@@ -215,9 +220,17 @@ class MethodPanel(QWidget):
         self.method = QComboBox()
         self.method.setObjectName("method_combo")
         for name in METHOD_NAMES:
-            self.method.addItem(name.upper() if name in ("aaap", "asap") else name, name)
-        self.method.setToolTip("The energy of the warp: AAAP keeps lines straight and is the default.")
+            label = registry.spec(name).label if name in registry.names() else name
+            self.method.addItem(label, name)
+            if name in registry.names():
+                self.method.setItemData(self.method.count() - 1, registry.spec(name).summary, Qt.ItemDataRole.ToolTipRole)
+        self.method.setToolTip("The warping method: AAAP keeps lines straight and is the default; "
+                               "View > Compare Methods shows them side by side.")
         form.addRow("Method", self.method)
+        self._form = form
+        self._param_widgets: dict = {}
+        self._param_rows: list = []
+        self._param_method = None
         row = QHBoxLayout()
         self.beta = BetaSlider()
         self.beta.setObjectName("beta_slider")
@@ -275,6 +288,7 @@ class MethodPanel(QWidget):
             i = self.method.findData(m.name)
             if i >= 0:
                 self.method.setCurrentIndex(i)
+            self._show_params(m)
             if not self.beta.isSliderDown():
                 self.beta.set_beta(m.beta)
             self.beta_label.setText(f"{m.beta:.3g}")
@@ -297,10 +311,100 @@ class MethodPanel(QWidget):
         if self._syncing or self.model.session is None:
             return
         name = self.method.itemData(index)
-        p = preset(name)
         before = self.model.session
-        after = edits.set_method(before, name=name, alpha=p.alpha, beta=p.beta)
+        if name in registry.names():
+            m = method_with(before.method, name)
+            after = edits.set_method(before, name=m.name, alpha=m.alpha, beta=m.beta, params=m.params)
+        else:
+            p = preset(name)
+            after = edits.set_method(before, name=name, alpha=p.alpha, beta=p.beta, params={})
         self.commit(before, after, f"Method {name}", None)
+
+    # --- the method's own parameters ---------------------------------------------------------
+    def _show_params(self, m) -> None:
+        """Rows for the method's parameters other than the fixed ones, and the fixed rows only
+        where the method has them."""
+        name = m.name if m.name in registry.names() else None
+        spec = registry.spec(name) if name else None
+        has = {p.name for p in spec.params} if spec else set(_FIELD_ROWS)
+        for widget, fname in ((self.beta, "beta"), (self.cells, "cells"), (self.samples, "samples_per_cell"),
+                              (self.border, "border")):
+            widget.setEnabled(fname in has)
+        self.beta_label.setEnabled("beta" in has)
+        if name != self._param_method:
+            for row in self._param_rows:
+                self._form.removeRow(row)
+            self._param_rows, self._param_widgets = [], {}
+            self._param_method = name
+            for p in (spec.params if spec else ()):
+                if p.name in _FIELD_ROWS:
+                    continue
+                w = self._param_widget(p)
+                w.setObjectName(f"param_{p.name}")
+                w.setToolTip(p.help)
+                label = p.name.replace("_", " ").capitalize()
+                self._form.addRow(label, w)
+                self._param_rows.append(w)
+                self._param_widgets[p.name] = (p, w)
+        values = registry.check_params(name, {k: v for k, v in m.params.items() if k in has}) if spec else {}
+        for pname, (p, w) in self._param_widgets.items():
+            self._put(p, w, values.get(pname, p.default))
+
+    def _param_widget(self, p):
+        if p.kind == "choice":
+            w = QComboBox()
+            for c in p.choices:
+                w.addItem(str(c), c)
+            w.currentIndexChanged.connect(lambda i, p=p, w=w: self._set_param(p, w.itemData(i)))
+        elif p.kind == "bool":
+            w = QCheckBox()
+            w.toggled.connect(lambda on, p=p: self._set_param(p, bool(on)))
+        elif p.kind == "precision":
+            w = QComboBox()
+            w.setEditable(True)
+            w.addItems(["exact", "0.5", "1", "2", "4"])
+            w.setToolTip("exact: the lines hold exactly (the paper); a number: how precisely (px) they were drawn")
+            w.activated.connect(lambda i, p=p, w=w: self._set_param(p, w.itemText(i)))
+            w.lineEdit().editingFinished.connect(lambda p=p, w=w: self._set_param(p, w.currentText()))
+        else:
+            w = QDoubleSpinBox()
+            w.setDecimals(0 if p.kind == "int" else 4)
+            w.setRange(p.minimum if p.minimum is not None else -1e9, p.maximum if p.maximum is not None else 1e9)
+            w.setKeyboardTracking(False)
+            w.valueChanged.connect(lambda v, p=p: self._set_param(p, int(v) if p.kind == "int" else float(v)))
+        return w
+
+    def _put(self, p, w, value) -> None:
+        was, self._syncing = self._syncing, True
+        try:
+            if p.kind == "choice":
+                w.setCurrentIndex(max(0, w.findData(value)))
+            elif p.kind == "bool":
+                w.setChecked(bool(value))
+            elif p.kind == "precision":
+                w.setCurrentText("exact" if value is None else f"{value:g}")
+            else:
+                w.setValue(float(value))
+        finally:
+            self._syncing = was
+
+    def _set_param(self, p, value) -> None:
+        if self._syncing or self.model.session is None:
+            return
+        before = self.model.session
+        m = before.method
+        try:
+            value = p.check(value)
+            new = method_with(m, m.name, **{p.name: value})
+        except ValueError as exc:
+            self.setToolTip(str(exc))
+            self._show_params(m)  # back to the session's value
+            return
+        if new == m:
+            return
+        shown = "exact" if value is None else value
+        self.commit(before, edits.set_method(before, params=new.params), f"{p.name.replace('_', ' ').capitalize()} {shown}",
+                    ("method", p.name))
 
     def _on_beta_pressed(self) -> None:
         self._drag_before = self.model.session

@@ -16,8 +16,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from asapcore import Grid, Warp, Warper
+from asapcore import Grid, Warp, Warper, methods
 from asapcore.errors import RephotoError
+from asapcore.methods.for_session import registry_call
+from asapcore.methods.transform import ScaledTransform
 
 from . import core
 
@@ -112,10 +114,22 @@ def warper_key(session, moving_size) -> tuple:
     return (tuple(moving_size), int(m.cells), float(m.alpha), float(m.beta), str(m.border), float(m.samples_per_cell))
 
 
+def uses_engine(method) -> bool:
+    """True for the engine's own quad-grid presets with no method parameters: solved by the kept
+    Warper (its incremental drag path); every other method goes through the registry."""
+    from asapcore.energy import PRESETS
+
+    return (method.name in PRESETS or method.name == "mean-value" or method.name not in methods.names()) \
+        and not method.params
+
+
 def scaled_warp(warp, factor: float):
     """The same deformation, for the moving photo resized by ``factor`` (pixel centres kept)."""
     if factor == 1.0:
         return warp
+    if not isinstance(warp, Warp):  # a transform of asapcore.methods
+        inner = warp.grid_warp
+        return ScaledTransform(warp, factor, None if inner is None else scaled_warp(inner, factor))
     g = warp.grid
     grid = Grid(g.nx, g.ny, g.cell_size * factor,
                 ((g.origin[0] + 0.5) * factor - 0.5, (g.origin[1] + 0.5) * factor - 0.5))
@@ -142,6 +156,23 @@ class Solver:
         self._key: tuple | None = None
         self.rebuilds = 0
 
+    def solve(self, session, moving_size) -> tuple[Any, bool]:
+        """The session's warp (a Warp, or a transform of asapcore.methods) and whether the
+        method had to be prepared anew."""
+        pairs = [*session.line_pairs, *session.point_pairs]
+        if uses_engine(session.method):
+            warper, rebuilt = self.warper_for(session, moving_size)
+            return warper.solve(pairs), rebuilt
+        name, params = registry_call(session.method)
+        key = ("registry", tuple(moving_size), name, tuple(sorted(params.items())))
+        rebuilt = key != self._key
+        if rebuilt:
+            self._warper, self._key = None, None
+            self._warper = methods.prepare(name, moving_size, **params)
+            self._key = key
+            self.rebuilds += 1
+        return self._warper.solve(pairs), rebuilt
+
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
         key = warper_key(session, moving_size)
         if key != self._key:
@@ -159,8 +190,7 @@ class Solver:
         session = request.session
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
-            warper, rebuilt = self.warper_for(session, request.moving_size)
-            warp = warper.solve([*session.line_pairs, *session.point_pairs])
+            warp, rebuilt = self.solve(session, request.moving_size)
         except RephotoError as exc:
             return SolveResult(**base, error=str(exc), error_ids=tuple(getattr(exc, "ids", ())),
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())

@@ -184,7 +184,23 @@ def prepare(name: str, image_size, **params):
     w, h = (int(v) for v in image_size)
     if w < 1 or h < 1:
         raise ValueError(f"image size must be positive, got {image_size!r}")
-    return spec(name).build((w, h), **check_params(name, params))
+    return _Prepared(spec(name).build((w, h), **check_params(name, params)), (w, h))
+
+
+class _Prepared:
+    """A prepared method; its transforms know the photo size they were solved for."""
+
+    def __init__(self, inner, image_size):
+        self.inner = inner
+        self.image_size = image_size
+
+    def solve(self, pairs, points=()) -> Transform:
+        t = self.inner.solve(list(pairs), list(points))
+        t.image_size = self.image_size
+        return t
+
+    def __getattr__(self, name):  # the method's own attributes (grid, warper, solver, ...)
+        return getattr(self.inner, name)
 
 
 _PREPARED: "OrderedDict[tuple, Any]" = OrderedDict()

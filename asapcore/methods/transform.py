@@ -25,6 +25,7 @@ from ..warp import Warp
 
 __all__ = [
     "Transform",
+    "ScaledTransform",
     "GridTransform",
     "HomographyTransform",
     "LatticeTransform",
@@ -117,8 +118,22 @@ class Transform:
         q = pixel_centres(r0, r1, width, scale)
         return self.inverse(q).astype(np.float32)
 
-    def bounds(self, image_size) -> tuple[float, float, float, float]:
+    #: (width, height) of the moving photo the transform was solved for (set by the registry)
+    image_size: tuple | None = None
+
+    @property
+    def energy(self) -> float:
+        if self.grid_warp is not None and "energy" not in self.info:
+            return float(self.grid_warp.energy)
+        return float(self.info.get("energy", math.nan))
+
+    def bounds(self, image_size=None) -> tuple[float, float, float, float]:
         """``(x_min, y_min, x_max, y_max)`` of the image of the moving photo's area."""
+        image_size = image_size or self.image_size
+        if image_size is None:
+            if self.grid_warp is None:
+                raise ValueError("bounds() needs the image size")
+            return self.grid_warp.bounds()
         w, h = image_size
         t = np.linspace(0.0, 1.0, 33)
         x0, y0, x1, y1 = -0.5, -0.5, w - 0.5, h - 0.5
@@ -466,3 +481,38 @@ def split_constraints(items) -> tuple[list, list]:
     """The enabled line pairs and point pairs of ``items`` (ids filled in), in two lists."""
     items = check_ids(items)
     return [c for c in items if isinstance(c, LinePair)], [c for c in items if isinstance(c, PointPair)]
+
+
+class ScaledTransform(Transform):
+    """``t`` for the moving photo resized by ``factor`` (pixel centres kept): the preview's copy.
+
+    Moving-side coordinates are ``(p + 0.5) * factor - 0.5``; the reference side is unchanged.
+    """
+
+    def __init__(self, t: Transform, factor: float, grid_warp: Warp | None = None):
+        super().__init__(method=t.method, params=t.params, residuals=t.residuals, conflicts=t.conflicts,
+                         solve_time_ms=t.solve_time_ms, info=t.info)
+        self.t = t
+        self.factor = float(factor)
+        self.grid_warp = grid_warp
+        if t.image_size is not None:
+            self.image_size = tuple(int(round(v * factor)) for v in t.image_size)
+
+    def _to_source(self, p):
+        return (p + 0.5) / self.factor - 0.5
+
+    def _from_source(self, p):
+        return (p + 0.5) * self.factor - 0.5
+
+    def _forward(self, p):
+        return self.t(self._to_source(p))
+
+    def _inverse(self, q):
+        return self._from_source(self.t.inverse(q))
+
+    def sample_map(self, r0, r1, width, scale=1.0):
+        return self._from_source(np.asarray(self.t.sample_map(r0, r1, width, scale), dtype=float)).astype(np.float32)
+
+    @property
+    def folded_cells(self):
+        return self.t.folded_cells
