@@ -270,6 +270,8 @@ class MainWindow(QMainWindow):
         self.tool_group.addAction(self.act_tool_point)
         self.act_tool_line.setChecked(True)
         self.act_about = A("&About Rephoto", self.about)
+        self.act_compare = A("Compare &Methods\u2026", self.compare_methods, "Ctrl+Shift+M", name="act_compare",
+                             tip="The session warped by several methods side by side; click one to use it")
 
     def _option_action(self, text, option, icon_name, shortcut):
         a = self._action(text, None, shortcut, icon_name, checkable=True, name=f"act_{option}")
@@ -316,6 +318,7 @@ class MainWindow(QMainWindow):
         cm = v.addMenu("&Comparison")
         for a in self.mode_actions.values():
             cm.addAction(a)
+        v.addAction(self.act_compare)
         for a in (self.act_overlay, self.act_mesh, self.act_residuals, self.act_loupe):
             v.addAction(a)
         v.addSeparator()
@@ -624,6 +627,7 @@ class MainWindow(QMainWindow):
             a.setEnabled(has)
         for a in (self.act_export, self.act_export_comp):
             a.setEnabled(ready and self.model.warp is not None)
+        self.act_compare.setEnabled(ready)
         pair = self._selected_pair()
         self.act_delete.setEnabled(pair is not None)
         self.delete_button.setEnabled(pair is not None)
@@ -1057,10 +1061,32 @@ class MainWindow(QMainWindow):
             job.stop()
         self._jobs.clear()
 
+    def compare_methods(self) -> None:
+        """Open (or raise) the compare view and render the session with the ticked methods."""
+        from .compare import CompareDialog
+
+        if getattr(self, "compare_dialog", None) is None:
+            self.compare_dialog = CompareDialog(self.model, self)
+            self.compare_dialog.methodChosen.connect(self._use_method)
+        self.compare_dialog.show()
+        self.compare_dialog.raise_()
+        self.compare_dialog.start()
+
+    def _use_method(self, name: str) -> None:
+        """Make registry method ``name`` the session's (one undoable edit)."""
+        from .compare import session_with_method
+
+        before = self.model.session
+        if before is None or before.method.name == name:
+            return
+        self.commit(before, session_with_method(before, name), f"Method {name}")
+
     def closeEvent(self, event) -> None:
         if not self._closing and not self.maybe_save():
             event.ignore()
             return
+        if getattr(self, "compare_dialog", None) is not None:
+            self.compare_dialog.close()
         self._save_layout()
         for v in self.views.values():
             v.disconnect_model()

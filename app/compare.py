@@ -1,0 +1,289 @@
+"""The "compare methods" view: the current session warped by several methods side by side
+(the paper's Fig. 8 layout), each tile labelled with the method and its solve time; clicking a
+tile makes that method the session's.
+
+The solving and rendering run on a :class:`~app.worker.Job` thread, one method after the other,
+each tile shown as soon as it is ready.
+"""
+from __future__ import annotations
+
+import math
+import queue
+from dataclasses import replace
+
+import numpy as np
+from PySide6.QtCore import QSize, Qt, Signal
+from PySide6.QtGui import QImage, QPainter, QPixmap
+from PySide6.QtWidgets import (
+    QDialog,
+    QGridLayout,
+    QHBoxLayout,
+    QLabel,
+    QListWidget,
+    QListWidgetItem,
+    QPushButton,
+    QScrollArea,
+    QToolButton,
+    QVBoxLayout,
+    QWidget,
+)
+
+from asapcore import methods as registry
+from asapcore.methods.for_session import method_with
+
+from .solving import SolveRequest, Solver
+from .worker import Job
+
+__all__ = ["CompareDialog", "DEFAULT_METHODS", "session_with_method", "tile_label"]
+
+#: the paper's Fig. 8 compares AAAP, MLS, ASAP and triangle ASAP; the homography and AAAP-h
+#: are the baselines a photographer knows and the planar-scene answer
+DEFAULT_METHODS = ("aaap", "mls-affine", "asap", "tri-asap", "homography", "aaap-h")
+#: pixel budget of one tile's render
+TILE_PIXELS = 160_000
+COLUMNS = 3
+
+
+def session_with_method(session, name: str):
+    """``session`` solved by registry method ``name`` (its parameters at their defaults, the
+    grid fields kept)."""
+    m = method_with(session.method, name)
+    return replace(session, method=m)
+
+
+def tile_label(name: str, result) -> str:
+    """``"AAAP\\nsolve 12 ms"``; the solve of the prepared method, not its preparation."""
+    label = registry.spec(name).label
+    if result is None or not result.ok:
+        return f"{label}\n{'failed' if result is not None else '...'}"
+    ms = getattr(result.warp, "solve_time_ms", math.nan)
+    if not math.isfinite(ms):
+        ms = result.solve_ms
+    return f"{label}\nsolve {ms:.0f} ms"
+
+
+def compare_job(session, moving, reference_size, names, tiles: "queue.Queue", tile_pixels: int = TILE_PIXELS):
+    """The job function: solve and render each method, putting ``(name, SolveResult)`` on ``tiles``."""
+    def work(progress, cancelled):
+        display = moving.bgra if moving.bgra is not None else moving.display
+        factor = moving.bgra_factor if moving.bgra is not None else 1.0
+        for k, name in enumerate(names):
+            if cancelled():
+                return k
+            request = SolveRequest(k, 0, session_with_method(session, name), (moving.width, moving.height),
+                                   reference_size, display, tile_pixels, moving_factor=factor)
+            tiles.put((name, Solver().run(request, cancel=cancelled)))
+            progress((k + 1) / len(names))
+        return len(names)
+
+    return work
+
+
+class CompareDialog(QDialog):
+    """Tiles of the session rendered by several methods.
+
+    Signals
+    -------
+    methodChosen(str) : a tile was clicked; the window makes it the session's method.
+    """
+
+    methodChosen = Signal(str)
+
+    def __init__(self, model, parent=None):
+        super().__init__(parent)
+        self.setObjectName("compare_dialog")
+        self.setWindowTitle("Compare Methods")
+        self.model = model
+        self._job: Job | None = None
+        self._tiles: "queue.Queue" = queue.Queue()
+        self.results: dict = {}
+        self.buttons: dict[str, QToolButton] = {}
+
+        self.methods = QListWidget()
+        self.methods.setObjectName("compare_methods")
+        for name in registry.names():
+            item = QListWidgetItem(registry.spec(name).label)
+            item.setData(Qt.ItemDataRole.UserRole, name)
+            item.setToolTip(registry.spec(name).summary)
+            item.setFlags(item.flags() | Qt.ItemFlag.ItemIsUserCheckable)
+            item.setCheckState(Qt.CheckState.Checked if name in DEFAULT_METHODS else Qt.CheckState.Unchecked)
+            self.methods.addItem(item)
+        self.methods.setMaximumWidth(190)
+        self.render_button = QPushButton("Render")
+        self.render_button.setObjectName("compare_render")
+        self.render_button.setToolTip("Solve and render the session with the ticked methods")
+        self.render_button.clicked.connect(self.start)
+        self.status = QLabel()
+        self.status.setObjectName("compare_status")
+        self.status.setWordWrap(True)
+        side = QVBoxLayout()
+        side.addWidget(QLabel("Methods"))
+        side.addWidget(self.methods, 1)
+        side.addWidget(self.render_button)
+        side.addWidget(self.status)
+
+        self.grid_host = QWidget()
+        self.grid = QGridLayout(self.grid_host)
+        self.grid.setSpacing(6)
+        scroll = QScrollArea()
+        scroll.setWidgetResizable(True)
+        scroll.setWidget(self.grid_host)
+        hint = QLabel("Click a result to make it the session's method.")
+        main = QVBoxLayout()
+        main.addWidget(hint)
+        main.addWidget(scroll, 1)
+        lay = QHBoxLayout(self)
+        lay.addLayout(side)
+        lay.addLayout(main, 1)
+        self.resize(1180, 760)
+        model.events.session.connect(self._on_session)
+
+    # --- running --------------------------------------------------------------------------
+    def chosen_names(self) -> list[str]:
+        out = []
+        for i in range(self.methods.count()):
+            item = self.methods.item(i)
+            if item.checkState() == Qt.CheckState.Checked:
+                out.append(item.data(Qt.ItemDataRole.UserRole))
+        return out
+
+    def start(self) -> None:
+        """Solve and render the session with every ticked method (a running comparison stops)."""
+        self.stop()
+        m = self.model
+        if not m.ready:
+            self.status.setText("Open a session with both photos first.")
+            return
+        names = self.chosen_names()
+        self._clear_tiles()
+        self.results = {}
+        if not names:
+            self.status.setText("Tick at least one method.")
+            return
+        self._names = names
+        self._reference = m.photos["reference"]
+        for k, name in enumerate(names):
+            self._add_tile(k, name)
+        ref = self._reference
+        self._tiles = queue.Queue()
+        work = compare_job(m.session, m.photos["moving"], (ref.width, ref.height), names, self._tiles)
+        self._job = Job(work, name="compare")
+        self._job.progressed.connect(self._drain, Qt.ConnectionType.QueuedConnection)
+        self._job.succeeded.connect(lambda job, value: self._finished(job), Qt.ConnectionType.QueuedConnection)
+        self._job.failed.connect(lambda job, msg: self._failed(job, msg), Qt.ConnectionType.QueuedConnection)
+        self.status.setText(f"Rendering 0 of {len(names)}\u2026")
+        self._job.start()
+
+    def stop(self) -> None:
+        if self._job is not None:
+            self._job.stop()
+            self._job = None
+
+    @property
+    def running(self) -> bool:
+        return self._job is not None and self._job.isRunning()
+
+    def _drain(self, fraction=None) -> None:
+        while True:
+            try:
+                name, result = self._tiles.get_nowait()
+            except queue.Empty:
+                break
+            self.results[name] = result
+            self._show_tile(name, result)
+        self.status.setText(f"Rendered {len(self.results)} of {len(self._names)}")
+
+    def _finished(self, job) -> None:
+        self._drain()
+        if job is self._job:
+            self._job = None
+        failed = [registry.spec(n).label for n, r in self.results.items() if not r.ok]
+        text = f"Rendered {len(self.results)} methods."
+        if failed:
+            text += " Failed: " + ", ".join(failed) + " (hover for the reason)."
+        self.status.setText(text)
+
+    def _failed(self, job, message: str) -> None:
+        self._drain()
+        if job is self._job:
+            self._job = None
+        self.status.setText(f"The comparison stopped: {message}")
+
+    # --- tiles ----------------------------------------------------------------------------
+    def _clear_tiles(self) -> None:
+        for b in self.buttons.values():
+            self.grid.removeWidget(b)
+            b.deleteLater()
+        self.buttons = {}
+
+    def _add_tile(self, k: int, name: str) -> None:
+        b = QToolButton()
+        b.setObjectName(f"tile_{name}")
+        b.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextUnderIcon)
+        b.setCheckable(True)
+        b.setAutoRaise(True)
+        b.setIconSize(QSize(340, 240))
+        b.setMinimumSize(QSize(350, 290))
+        b.setText(tile_label(name, None))
+        b.setToolTip(registry.spec(name).summary)
+        b.clicked.connect(lambda checked=False, n=name: self._choose(n))
+        self.grid.addWidget(b, k // COLUMNS, k % COLUMNS)
+        self.buttons[name] = b
+        self._mark_current()
+
+    def _show_tile(self, name: str, result) -> None:
+        b = self.buttons.get(name)
+        if b is None:
+            return
+        b.setText(tile_label(name, result))
+        if not result.ok:
+            b.setToolTip(f"{registry.spec(name).summary}\n\n{result.error}")
+            return
+        b.setIcon(QPixmap.fromImage(self._composite(result)))
+        total = f"{result.solve_ms:.0f} ms with preparing the method" if math.isfinite(result.solve_ms) else ""
+        residual = getattr(result.warp, "max_residual", math.nan)
+        b.setToolTip(f"{registry.spec(name).summary}\n{total}\nlargest residual {residual:.2f} px")
+
+    def _composite(self, result) -> QImage:
+        """The warped moving photo over the reference, both at the tile's scale."""
+        over = np.ascontiguousarray(result.overlay)
+        h, w = over.shape[:2]
+        ref = self._reference.display
+        base = QImage(np.ascontiguousarray(ref).data, ref.shape[1], ref.shape[0], ref.strides[0],
+                      QImage.Format.Format_RGB888).scaled(w, h, Qt.AspectRatioMode.IgnoreAspectRatio,
+                                                          Qt.TransformationMode.SmoothTransformation)
+        top = QImage(over.data, w, h, over.strides[0], QImage.Format.Format_ARGB32_Premultiplied)
+        out = QImage(w, h, QImage.Format.Format_ARGB32_Premultiplied)
+        painter = QPainter(out)
+        painter.drawImage(0, 0, base)
+        painter.setOpacity(0.85)  # a little of the reference shows through: misalignment ghosts
+        painter.drawImage(0, 0, top)
+        painter.end()
+        return out
+
+    def _choose(self, name: str) -> None:
+        self.methodChosen.emit(name)
+        self._mark_current()
+
+    def _mark_current(self) -> None:
+        s = self.model.session
+        current = s.method.name if s is not None else None
+        for n, b in self.buttons.items():
+            b.setChecked(n == current)
+
+    def _on_session(self, session, phase) -> None:
+        if phase != "changing":
+            self._mark_current()
+
+    # --- closing --------------------------------------------------------------------------
+    def done(self, code: int) -> None:
+        self.stop()
+        super().done(code)
+
+    def closeEvent(self, event) -> None:
+        self.stop()
+        try:
+            self.model.events.session.disconnect(self._on_session)
+        except (RuntimeError, TypeError, ValueError):
+            pass
+        super().closeEvent(event)
