@@ -42,6 +42,7 @@ DEFAULT_METHODS = ("aaap", "mls-affine", "asap", "tri-asap", "homography", "aaap
 #: pixel budget of one tile's render
 TILE_PIXELS = 160_000
 COLUMNS = 3
+TILE_ICON = QSize(296, 200)
 
 
 def session_with_method(session, name: str):
@@ -135,7 +136,7 @@ class CompareDialog(QDialog):
         lay = QHBoxLayout(self)
         lay.addLayout(side)
         lay.addLayout(main, 1)
-        self.resize(1180, 760)
+        self.resize(1190, 800)
         model.events.session.connect(self._on_session)
 
     # --- running --------------------------------------------------------------------------
@@ -162,7 +163,8 @@ class CompareDialog(QDialog):
             return
         self._names = names
         self._reference = m.photos["reference"]
-        for k, name in enumerate(names):
+        self._add_reference_tile()
+        for k, name in enumerate(names, start=1):
             self._add_tile(k, name)
         ref = self._reference
         self._tiles = queue.Queue()
@@ -216,14 +218,31 @@ class CompareDialog(QDialog):
             b.deleteLater()
         self.buttons = {}
 
+    def _add_reference_tile(self) -> None:
+        """The reference photo first, as in the paper's Fig. 8 (not a method: not clickable)."""
+        ref = np.ascontiguousarray(self._reference.display)
+        image = QImage(ref.data, ref.shape[1], ref.shape[0], ref.strides[0], QImage.Format.Format_RGB888)
+        b = QToolButton()
+        b.setObjectName("tile_reference")
+        b.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextUnderIcon)
+        b.setAutoRaise(True)
+        b.setEnabled(True)
+        b.setIconSize(TILE_ICON)
+        b.setMinimumSize(TILE_ICON + QSize(10, 44))
+        b.setIcon(QPixmap.fromImage(image.scaled(TILE_ICON, Qt.AspectRatioMode.KeepAspectRatio,
+                                                 Qt.TransformationMode.SmoothTransformation)))
+        b.setText("Reference (vintage)\nthe target")
+        self.grid.addWidget(b, 0, 0)
+        self.buttons["reference"] = b
+
     def _add_tile(self, k: int, name: str) -> None:
         b = QToolButton()
         b.setObjectName(f"tile_{name}")
         b.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextUnderIcon)
         b.setCheckable(True)
         b.setAutoRaise(True)
-        b.setIconSize(QSize(340, 240))
-        b.setMinimumSize(QSize(350, 290))
+        b.setIconSize(TILE_ICON)
+        b.setMinimumSize(TILE_ICON + QSize(10, 44))
         b.setText(tile_label(name, None))
         b.setToolTip(registry.spec(name).summary)
         b.clicked.connect(lambda checked=False, n=name: self._choose(n))
@@ -248,8 +267,8 @@ class CompareDialog(QDialog):
         """The warped moving photo over the reference, both at the tile's scale."""
         over = np.ascontiguousarray(result.overlay)
         h, w = over.shape[:2]
-        ref = self._reference.display
-        base = QImage(np.ascontiguousarray(ref).data, ref.shape[1], ref.shape[0], ref.strides[0],
+        ref = np.ascontiguousarray(self._reference.display)  # kept alive while QImage reads it
+        base = QImage(ref.data, ref.shape[1], ref.shape[0], ref.strides[0],
                       QImage.Format.Format_RGB888).scaled(w, h, Qt.AspectRatioMode.IgnoreAspectRatio,
                                                           Qt.TransformationMode.SmoothTransformation)
         top = QImage(over.data, w, h, over.strides[0], QImage.Format.Format_ARGB32_Premultiplied)
@@ -269,7 +288,8 @@ class CompareDialog(QDialog):
         s = self.model.session
         current = s.method.name if s is not None else None
         for n, b in self.buttons.items():
-            b.setChecked(n == current)
+            if n != "reference":
+                b.setChecked(n == current)
 
     def _on_session(self, session, phase) -> None:
         if phase != "changing":

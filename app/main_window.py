@@ -682,7 +682,8 @@ class MainWindow(QMainWindow):
             lab["render"].setText("render \u2014" if math.isnan(good.render_ms) else f"render {good.render_ms:.1f} ms")
             res = good.max_residual
             lab["residual"].setText(f"max residual {res:.2f} px")
-            lab["energy"].setText(f"energy {good.warp.energy:.4g}")
+            energy = getattr(good.warp, "energy", math.nan)
+            lab["energy"].setText("energy \u2014" if math.isnan(energy) else f"energy {energy:.4g}")
             folds = good.folded
             self.fold_label.setText(f"\u26a0 {folds} cell{'s' if folds != 1 else ''} fold over")
             self.fold_label.setVisible(folds > 0)

@@ -292,10 +292,27 @@ def _grid_warp(warp):
     return warp if isinstance(warp, Warp) else getattr(warp, "grid_warp", None)
 
 
-def _transform_source(transform, height: int, width: int, scale: float, tile: Optional[int]):
+def _transform_source(transform, height: int, width: int, scale: float, tile: Optional[int], quality: str = "exact"):
     """As :func:`_exact_source` for any transform: its own sampling map of each band
-    (``transform.sample_map(r0, r1, width, scale)``, NaN where nothing maps)."""
+    (``transform.sample_map(r0, r1, width, scale)``, NaN where nothing maps).  The preview
+    inverts only a lattice every ``PREVIEW_STEP`` output pixels and upsamples it."""
     rows = int(tile) if tile is not None else max(1, BAND_PIXELS // width)
+    if quality == "preview":
+        k = PREVIEW_STEP
+        # node n sits at output pixel (k - 1) / 2 - k + k n, so cv2.resize by k puts output pixel
+        # X at node row/column X + k after the resize; one node of margin on each side
+        ny, nx = math.ceil(height / k) + 2, math.ceil(width / k) + 2
+        xs = (k - 1) / 2 - k + k * np.arange(nx)
+        ys = (k - 1) / 2 - k + k * np.arange(ny)
+        q = np.stack(np.meshgrid((xs + 0.5) / scale - 0.5, (ys + 0.5) / scale - 0.5), axis=-1).reshape(-1, 2)
+        coarse = np.asarray(transform.inverse(q), dtype=np.float32).reshape(ny, nx, 2)
+        coarse = np.nan_to_num(coarse, nan=-1e6, posinf=-1e6, neginf=-1e6)
+        fine = cv2.resize(coarse, (nx * k, ny * k), interpolation=cv2.INTER_LINEAR)[k : k + height, k : k + width]
+
+        def preview_band(r0: int, r1: int):
+            return fine[r0:r1], 0, False
+
+        return _bands(height, rows), preview_band
 
     def band(r0: int, r1: int):
         map_xy = np.asarray(transform.sample_map(r0, r1, width, scale), dtype=np.float32)
@@ -307,7 +324,7 @@ def _transform_source(transform, height: int, width: int, scale: float, tile: Op
 
 def _map_source(warp, height, width, quality, scale, tile, box):
     if not isinstance(warp, Warp):
-        return _transform_source(warp, height, width, float(scale), tile)
+        return _transform_source(warp, height, width, float(scale), tile, quality)
     if quality == "preview":
         return _preview_source(warp, height, width, float(scale), box)
     return _exact_source(warp, height, width, float(scale), tile)

@@ -332,3 +332,14 @@ def test_mesh_solver_agrees_with_the_engine_exact_and_soft():
         engine = Warper(grid, 1.0, 1e-3, **kwargs).solve(pairs)
         mine = ours.solve_grid(pairs, precision=precision)
         assert np.abs(engine.vertices - mine.vertices).max() < 1e-6, precision
+
+
+def test_preview_of_a_transform_without_grid_matches_its_exact_render():
+    yy, xx = np.indices((SIZE[1], SIZE[0]))
+    img = (((xx // 24) + (yy // 24)) % 2 * 200 + 20).astype(np.uint8)
+    t = methods.solve("tri-asap", SIZE, _pairs_of(homography, _segments(8)))
+    exact, m1 = render(img, t, (SIZE[1], SIZE[0]))
+    preview, m2 = render(img, t, (SIZE[1], SIZE[0]), quality="preview")
+    both = m1 & m2
+    assert both.mean() > 0.7 and (m1 == m2).mean() > 0.97
+    assert np.mean(np.abs(exact[both].astype(int) - preview[both])) < 3.0

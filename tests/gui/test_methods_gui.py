@@ -128,5 +128,5 @@ def test_compare_view_choice_of_methods_and_shortcut(qtbot, window, photos):
         item.setCheckState(Qt.CheckState.Checked if want else Qt.CheckState.Unchecked)
     qtbot.mouseClick(dialog.render_button, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: not dialog.running and len(dialog.results) == 2, timeout=120000)
-    assert set(dialog.buttons) == {"mls-rigid", "tps"} and all(r.ok for r in dialog.results.values())
+    assert set(dialog.buttons) == {"reference", "mls-rigid", "tps"} and all(r.ok for r in dialog.results.values())
     dialog.close()
