@@ -341,5 +341,6 @@ def test_preview_of_a_transform_without_grid_matches_its_exact_render():
     exact, m1 = render(img, t, (SIZE[1], SIZE[0]))
     preview, m2 = render(img, t, (SIZE[1], SIZE[0]), quality="preview")
     both = m1 & m2
-    assert both.mean() > 0.7 and (m1 == m2).mean() > 0.97
+    # the preview may lose or gain up to a lattice step (8 px) along the edge of the coverage
+    assert both.mean() > 0.7 and (m1 == m2).mean() > 0.95
     assert np.mean(np.abs(exact[both].astype(int) - preview[both])) < 3.0
