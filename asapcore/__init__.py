@@ -13,7 +13,7 @@ from .grid import Grid
 from .solver import Warper
 from .warp import Warp
 
-_LAZY = ("photo_io", "render", "session")  # heavier (Pillow, tifffile): imported on first use
+_LAZY = ("methods", "photo_io", "render", "session")  # heavier (Pillow, tifffile): imported on first use
 
 
 def __getattr__(name):
@@ -38,6 +38,7 @@ __all__ = [
     "RephotoError",
     "Warp",
     "Warper",
+    "methods",
     "photo_io",
     "preset",
     "quad_matrices",
