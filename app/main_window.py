@@ -13,7 +13,6 @@ from PySide6.QtWidgets import (
     QComboBox,
     QDockWidget,
     QDoubleSpinBox,
-    QFileDialog,
     QHBoxLayout,
     QLabel,
     QMainWindow,
@@ -22,6 +21,7 @@ from PySide6.QtWidgets import (
     QProgressDialog,
     QPushButton,
     QSlider,
+    QSpinBox,
     QSplitter,
     QStackedWidget,
     QToolBar,
@@ -34,8 +34,11 @@ import numpy as np
 
 from . import core, edits
 from .canvas import PhotoView
+from .assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
 from .commands import push_edit
 from .composites import composite
+from .exporting import OutputRefused, check_warp, collapse_reason, guard_export
+from .filedialogs import get_path
 from .dialogs import PHOTO_FILTER, PHOTO_SUFFIXES, SESSION_FILTER, ExportDialog, NewSessionDialog, WelcomePage
 from .model import COMPARISON_MODES, SessionModel, ViewOptions
 from .panels import MethodPanel, PairTable
@@ -47,22 +50,21 @@ __all__ = ["MainWindow", "icon", "demo_session_path", "RESOURCES"]
 
 _log = logging.getLogger(__name__)
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
+# where the installed resources are (app/assets.py); kept as a name for the modules that import it
+RESOURCES = resource_root()
 MAX_RECENT = 10
+# not "new_kind": a kind chosen for one photo's lines must not silently carry into the next session
 PERSISTED_OPTIONS = ("mode", "opacity", "flicker_hz", "show_mesh", "show_residuals", "linked", "snap", "loupe",
-                     "new_kind")
+                     "checker_px")
 
 
 def icon(name: str) -> QIcon:
-    for folder in (Path(__file__).resolve().parent / "icons", RESOURCES / "icons"):
-        p = folder / f"{name}.svg"
-        if p.exists():
-            return QIcon(str(p))
-    return QIcon()
+    p = icon_path(name)
+    return QIcon(str(p)) if p is not None else QIcon()
 
 
 def demo_session_path() -> Path:
-    return RESOURCES / "demo" / "demo.rephoto.json"
+    return demo_session()
 
 
 def _is_photo(path: str) -> bool:
@@ -105,6 +107,7 @@ class MainWindow(QMainWindow):
 
         self.worker = SolverWorker()
         self.worker.result_ready.connect(self._on_worker_result, Qt.ConnectionType.QueuedConnection)
+        self.worker.agreement_ready.connect(self._on_worker_agreement, Qt.ConnectionType.QueuedConnection)
         self.worker.start()
 
         self.setWindowIcon(icon("app"))
@@ -157,6 +160,7 @@ class MainWindow(QMainWindow):
             self.splitter.addWidget(box)
             self.views[side].viewChanged.connect(lambda s=side: self._on_view_changed(s))
             self.views[side].filesDropped.connect(lambda paths, s=side: self._photos_dropped(paths, s))
+            self.views[side].refused.connect(lambda text: self.statusBar().showMessage(text, 5000))
             self.views[side].setContextMenuPolicy(Qt.ContextMenuPolicy.CustomContextMenu)
             self.views[side].customContextMenuRequested.connect(lambda pos, s=side: self._canvas_menu(s, pos))
         self.stack.addWidget(self.splitter)
@@ -202,7 +206,9 @@ class MainWindow(QMainWindow):
                 a.setShortcut(QKeySequence(shortcut))
         a.setCheckable(checkable)
         if slot is not None:
-            a.triggered.connect(slot)
+            # triggered(bool) would hand its `checked` flag to the slot's first parameter
+            # (export_warped(choice=False) failed so): slots are called without arguments
+            a.triggered.connect(lambda checked=False, f=slot: f())
         if name:
             a.setObjectName(name)
         if tip:
@@ -369,7 +375,22 @@ class MainWindow(QMainWindow):
         self.flicker_spin.setValue(self.options.flicker_hz)
         self.flicker_spin.valueChanged.connect(lambda v: setattr(self.options, "flicker_hz", v))
         ct.addWidget(self.flicker_spin)
+        ct.addWidget(QLabel("  Squares "))
+        self.checker_spin = QSpinBox()
+        self.checker_spin.setObjectName("checker_spin")
+        self.checker_spin.setRange(4, 2000)
+        self.checker_spin.setSuffix(" px")
+        self.checker_spin.setToolTip("Checkerboard square size, in reference photo pixels")
+        self.checker_spin.setValue(self.options.checker_px)
+        self.checker_spin.valueChanged.connect(lambda v: setattr(self.options, "checker_px", v))
+        ct.addWidget(self.checker_spin)
         self.addToolBar(ct)
+        # a screen narrower than both toolbars gets the second on its own row, instead of its tail
+        # hidden behind a nearly invisible overflow button; the window never gets narrower than one
+        screen = self.screen().availableGeometry().width() if self.screen() is not None else 0
+        if 0 < screen * 0.9 < tb.sizeHint().width() + ct.sizeHint().width() + 40:
+            self.insertToolBarBreak(ct)
+        self.setMinimumWidth(min(max(tb.sizeHint().width(), ct.sizeHint().width()) + 24, 1000))
         self._refresh_recent()
 
     def _build_status_bar(self) -> None:
@@ -422,12 +443,13 @@ class MainWindow(QMainWindow):
             if screen is not None and screen.width() > 0:
                 w, h = min(w, int(screen.width() * 0.9)), min(h, int(screen.height() * 0.9))
             self.resize(w, h)
+            self.splitter.setStretchFactor(0, 1)
+            self.splitter.setStretchFactor(1, 1)
         state = self.settings.value("window/state")
         if state is not None:
             self.restoreState(state)
         split = self.settings.value("window/splitter")
-        if split is not None:
-            self.splitter.restoreState(split)
+        self._split_set = split is not None and self.splitter.restoreState(split)
 
     def _save_layout(self) -> None:
         s = self.settings
@@ -488,12 +510,14 @@ class MainWindow(QMainWindow):
 
     def ask_path(self, kind: str, caption: str, start: str = "", flt: str = "") -> str:
         """A file dialog: kind 'open' or 'save'; '' when cancelled (tests replace it)."""
-        start = start or self.last_folder()
-        if kind == "save":
-            path, _ = QFileDialog.getSaveFileName(self, caption, start, flt)
-        else:
-            path, _ = QFileDialog.getOpenFileName(self, caption, start, flt)
-        return path
+        return get_path(self, kind, caption, start or self.last_folder(), flt)
+
+    def ask_overwrite(self, path: str) -> bool:
+        """Yes/no: replace an existing file? (scripted runs and tests replace it)."""
+        answer = QMessageBox.question(self, "Replace the file?", f"{path} exists. Replace it?",
+                                      QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+                                      QMessageBox.StandardButton.No)
+        return answer == QMessageBox.StandardButton.Yes
 
     def maybe_save(self) -> bool:
         """Before the session is closed: True to go on, False to stay (the user cancelled)."""
@@ -614,6 +638,8 @@ class MainWindow(QMainWindow):
             (self.act_tool_point if value == "point" else self.act_tool_line).setChecked(True)
         elif name == "new_kind":
             self.new_kind.setCurrentText(value)
+        elif name == "checker_px":
+            self.checker_spin.setValue(value)
         elif name == "linked" and value:
             self._on_view_changed("moving")
         act = getattr(self, f"act_{name}", None)
@@ -659,6 +685,7 @@ class MainWindow(QMainWindow):
             moving_size=(mov.width, mov.height), reference_size=(ref.width, ref.height),
             moving_display=mov.bgra if mov.bgra is not None else mov.display, preview_pixels=self.preview_pixels,
             moving_factor=mov.bgra_factor if mov.bgra is not None else 1.0,
+            reference_display=ref.display, moving_full=mov.display, settled=m.phase == "changed",
         ))
         return self._request_id
 
@@ -674,6 +701,12 @@ class MainWindow(QMainWindow):
         self.model.set_result(result)
         self.resultShown.emit(result)
 
+    def _on_worker_agreement(self, message) -> None:
+        """GUI thread (queued): edge offsets of the result on screen (older ones are dropped)."""
+        request_id, generation, values = message
+        if not self._closing and generation == self._generation and request_id == self._shown_id:
+            self.model.set_agreement(values)
+
     def _on_result(self, result) -> None:
         lab = self.status_labels
         good = self.model.good_result
@@ -687,8 +720,11 @@ class MainWindow(QMainWindow):
             folds = good.folded
             self.fold_label.setText(f"\u26a0 {folds} cell{'s' if folds != 1 else ''} fold over")
             self.fold_label.setVisible(folds > 0)
+        reason = collapse_reason(result.warp) if result is not None and result.warp is not None else None
         if result is not None and not result.ok:
             self.error_label.setText(f"Cannot solve: {result.error}. Showing the last warp that worked.")
+        elif reason:
+            self.error_label.setText(f"Nothing to export yet: {reason}.")
         else:
             self.error_label.setText("")
         self.reference_view._update_bounds()
@@ -825,6 +861,7 @@ class MainWindow(QMainWindow):
 
     def start_session(self, session, path: str | None, saved: bool | None = None) -> None:
         self._generation += 1
+        self.options.new_kind = ViewOptions.DEFAULTS["new_kind"]  # every session starts with flexible lines
         self._shown_id = -1
         self.undo_stack.clear()
         self._loading = {}
@@ -835,6 +872,10 @@ class MainWindow(QMainWindow):
         self.model.open(session, path, saved)
         self._apply_view_state(session.view)
         self.stack.setCurrentWidget(self.splitter)
+        if not self._split_set:  # both photos get the same width at first (the moving view had a third)
+            self._split_set = True
+            total = sum(self.splitter.sizes()) or self.splitter.width()
+            self.splitter.setSizes([total // 2, total - total // 2])
         for warning in getattr(session, "warnings", ()):
             self.statusBar().showMessage(str(warning), 10000)
         missing = dict(getattr(session, "missing", {}))
@@ -938,8 +979,14 @@ class MainWindow(QMainWindow):
             choice = dlg.choice()
         if not choice.path:
             return None
-        self.settings.setValue("paths/export_folder", os.path.dirname(os.path.abspath(choice.path)))
         session = self.model.session
+        try:
+            guard_export(choice.path, session, self.model.path, self.ask_overwrite)
+        except OutputRefused as exc:
+            if exc.message:
+                self._export_failed(exc.message)
+            return None
+        self.settings.setValue("paths/export_folder", os.path.dirname(os.path.abspath(choice.path)))
         ref, mov = self.model.photos["reference"], self.model.photos["moving"]
 
         def work(progress, cancelled):
@@ -954,6 +1001,7 @@ class MainWindow(QMainWindow):
                                       progress=lambda f: progress(0.02 + 0.9 * f), cancel=cancelled)
             if image is None or cancelled():
                 return None
+            check_warp(solved.warp, mask)
             photo = mov.photo
             if choice.what == "warped":
                 out = image
@@ -1008,9 +1056,18 @@ class MainWindow(QMainWindow):
             v.one_to_one()
 
     def _zoom_focused(self, factor: float) -> None:
-        view = self.moving_view if self.moving_view.hasFocus() else self.reference_view
+        view = self._view_under_cursor() or (self.moving_view if self.moving_view.hasFocus() else self.reference_view)
         vp = view.viewport()
         view.zoom_by(factor, QPointF(vp.width() / 2, vp.height() / 2))
+
+    def _view_under_cursor(self):
+        from PySide6.QtGui import QCursor
+
+        for v in self.views.values():
+            vp = v.viewport()
+            if v.isVisible() and vp.rect().contains(vp.mapFromGlobal(QCursor.pos())):
+                return v
+        return None
 
     def _on_view_changed(self, side: str) -> None:
         if not self.options.linked or self._linking or not self.model.ready:
@@ -1019,7 +1076,7 @@ class MainWindow(QMainWindow):
         other = "moving" if side == "reference" else "reference"
         dst = self.views[other]
         c = src.centre_scene()
-        mapped = src.controller.propose([(c.x(), c.y())])[0]
+        mapped = src.controller.propose([(c.x(), c.y())], clamp=False)[0]
         self._linking = True
         try:
             dst.set_zoom_and_centre(src.zoom(), QPointF(*mapped))
@@ -1033,8 +1090,9 @@ class MainWindow(QMainWindow):
                           "warping of a square grid.</p><p>The vintage photo is the reference and stays fixed; "
                           "the modern photo is warped onto it.</p>")
 
-    def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None) -> None:
-        """Save a picture of the window once the first solve and render are on screen."""
+    def screenshot_when_ready(self, path: str, timeout_s: float = 60.0, on_done=None, save: bool = True) -> None:
+        """Save a picture of the window once the first solve and render are on screen
+        (``save=False``: only call ``on_done(ok)``, the caller saves)."""
         state = {"done": False}
 
         def finish(ok: bool) -> None:
@@ -1042,7 +1100,7 @@ class MainWindow(QMainWindow):
                 return
             state["done"] = True
             self.reference_view.painted.disconnect(check)
-            if ok:
+            if ok and save:
                 ok = self.grab().save(path)
             if on_done is not None:
                 on_done(ok)
