@@ -344,3 +344,19 @@ def test_preview_of_a_transform_without_grid_matches_its_exact_render():
     # the preview may lose or gain up to a lattice step (8 px) along the edge of the coverage
     assert both.mean() > 0.7 and (m1 == m2).mean() > 0.95
     assert np.mean(np.abs(exact[both].astype(int) - preview[both])) < 3.0
+
+
+def test_collapse_check_judges_any_transform():
+    from asapcore.degenerate import collapse_reason
+
+    pairs = _pairs_of(homography, _segments(6))
+    h = methods.solve("homography", SIZE, pairs)
+    assert collapse_reason(h) is None
+    assert "covers no pixel" in collapse_reason(h, np.zeros((3, 3), dtype=bool))
+    g = methods.solve("aaap", SIZE, pairs)
+    assert collapse_reason(g) is None
+    from asapcore.methods.transform import GridTransform
+    from asapcore import Warp
+
+    flat = Warp(g.grid_warp.grid, np.zeros_like(g.grid_warp.vertices) + 5.0)
+    assert "collapses" in collapse_reason(GridTransform(flat))
