@@ -1,6 +1,7 @@
 """The "compare methods" view: the current session warped by several methods side by side
-(the paper's Fig. 8 layout), each tile labelled with the method and its solve time; clicking a
-tile makes that method the session's.
+(the paper's Fig. 8 layout), each tile labelled with the method, its solve time and the image
+agreement of the line pairs (:mod:`asapcore.agreement`, RMS edge offset); clicking a tile makes
+that method the session's.
 
 The solving and rendering run on a :class:`~app.worker.Job` thread, one method after the other,
 each tile shown as soon as it is ready.
@@ -34,7 +35,7 @@ from asapcore.methods.for_session import method_with
 from .solving import SolveRequest, Solver
 from .worker import Job
 
-__all__ = ["CompareDialog", "DEFAULT_METHODS", "session_with_method", "tile_label"]
+__all__ = ["CompareDialog", "DEFAULT_METHODS", "session_with_method", "tile_label", "agreement_summary"]
 
 #: the paper's Fig. 8 compares AAAP, MLS, ASAP and triangle ASAP; the homography and AAAP-h
 #: are the baselines a photographer knows and the planar-scene answer
@@ -52,28 +53,55 @@ def session_with_method(session, name: str):
     return replace(session, method=m)
 
 
-def tile_label(name: str, result) -> str:
-    """``"AAAP\\nsolve 12 ms"``; the solve of the prepared method, not its preparation."""
+def agreement_summary(agreements: dict, min_confidence: float = 0.4) -> tuple[float, int, int]:
+    """``(rms offset px, measured, total)`` of the pairs' image agreement
+    (:mod:`asapcore.agreement`): how far the warped modern edges lie from the vintage ones
+    along the line pairs, over the pairs whose edge is clear enough to measure."""
+    good = [a.offset for a in agreements.values() if a.measured and a.confidence >= min_confidence]
+    rms = math.sqrt(sum(o * o for o in good) / len(good)) if good else math.nan
+    return rms, len(good), len(agreements)
+
+
+def tile_label(name: str, result, agreement=None) -> str:
+    """``"AAAP\\nsolve 12 ms \u00b7 edges 0.4 px"``: the solve of the prepared method (not its
+    preparation) and the RMS image agreement of the line pairs when measured."""
     label = registry.spec(name).label
     if result is None or not result.ok:
         return f"{label}\n{'failed' if result is not None else '...'}"
     ms = getattr(result.warp, "solve_time_ms", math.nan)
     if not math.isfinite(ms):
         ms = result.solve_ms
-    return f"{label}\nsolve {ms:.0f} ms"
+    text = f"{label}\nsolve {ms:.0f} ms"
+    if agreement is not None and agreement[1]:
+        text += f" \u00b7 edges {agreement[0]:.2f} px"
+    return text
 
 
-def compare_job(session, moving, reference_size, names, tiles: "queue.Queue", tile_pixels: int = TILE_PIXELS):
-    """The job function: solve and render each method, putting ``(name, SolveResult)`` on ``tiles``."""
+def compare_job(session, moving, reference, names, tiles: "queue.Queue", tile_pixels: int = TILE_PIXELS):
+    """The job function: solve and render each method and measure its image agreement, putting
+    ``(name, SolveResult, agreement summary or None)`` on ``tiles``."""
+    from asapcore.agreement import pair_agreements, to_grey
+
     def work(progress, cancelled):
         display = moving.bgra if moving.bgra is not None else moving.display
         factor = moving.bgra_factor if moving.bgra is not None else 1.0
+        greys = None
         for k, name in enumerate(names):
             if cancelled():
                 return k
-            request = SolveRequest(k, 0, session_with_method(session, name), (moving.width, moving.height),
-                                   reference_size, display, tile_pixels, moving_factor=factor)
-            tiles.put((name, Solver().run(request, cancel=cancelled)))
+            s = session_with_method(session, name)
+            request = SolveRequest(k, 0, s, (moving.width, moving.height), (reference.width, reference.height),
+                                   display, tile_pixels, moving_factor=factor)
+            result = Solver().run(request, cancel=cancelled)
+            agreement = None
+            if result.ok:
+                if greys is None:
+                    greys = (to_grey(reference.display), to_grey(moving.display))
+                try:
+                    agreement = agreement_summary(pair_agreements(*greys, result.warp, s.line_pairs, cancelled))
+                except Exception:  # a figure, not the result: the tile shows without it
+                    agreement = None
+            tiles.put((name, result, agreement))
             progress((k + 1) / len(names))
         return len(names)
 
@@ -98,6 +126,7 @@ class CompareDialog(QDialog):
         self._job: Job | None = None
         self._tiles: "queue.Queue" = queue.Queue()
         self.results: dict = {}
+        self.agreements: dict = {}
         self.buttons: dict[str, QToolButton] = {}
 
         self.methods = QListWidget()
@@ -157,7 +186,7 @@ class CompareDialog(QDialog):
             return
         names = self.chosen_names()
         self._clear_tiles()
-        self.results = {}
+        self.results, self.agreements = {}, {}
         if not names:
             self.status.setText("Tick at least one method.")
             return
@@ -168,7 +197,7 @@ class CompareDialog(QDialog):
             self._add_tile(k, name)
         ref = self._reference
         self._tiles = queue.Queue()
-        work = compare_job(m.session, m.photos["moving"], (ref.width, ref.height), names, self._tiles)
+        work = compare_job(m.session, m.photos["moving"], ref, names, self._tiles)
         self._job = Job(work, name="compare")
         self._job.progressed.connect(self._drain, Qt.ConnectionType.QueuedConnection)
         self._job.succeeded.connect(lambda job, value: self._finished(job), Qt.ConnectionType.QueuedConnection)
@@ -188,11 +217,12 @@ class CompareDialog(QDialog):
     def _drain(self, fraction=None) -> None:
         while True:
             try:
-                name, result = self._tiles.get_nowait()
+                name, result, agreement = self._tiles.get_nowait()
             except queue.Empty:
                 break
             self.results[name] = result
-            self._show_tile(name, result)
+            self.agreements[name] = agreement
+            self._show_tile(name, result, agreement)
         self.status.setText(f"Rendered {len(self.results)} of {len(self._names)}")
 
     def _finished(self, job) -> None:
@@ -250,18 +280,23 @@ class CompareDialog(QDialog):
         self.buttons[name] = b
         self._mark_current()
 
-    def _show_tile(self, name: str, result) -> None:
+    def _show_tile(self, name: str, result, agreement=None) -> None:
         b = self.buttons.get(name)
         if b is None:
             return
-        b.setText(tile_label(name, result))
+        b.setText(tile_label(name, result, agreement))
         if not result.ok:
             b.setToolTip(f"{registry.spec(name).summary}\n\n{result.error}")
             return
         b.setIcon(QPixmap.fromImage(self._composite(result)))
         total = f"{result.solve_ms:.0f} ms with preparing the method" if math.isfinite(result.solve_ms) else ""
         residual = getattr(result.warp, "max_residual", math.nan)
-        b.setToolTip(f"{registry.spec(name).summary}\n{total}\nlargest residual {residual:.2f} px")
+        edges = ""
+        if agreement is not None:
+            edges = (f"\nimage agreement: the warped edges lie {agreement[0]:.2f} px (RMS) from the vintage ones "
+                     f"along {agreement[1]} of {agreement[2]} line pairs" if agreement[1]
+                     else "\nimage agreement: no clear common edge along the line pairs")
+        b.setToolTip(f"{registry.spec(name).summary}\n{total}\nlargest residual {residual:.2f} px{edges}")
 
     def _composite(self, result) -> QImage:
         """The warped moving photo over the reference, both at the tile's scale."""

@@ -93,10 +93,14 @@ def test_compare_view_from_the_menu_renders_each_method_and_a_click_adopts_it(qt
         assert result.ok, (name, result.error)
         assert not button.icon().isNull()
         label = button.text()
-        assert label.startswith(methods.spec(name).label) and "solve" in label and label.endswith("ms")
+        assert label.startswith(methods.spec(name).label) and "solve" in label and label.endswith(" px")
+        rms, measured, total = dialog.agreements[name]
+        assert total == 4 and measured >= 2 and f"edges {rms:.2f} px" in label
         pictures[name] = result.overlay[..., :3].astype(int)
-    # different methods give different pictures
+    # different methods give different pictures; on this planar facade (the moving photo is a
+    # homography of the reference) the homography's edges agree at least as well as ASAP's
     assert np.abs(pictures["asap"] - pictures["homography"]).mean() > 1.0
+    assert dialog.agreements["homography"][0] <= dialog.agreements["asap"][0] + 0.05
     # the session's method is the one marked; a click on another adopts it, one undoable edit
     assert dialog.buttons["aaap"].isChecked()
     n = window.undo_stack.count()
