@@ -195,7 +195,12 @@ class _Prepared:
         self.image_size = image_size
 
     def solve(self, pairs, points=()) -> Transform:
-        t = self.inner.solve(list(pairs), list(points))
+        # small dense algebra: multi-threaded BLAS only adds hand-over cost, and under load
+        # (the GUI rendering, other processes) it made a homography fit 100x slower (2 -> 250 ms)
+        from ..solver import _single_thread_blas
+
+        with _single_thread_blas():
+            t = self.inner.solve(list(pairs), list(points))
         t.image_size = self.image_size
         return t
 

@@ -142,7 +142,7 @@ class APAPMethod:
             def fn(v):
                 return apply_homography(H_global, np.asarray(v, dtype=float).reshape(-1, 2))
         else:
-            outer = A[:, :, None] * A[:, None, :]  # (rows, 9, 9)
+            outer = (A[:, :, None] * A[:, None, :]).reshape(len(A), 81)  # (rows, 9 x 9)
             back = np.linalg.inv(Td)
             sig2 = self.sigma**2
 
@@ -153,7 +153,7 @@ class APAPMethod:
                     vv = v[lo : lo + chunk]
                     d2 = np.sum((vv[:, None, :] - where[None]) ** 2, axis=2)
                     w = np.maximum(np.exp(-d2 / sig2), self.gamma)
-                    M = np.einsum("nr,rij->nij", w * w, outer)
+                    M = ((w * w) @ outer).reshape(-1, 9, 9)  # one matrix product (BLAS), not einsum
                     _, vecs = np.linalg.eigh(M)
                     Hn = vecs[:, :, 0].reshape(-1, 3, 3)
                     H = back @ Hn @ Ts
@@ -161,7 +161,11 @@ class APAPMethod:
                     out[lo : lo + chunk] = q[:, :2] / q[:, 2:3]
                 return out
 
-        out = LatticeTransform(fn, self.image_size, self.tolerance, method="apap", params=params,
+        # Zaragoza et al. fit one homography per cell of a 100 x 100 grid; a lattice of at most
+        # 128 cells along the long side, without local refinement, is that resolution (each fit
+        # is a 9 x 9 eigenproblem, the cost of the method)
+        out = LatticeTransform(fn, self.image_size, self.tolerance, start_cells=64, max_cells=128, refine=1,
+                               method="apap", params=params,
                                info={"rows": len(A), "ignored": len(lines) - len(used), "model": model})
         res = constraint_residuals(out, [*used, *pts], self.image_size)
         return out._with_report(residuals=res, solve_time_ms=(time.perf_counter() - t0) * 1e3)

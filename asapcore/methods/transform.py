@@ -317,7 +317,8 @@ def _lattice_error(fn, warp: Warp, singular=np.zeros((0, 2)), radius: float = 0.
 
     MLS with segments has unbounded derivatives at segment endpoints, so no uniform lattice
     meets a tolerance right there; the bound is stated outside a radius of two lattice
-    spacings around them, and the error inside is reported as well.
+    spacings around them, and where the map lands within a photo's size of the frame; the
+    error everywhere is reported as well.
     """
     g = warp.grid
     cs = g.cell_size
@@ -326,8 +327,13 @@ def _lattice_error(fn, warp: Warp, singular=np.zeros((0, 2)), radius: float = 0.
     x0, y0, x1, y1 = g.extent
     p = np.concatenate(probes)[: g.n_vertices]
     p = p.reshape(g.ny + 1, g.nx + 1, 2)[:-1, :-1].reshape(-1, 2)  # one per cell, in cell order
-    err = np.linalg.norm(fn(p) - warp(p), axis=1)
-    far = np.ones(len(p), dtype=bool)
+    mapped = fn(p)
+    err = np.linalg.norm(mapped - warp(p), axis=1)
+    # the bound is stated where the map lands within a photo's size of the frame: far outside
+    # (near a homography's vanishing line) an error of pixels is a tiny relative one, never shown
+    x0, y0, x1, y1 = g.extent
+    w, h = x1 - x0, y1 - y0
+    far = np.all((mapped >= [x0 - w, y0 - h]) & (mapped <= [x1 + w, y1 + h]), axis=1)
     for s in singular:
         far &= np.sum((p - s) ** 2, axis=1) > radius * radius
     return (float(np.nanmax(err[far])) if far.any() else 0.0), float(np.nanmax(err)), err
