@@ -360,3 +360,23 @@ def test_collapse_check_judges_any_transform():
 
     flat = Warp(g.grid_warp.grid, np.zeros_like(g.grid_warp.vertices) + 5.0)
     assert "collapses" in collapse_reason(GridTransform(flat))
+
+
+@pytest.mark.parametrize("name", list(methods.names()))
+def test_zero_length_segments_are_refused_by_every_method(name):
+    from asapcore.errors import ConstraintError
+
+    good = LinePair(((10, 200), (300, 250)), ((12, 205), (305, 240)), id=2)
+    for bad in (LinePair(((10, 10), (200, 20)), ((15, 15), (15, 15)), id=1),
+                LinePair(((30, 30), (30, 30)), ((15, 15), (40, 40)), id=1)):
+        with pytest.raises(ConstraintError, match="constraint 1: the .* segment has zero length"):
+            methods.solve(name, SIZE, [bad, good])
+
+
+@pytest.mark.parametrize("name", ["aaap", "tri-asap", "aaap-h"])
+def test_contradictory_constraints_are_named_in_conflicts(name):
+    pairs = [PointPair((100, 100), (110, 105), id=1), PointPair((100, 100), (150, 105), id=2),
+             LinePair(((10, 200), (300, 250)), ((12, 205), (305, 240)), id=3)]
+    t = methods.solve(name, SIZE, pairs)
+    assert set(t.conflicts) == {1, 2}
+    assert abs(t.conflicts[1] - 20.0) < 1e-3  # each pulled 20 px from its target (half of 40)

@@ -198,7 +198,9 @@ class _Prepared:
         # small dense algebra: multi-threaded BLAS only adds hand-over cost, and under load
         # (the GUI rendering, other processes) it made a homography fit 100x slower (2 -> 250 ms)
         from ..solver import _single_thread_blas
+        from .transform import check_segments
 
+        check_segments([*pairs, *points])
         with _single_thread_blas():
             t = self.inner.solve(list(pairs), list(points))
         t.image_size = self.image_size

@@ -483,6 +483,20 @@ def constraint_residuals(fn: Callable[[np.ndarray], np.ndarray], constraints, im
     return out
 
 
+def check_segments(items) -> None:
+    """Refuse zero-length segments (moving, and reference for the two-sided kinds) with the
+    engine's message, for every method alike."""
+    from ..constraints import DIRECTION_KINDS
+
+    for c in items:
+        if not isinstance(c, LinePair) or not c.enabled:
+            continue
+        sides = [("moving", c.moving)] + ([("reference", c.reference)] if c.kind not in DIRECTION_KINDS else [])
+        for side, (a, b) in sides:
+            if math.hypot(b[0] - a[0], b[1] - a[1]) < 1e-6:
+                raise ConstraintError(f"constraint {c.id}: the {side} segment has zero length", (c.id,))
+
+
 def split_constraints(items) -> tuple[list, list]:
     """The enabled line pairs and point pairs of ``items`` (ids filled in), in two lists."""
     items = check_ids(items)
