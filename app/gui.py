@@ -75,19 +75,16 @@ def _install_excepthook(window) -> None:
     """An unexpected error: save the work to a recovery file, then say so in plain words."""
     from PySide6.QtWidgets import QMessageBox
 
-    from . import core
-
     def hook(exc_type, exc, tb):
         logging.getLogger("rephoto").error("".join(traceback.format_exception(exc_type, exc, tb)))
         saved = ""
-        session = getattr(window.model, "session", None)
-        if session is not None:
-            try:
-                path = _recovery_path()
-                core.save_session(session, path)
-                saved = f"\n\nYour work was saved to {path}."
-            except Exception as save_exc:  # the report must still reach the user
-                saved = f"\n\n(The work could not be saved to a recovery file: {save_exc})"
+        autosave = getattr(window, "autosave", None)
+        if autosave is not None and window.model.dirty:
+            # the window's own recovery file: offered back at the next start if this one dies
+            if autosave.write_now():
+                saved = f"\n\nYour work was saved to {autosave.store.recovery_path}."
+            else:
+                saved = f"\n\n(The work could not be saved to a recovery file: {autosave.last_error})"
         QMessageBox.critical(window, "Something went wrong",
                              f"An unexpected error happened: {exc}{saved}\n\nThe session is still open.")
 
@@ -111,16 +108,15 @@ def _quit_on_sigint(app, window) -> None:
 
     from PySide6.QtCore import QTimer
 
-    from . import core
-
     def quit_now() -> None:
         if window.model.dirty:
-            try:
-                path = _recovery_path()
-                core.save_session(window.model.session, path)
-                print(f"rephoto: interrupted; your unsaved work is in {path}", file=sys.stderr)
-            except Exception as exc:  # quitting must not fail
-                print(f"rephoto: interrupted; the work could not be saved: {exc}", file=sys.stderr)
+            # the window's recovery file, kept on this close and offered back at the next start
+            if window.autosave.write_now(keep=True):
+                print(f"rephoto: interrupted; your unsaved work is in {window.autosave.store.recovery_path}",
+                      file=sys.stderr)
+            else:
+                print(f"rephoto: interrupted; the work could not be saved: {window.autosave.last_error}",
+                      file=sys.stderr)
         else:
             print("rephoto: interrupted", file=sys.stderr)
         window.interrupted = True
@@ -179,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         _install_excepthook(window)
         _quit_on_sigint(app, window)
         window.show()
-        if args.session:
+        restored = window.autosave.offer_restore() if not args.selftest else False  # after a crash or a kill
+        if args.session and not (restored and window.model.path == os.path.abspath(args.session)):
             window.open_session(args.session)
         if args.selftest:
             QTimer.singleShot(300, window.close)

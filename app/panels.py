@@ -26,6 +26,7 @@ from asapcore import LinePair
 from asapcore.constraints import BORDER_CONDITIONS
 from asapcore import methods as registry
 from asapcore.energy import PRESETS, preset
+from asapcore.limits import MAX_CELLS
 from asapcore.methods.for_session import method_with
 
 from . import edits
@@ -269,7 +270,7 @@ class MethodPanel(QWidget):
         form.addRow("Alpha", self.alpha_label)
         self.cells = QSpinBox()
         self.cells.setObjectName("cells_spin")
-        self.cells.setRange(4, 400)
+        self.cells.setRange(4, MAX_CELLS)
         self.cells.setKeyboardTracking(False)
         self.cells.setToolTip("Grid cells along the long side of the moving photo")
         form.addRow("Grid cells", self.cells)

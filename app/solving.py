@@ -17,7 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from asapcore import Grid, Warp, Warper, methods
-from asapcore.errors import RephotoError
+from asapcore.errors import ConstraintConflict, RephotoError
 from asapcore.methods.for_session import registry_call
 from asapcore.methods.transform import ScaledTransform
 
@@ -168,7 +168,10 @@ class Solver:
         pairs = [*session.line_pairs, *session.point_pairs]
         if uses_engine(session.method):
             warper, rebuilt = self.warper_for(session, moving_size)
-            return warper.solve(pairs), rebuilt
+            session.check_limits(warper.grid, photos=False)  # memory of the solve, before it
+            # strict: contradicting pairs are reported (which ones, in red) and the last warp that
+            # worked stays on screen, rather than a least-squares compromise shown as if it held
+            return warper.solve(pairs, strict=True), rebuilt
         name, params = registry_call(session.method)
         key = ("registry", tuple(moving_size), name, tuple(sorted(params.items())))
         rebuilt = key != self._key
@@ -177,7 +180,16 @@ class Solver:
             self._warper = methods.prepare(name, moving_size, **params)
             self._key = key
             self.rebuilds += 1
-        return self._warper.solve(pairs), rebuilt
+        grid = getattr(self._warper, "grid", None)
+        if grid is not None:
+            session.check_limits(grid, photos=False)
+        warp = self._warper.solve(pairs)
+        if warp.conflicts:  # as strict as the engine's path: name the pairs, keep the last good warp
+            ids = tuple(warp.conflicts)
+            miss = max(warp.conflicts.values())
+            raise ConstraintConflict(f"constraints {', '.join(map(str, ids))} cannot all hold at once "
+                                     f"(they disagree by {miss:.3g} px)", ids, miss)
+        return warp, rebuilt
 
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
         key = warper_key(session, moving_size)
@@ -197,6 +209,9 @@ class Solver:
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
             warp, rebuilt = self.solve(session, request.moving_size)
+        except MemoryError:
+            return SolveResult(**base, error="Not enough memory to solve these lines; use fewer cells or lines.",
+                               solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
         except RephotoError as exc:
             return SolveResult(**base, error=str(exc), error_ids=tuple(getattr(exc, "ids", ())),
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())

@@ -9,6 +9,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -79,6 +80,11 @@ def _load(path: str, method: str | None = None, beta: float | None = None, param
     from . import session as sessions
 
     s = sessions.load(path)
+    for role, photo in s.missing.items():
+        if os.path.lexists(photo):  # there, but a folder, a FIFO, a device, a dangling link
+            from .limits import check_regular_file
+
+            check_regular_file(photo)
     if s.missing:
         names = ", ".join(f"the {role} photo {p}" for role, p in s.missing.items())
         raise CliError(f"cannot find {names} (open the session in the app to relink it)")
@@ -130,12 +136,13 @@ def _solve(s):
 
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
-    from .photo_io import image_size, read_image
+    from .limits import photo_size
+    from .photo_io import read_image
     from .render import render
 
     warp = _solve(s)
     moving = read_image(s.moving_path)
-    width, height = image_size(s.reference_path)
+    width, height = photo_size(s.reference_path, "reference")
     progress = None
     if stream.isatty() and width * height > PROGRESS_PIXELS:
         progress = _progress_bar(stream, "rendering")
@@ -232,6 +239,7 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
 
 def cmd_info(args, out_stream, err_stream) -> int:
     s = _load_args(args)
+    s.check_limits()
     from .energy import PRESETS
 
     if not (s.method.name in PRESETS or s.method.name == "mean-value") or s.method.params:
@@ -299,7 +307,8 @@ def _info_of_transform(s, args, out_stream) -> int:
 
 
 def cmd_export_mesh(args, out_stream, err_stream) -> int:
-    from .photo_io import atomic_write, image_size
+    from .limits import photo_size
+    from .photo_io import atomic_write
     from .render import sample_map
 
     s = _load_args(args)
@@ -326,8 +335,8 @@ def cmd_export_mesh(args, out_stream, err_stream) -> int:
         atomic_write(out, lambda f: f.write(text))
         print(f"wrote {out} ({g.n_vertices} vertices)", file=out_stream)
         return 0
-    width, height = image_size(s.reference_path)
-    mw, mh = image_size(s.moving_path)
+    width, height = photo_size(s.reference_path, "reference")
+    mw, mh = photo_size(s.moving_path, "moving")
     map_x, map_y, mask = sample_map(warp, (height, width), "exact", image_shape=(mh, mw))
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
 
@@ -406,9 +415,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quick", action="store_true", help="two pairs, one small scene, 4 and 8 lines (seconds)")
     ev.add_argument("--output-dir", help="where evaluation.csv/.md go (default: the checkout's resources/figures)")
     ev.add_argument("--seed", type=int, default=0, help="other held-out points and noise draws (files get a -seedN suffix)")
+    ev.add_argument("--overwrite", action="store_true", help="replace existing tables in --output-dir")
     ex = sub.add_parser("experiments", help="the paper's figures and numbers as PNGs and results.md")
     ex.add_argument("outdir", help="folder to write into (created if missing)")
     ex.add_argument("--quick", action="store_true", help="smaller grids and renders (seconds)")
+    ex.add_argument("--overwrite", action="store_true", help="replace figures already in OUTDIR")
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
     demo.add_argument("--overwrite", action="store_true", help="replace an existing output file")
@@ -481,6 +492,9 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
     except KeyboardInterrupt:
         print("rephoto: interrupted", file=err_stream)
         return 130
+    except MemoryError:
+        print("rephoto: not enough memory for this; use fewer cells, fewer lines or smaller photos", file=err_stream)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -2,9 +2,10 @@
 from __future__ import annotations
 
 from ..constraints import BORDER_CONDITIONS
+from ..limits import MAX_CELLS
 from . import MethodSpec, Param, register
 
-CELLS = Param("cells", "int", 60, "cells along the long side of the moving photo", 1, 1000)
+CELLS = Param("cells", "int", 60, "cells along the long side of the moving photo", 1, MAX_CELLS)
 BORDER = Param("border", "choice", "free", "border condition", choices=BORDER_CONDITIONS)
 SAMPLES = Param("samples_per_cell", "float", 1.0, "line samples per cell crossed", 0.05, 20)
 PRECISION = Param("precision", "precision", None, "line precision in px (None/exact: the lines hold exactly)")
