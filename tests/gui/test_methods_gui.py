@@ -134,3 +134,26 @@ def test_compare_view_choice_of_methods_and_shortcut(qtbot, window, photos):
     qtbot.waitUntil(lambda: not dialog.running and len(dialog.results) == 2, timeout=120000)
     assert set(dialog.buttons) == {"reference", "mls-rigid", "tps"} and all(r.ok for r in dialog.results.values())
     dialog.close()
+
+
+def test_a_registry_method_reports_contradicting_pairs_like_the_engine(qtbot, window, photos):
+    from dataclasses import replace
+
+    from asapcore import PointPair
+
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    panel = window.method_panel
+    panel.method.setCurrentIndex(panel.method.findData("tri-asap"))
+    wait_for_state(qtbot, window)
+    good = window.model.good_result
+    assert good.ok
+    before = window.model.session
+    p = moving_point((250, 200))
+    conflict = replace(before, point_pairs=(PointPair(p, (250, 200), id=8), PointPair(p, (270, 210), id=9)))
+    window.commit(before, conflict, "conflict")
+    qtbot.waitUntil(lambda: window.model.result is not None and window.model.result.session is conflict, timeout=20000)
+    assert not window.model.result.ok
+    assert set(window.model.result.error_ids) >= {8, 9}
+    assert window.model.good_result is good
+    window.undo()
+    wait_for_state(qtbot, window)
