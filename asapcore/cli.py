@@ -155,7 +155,15 @@ def _warped(s, args, stream) -> tuple:
 def cmd_warp(args, out_stream, err_stream) -> int:
     from .photo_io import write_image
 
-    s = _load_args(args)
+    s = _load(args.session, None, args.beta) if args.method == "homography" else None
+    if s is None or s.mode != "perspective":
+        # a rephoto session: every method of the registry, the homography among them
+        s = _load_args(args)
+    if s.mode == "perspective":
+        # the perspective mode's own answers (--method homography: its global correction)
+        from .perspective_cli import cmd_warp_perspective
+
+        return cmd_warp_perspective(s, args, out_stream, err_stream, _check_output)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
     warp, moving, image, mask = _warped(s, args, err_stream)
     _refuse_empty(warp, mask)
@@ -410,6 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     em = with_session(sub.add_parser("export-mesh", help="the deformed grid (.json) and a displacement map (.npz)"))
     em.add_argument("-o", "--output", required=True, help="mesh.json or mesh.npz")
     em.add_argument("--overwrite", action="store_true")
+    from .perspective_cli import add_new_parser
+
+    add_new_parser(sub)
     ev = sub.add_parser("evaluate", help="every method against ground-truth pairs and parallax scenes")
     ev.add_argument("datadir", help="the data folder (hpatches_v_dogman, oxford_graf, cmp_homogr_subset)")
     ev.add_argument("--quick", action="store_true", help="two pairs, one small scene, 4 and 8 lines (seconds)")
@@ -464,6 +475,10 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             return cmd_export_mesh(args, out_stream, err_stream)
         if args.command == "methods":
             return cmd_methods(out_stream)
+        if args.command == "new":
+            from .perspective_cli import cmd_new
+
+            return cmd_new(args, out_stream, err_stream)
         if args.command == "evaluate":
             from .evaluation import run as evaluation
 
