@@ -7,6 +7,7 @@ SuperLU here: 0.27 ms vs 1.05 ms for one right-hand side at 61^2 vertices, 9 ms 
 from __future__ import annotations
 
 import atexit
+import threading
 import weakref
 
 import numpy as np
@@ -24,6 +25,10 @@ except ImportError:  # pragma: no cover
 
 
 _LIVE: "weakref.WeakSet[SPDFactor]" = weakref.WeakSet()
+#: CHOLMOD calls are serialised across threads: with the live worker and a second job (the
+#: compare view, an export) factoring and solving at once, the test suite crashed in cholespy
+#: (a segfault in a solve, an abort); one lock costs nothing when only one thread solves
+_CHOLMOD_LOCK = threading.RLock()  # re-entrant: a collection may free a factor inside a locked call
 
 
 @atexit.register
@@ -46,14 +51,23 @@ class SPDFactor:
         if self.backend == "cholmod":
             if not HAVE_CHOLMOD:
                 raise RuntimeError("cholespy is not installed")
-            self._solver = CholeskySolverD(
-                self.n, k.row.astype(np.int32), k.col.astype(np.int32), k.data.astype(np.float64), MatrixType.COO
-            )
+            with _CHOLMOD_LOCK:
+                self._solver = CholeskySolverD(
+                    self.n, k.row.astype(np.int32), k.col.astype(np.int32), k.data.astype(np.float64), MatrixType.COO
+                )
             _LIVE.add(self)
         elif self.backend == "superlu":
             self._lu = spla.splu(k.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
         else:
             raise ValueError(f"unknown backend {backend!r}")
+
+    def __del__(self):
+        # freeing the factor is a CHOLMOD call too: under the lock, whichever thread collects it
+        solver = getattr(self, "_solver", None)
+        if solver is not None:
+            with _CHOLMOD_LOCK:
+                self._solver = None
+                del solver
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         b = np.ascontiguousarray(rhs, dtype=np.float64)
@@ -65,6 +79,7 @@ class SPDFactor:
             if self._solver is None:
                 raise RuntimeError("the factorisation was released at interpreter exit")
             x = np.zeros_like(b)
-            self._solver.solve(b, x)
+            with _CHOLMOD_LOCK:
+                self._solver.solve(b, x)
             return x
         return self._lu.solve(b)
