@@ -17,7 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from asapcore import Grid, Warp, Warper, methods
-from asapcore.errors import ConstraintConflict, RephotoError
+from asapcore.errors import RephotoError
 from asapcore.methods.for_session import registry_call
 from asapcore.methods.transform import ScaledTransform
 
@@ -107,6 +107,14 @@ class SolveResult:
         return self.error is None
 
     @property
+    def conflict_ids(self) -> set:
+        """Pairs to mark: those a failed solve names, or those the warp meets only in least squares."""
+        ids = set(self.error_ids) if not self.ok else set()
+        if self.warp is not None:
+            ids |= set(getattr(self.warp, "conflicts", {}))
+        return ids
+
+    @property
     def max_residual(self) -> float:
         return self.warp.max_residual if self.warp is not None else math.nan
 
@@ -169,9 +177,9 @@ class Solver:
         if uses_engine(session.method):
             warper, rebuilt = self.warper_for(session, moving_size)
             session.check_limits(warper.grid, photos=False)  # memory of the solve, before it
-            # strict: contradicting pairs are reported (which ones, in red) and the last warp that
-            # worked stays on screen, rather than a least-squares compromise shown as if it held
-            return warper.solve(pairs, strict=True), rebuilt
+            # not strict (issue 8): contradicting pairs are met in least squares and that warp is
+            # shown, never a blank one; warp.conflicts marks them in red and the status bar says so
+            return warper.solve(pairs), rebuilt
         name, params = registry_call(session.method)
         key = ("registry", tuple(moving_size), name, tuple(sorted(params.items())))
         rebuilt = key != self._key
@@ -183,13 +191,8 @@ class Solver:
         grid = getattr(self._warper, "grid", None)
         if grid is not None:
             session.check_limits(grid, photos=False)
-        warp = self._warper.solve(pairs)
-        if warp.conflicts:  # as strict as the engine's path: name the pairs, keep the last good warp
-            ids = tuple(warp.conflicts)
-            miss = max(warp.conflicts.values())
-            raise ConstraintConflict(f"constraints {', '.join(map(str, ids))} cannot all hold at once "
-                                     f"(they disagree by {miss:.3g} px)", ids, miss)
-        return warp, rebuilt
+        # as the engine's path: a least-squares warp with warp.conflicts naming the pairs
+        return self._warper.solve(pairs), rebuilt
 
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
         key = warper_key(session, moving_size)

@@ -134,13 +134,26 @@ def _solve(s):
         raise CliError(str(exc)) from None
 
 
+def _solved(s, args, err_stream, warper=None):
+    """Solve the session; contradicting pairs get a one-line warning, or exit 2 with --strict."""
+    warp = s.solve(warper) if warper is not None else _solve(s)  # the registry: any method
+    if warp.conflicts:
+        worst = sorted(warp.conflicts, key=lambda i: -warp.conflicts[i])
+        names = ", ".join(f"{i} ({warp.conflicts[i]:.2g} px)" for i in worst)
+        line = f"pairs {names} contradict each other; they are met in the least-squares sense"
+        if getattr(args, "strict", False):
+            raise CliError(f"{line} (--strict: nothing written)")
+        print(f"rephoto: warning: {line}", file=err_stream)
+    return warp
+
+
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
     from .limits import photo_size
     from .photo_io import read_image
     from .render import render
 
-    warp = _solve(s)
+    warp = _solved(s, args, stream)
     moving = read_image(s.moving_path)
     width, height = photo_size(s.reference_path, "reference")
     progress = None
@@ -238,7 +251,7 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
                 pts = _read_points(f, args.points)
         except OSError as exc:
             raise CliError(f"cannot read {args.points}: {exc.strerror or exc}") from None
-    warp = _solve(s)
+    warp = _solved(s, args, err_stream)
     mapped = warp.inverse(pts) if args.inverse else warp(pts)
     for x, y in mapped:
         out_stream.write("nan,nan\n" if not np.isfinite(x) else f"{x:.4f},{y:.4f}\n")
@@ -255,7 +268,7 @@ def cmd_info(args, out_stream, err_stream) -> int:
     t0 = time.perf_counter()
     warper = s.warper()
     build_ms = (time.perf_counter() - t0) * 1e3
-    warp = warper.solve(s.enabled_pairs())
+    warp = _solved(s, args, err_stream, warper)
     m = s.method
     w = out_stream.write
     w(f"session    {args.session}\n")
@@ -278,6 +291,8 @@ def cmd_info(args, out_stream, err_stream) -> int:
         w(f"  {str(p.id):>6}  {kind:<10} {'yes' if p.enabled else 'no':<7} "
           f"{'-' if res is None else f'{res:.2e}':>12}\n")
     w(f"largest residual {warp.max_residual:.2e} px\n")
+    if warp.conflicts:
+        w("conflicts  " + ", ".join(f"{i}: {v:.3g} px" for i, v in warp.conflicts.items()) + "\n")
     return 0
 
 
@@ -322,7 +337,7 @@ def cmd_export_mesh(args, out_stream, err_stream) -> int:
     s = _load_args(args)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session),
                         kinds=("mesh",))
-    warp = _solve(s).grid_warp
+    warp = _solved(s, args, err_stream).grid_warp
     if warp is None:
         raise CliError(f"the method {s.method.name!r} has no quad mesh to export; use a grid method (aaap, asap, aaap-h ...)")
     _refuse_empty(warp, None)
@@ -396,6 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "'rephoto methods' lists them)")
         p.add_argument("--precision", metavar="PX",
                        help="line precision in px for the grid methods ('exact' or a number: soft lines)")
+        p.add_argument("--strict", action="store_true",
+                       help="exit 2 when pairs contradict each other instead of warning and writing the result")
         return p
 
     def with_output(p, default_quality=95):

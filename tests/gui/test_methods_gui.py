@@ -136,7 +136,7 @@ def test_compare_view_choice_of_methods_and_shortcut(qtbot, window, photos):
     dialog.close()
 
 
-def test_a_registry_method_reports_contradicting_pairs_like_the_engine(qtbot, window, photos):
+def test_a_registry_method_names_contradicting_pairs_like_the_engine(qtbot, window, photos):
     from dataclasses import replace
 
     from asapcore import PointPair
@@ -152,8 +152,8 @@ def test_a_registry_method_reports_contradicting_pairs_like_the_engine(qtbot, wi
     conflict = replace(before, point_pairs=(PointPair(p, (250, 200), id=8), PointPair(p, (270, 210), id=9)))
     window.commit(before, conflict, "conflict")
     qtbot.waitUntil(lambda: window.model.result is not None and window.model.result.session is conflict, timeout=20000)
-    assert not window.model.result.ok
-    assert set(window.model.result.error_ids) >= {8, 9}
-    assert window.model.good_result is good
+    result = window.model.result
+    # as the engine's path (issue 8): the least-squares warp is shown, the pairs named
+    assert result.ok and set(result.warp.conflicts) == {8, 9} and result.conflict_ids >= {8, 9}
     window.undo()
     wait_for_state(qtbot, window)
