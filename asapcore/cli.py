@@ -46,7 +46,37 @@ def _progress_bar(stream: TextIO, label: str) -> Callable[[float], None]:
     return report
 
 
-def _load(path: str, method: str | None = None, beta: float | None = None):
+def _load_args(args):
+    """The session of ``args.session`` with the method options applied."""
+    return _load(args.session, args.method, args.beta, getattr(args, "param", None), getattr(args, "precision", None))
+
+
+def _method_options(s, method, params, precision):
+    """``--method`` (any registered method), ``--param KEY=VALUE`` and ``--precision``."""
+    from . import methods
+    from .methods.for_session import method_with
+
+    values = {}
+    for item in params or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise CliError(f"--param expects KEY=VALUE, got {item!r}")
+        values[key.strip()] = value.strip()
+    if precision is not None:
+        values["precision"] = precision
+    name = method if method is not None else (s.method.name if s.method.name in methods.names() else "aaap")
+    try:
+        checked = {k: methods.spec(name).param(k).check(v) for k, v in values.items()}
+    except KeyError as exc:
+        known = ", ".join(p.name for p in methods.spec(name).params) or "none"
+        raise CliError(f"method {name!r} has no parameter {exc.args[0]!r}; its parameters: {known}") from None
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    return dataclasses.replace(s, method=method_with(s.method, name, **checked))
+
+
+def _load(path: str, method: str | None = None, beta: float | None = None, params=None, precision=None):
+    from . import methods
     from . import session as sessions
 
     s = sessions.load(path)
@@ -58,6 +88,11 @@ def _load(path: str, method: str | None = None, beta: float | None = None):
     if s.missing:
         names = ", ".join(f"the {role} photo {p}" for role, p in s.missing.items())
         raise CliError(f"cannot find {names} (open the session in the app to relink it)")
+    if method is not None and method not in methods.names() and method != "mean-value":
+        raise CliError(f"unknown method {method!r}; known: {', '.join(methods.names())}, mean-value")
+    if (method is not None and method in methods.names()) or params or precision is not None:
+        s = _method_options(s, method, params, precision)
+        method = None
     if method is not None:
         s = dataclasses.replace(
             s,
@@ -79,14 +114,29 @@ def _check_output(out: Path, overwrite: bool, inputs, kinds=("image",)) -> Path:
 
 def _refuse_empty(warp, mask) -> None:
     """A collapsed warp or an empty render is not a result: say so instead of writing it."""
-    from .degenerate import check_warp
+    from .degenerate import DegenerateWarp, check_warp
+    from .warp import Warp
 
-    check_warp(warp, mask)
+    grid = warp if isinstance(warp, Warp) else getattr(warp, "grid_warp", None)  # a method's transform
+    if grid is not None:
+        check_warp(grid, mask)
+    elif mask is not None and not mask.any():
+        raise DegenerateWarp("the warped photo covers no pixel of the reference frame")
+
+
+def _solve(s):
+    """The session's transform from the method registry (the quad grid's Warp behind the presets)."""
+    from .methods.for_session import solve_session
+
+    try:
+        return solve_session(s)
+    except ValueError as exc:  # a method parameter out of range, from the registry
+        raise CliError(str(exc)) from None
 
 
 def _solved(s, args, err_stream, warper=None):
     """Solve the session; contradicting pairs get a one-line warning, or exit 2 with --strict."""
-    warp = s.solve(warper) if warper is not None else s.solve()
+    warp = s.solve(warper) if warper is not None else _solve(s)  # the registry: any method
     if warp.conflicts:
         worst = sorted(warp.conflicts, key=lambda i: -warp.conflicts[i])
         names = ", ".join(f"{i} ({warp.conflicts[i]:.2g} px)" for i in worst)
@@ -118,13 +168,12 @@ def _warped(s, args, stream) -> tuple:
 def cmd_warp(args, out_stream, err_stream) -> int:
     from .photo_io import write_image
 
-    if args.method == "homography":  # the perspective mode's global answer, not an energy preset
-        s = _load(args.session, None, args.beta)
-        if s.mode != "perspective":
-            raise CliError("--method homography is for perspective sessions")
-    else:
-        s = _load(args.session, args.method, args.beta)
+    s = _load(args.session, None, args.beta) if args.method == "homography" else None
+    if s is None or s.mode != "perspective":
+        # a rephoto session: every method of the registry, the homography among them
+        s = _load_args(args)
     if s.mode == "perspective":
+        # the perspective mode's own answers (--method homography: its global correction)
         from .perspective_cli import cmd_warp_perspective
 
         return cmd_warp_perspective(s, args, out_stream, err_stream, _check_output)
@@ -156,7 +205,7 @@ def cmd_composite(args, out_stream, err_stream) -> int:
     from .composite import composite
     from .photo_io import read_image, to_uint8, write_image
 
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
     if not 0.0 <= args.opacity <= 1.0:
         raise CliError("--opacity must be between 0 and 1")
@@ -193,7 +242,7 @@ def _read_points(source: TextIO, name: str) -> np.ndarray:
 
 
 def cmd_map(args, out_stream, err_stream, in_stream) -> int:
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     if args.points in (None, "-"):
         pts = _read_points(in_stream, "standard input")
     else:
@@ -210,8 +259,12 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
 
 
 def cmd_info(args, out_stream, err_stream) -> int:
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     s.check_limits()
+    from .energy import PRESETS
+
+    if not (s.method.name in PRESETS or s.method.name == "mean-value") or s.method.params:
+        return _info_of_transform(s, args, out_stream)
     t0 = time.perf_counter()
     warper = s.warper()
     build_ms = (time.perf_counter() - t0) * 1e3
@@ -243,15 +296,50 @@ def cmd_info(args, out_stream, err_stream) -> int:
     return 0
 
 
+def _info_of_transform(s, args, out_stream) -> int:
+    """``info`` for a method of the registry other than a plain grid preset."""
+    from .methods.for_session import registry_call
+
+    name, params = registry_call(s.method)
+    t = _solve(s)
+    w = out_stream.write
+    w(f"session    {args.session}\n")
+    w(f"reference  {s.reference_path}\n")
+    w(f"moving     {s.moving_path}\n")
+    shown = ", ".join(f"{k} {v}" for k, v in params.items()) or "defaults"
+    w(f"method     {name} ({shown})\n")
+    w(f"timing     solve {t.solve_time_ms:.1f} ms\n")
+    for key, value in t.info.items():
+        if isinstance(value, float):
+            w(f"info       {key} {value:.4g}\n")
+        elif isinstance(value, (int, str, bool)):
+            w(f"info       {key} {value}\n")
+    folded = len(t.folded_cells)
+    w(f"folded     {folded} cell{'s' if folded != 1 else ''}{'  <- the warp folds over' if folded else ''}\n")
+    if t.conflicts:
+        w(f"conflicts  {', '.join(f'{k} ({v:.3g} px)' for k, v in t.conflicts.items())}\n")
+    w(f"constraints ({len(s.enabled_pairs())} enabled of {len(s.pairs)}):\n")
+    w(f"  {'id':>6}  {'kind':<10} {'enabled':<7} {'residual px':>12}\n")
+    for p in s.pairs:
+        kind = getattr(p, "kind", "point")
+        res = t.residuals.get(p.id)
+        w(f"  {str(p.id):>6}  {kind:<10} {'yes' if p.enabled else 'no':<7} "
+          f"{'-' if res is None else f'{res:.2e}':>12}\n")
+    w(f"largest residual {t.max_residual:.2e} px\n")
+    return 0
+
+
 def cmd_export_mesh(args, out_stream, err_stream) -> int:
     from .limits import photo_size
     from .photo_io import atomic_write
     from .render import sample_map
 
-    s = _load(args.session, args.method, args.beta)
+    s = _load_args(args)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session),
                         kinds=("mesh",))
-    warp = _solved(s, args, err_stream)
+    warp = _solved(s, args, err_stream).grid_warp
+    if warp is None:
+        raise CliError(f"the method {s.method.name!r} has no quad mesh to export; use a grid method (aaap, asap, aaap-h ...)")
     _refuse_empty(warp, None)
     g = warp.grid
     mesh = {
@@ -313,8 +401,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     def with_session(p):
         p.add_argument("session", help="a .rephoto.json session file")
-        p.add_argument("--method", help="energy preset instead of the session's: aaap, asap, two-triangle, bilinear, mean-value")
+        from . import methods
+
+        p.add_argument("--method", metavar="NAME",
+                       help=f"method instead of the session's: {', '.join(methods.names())} (or the mean-value energy)")
         p.add_argument("--beta", type=float, help="beta instead of the session's")
+        p.add_argument("--param", action="append", metavar="KEY=VALUE",
+                       help="a parameter of the method, e.g. --param mesh=equilateral (repeatable; "
+                            "'rephoto methods' lists them)")
+        p.add_argument("--precision", metavar="PX",
+                       help="line precision in px for the grid methods ('exact' or a number: soft lines)")
         p.add_argument("--strict", action="store_true",
                        help="exit 2 when pairs contradict each other instead of warning and writing the result")
         return p
@@ -355,7 +451,20 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="render the paper's Fig. 6 experiment to a PNG")
     demo.add_argument("-o", "--output", default="fig6.png")
     demo.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    sub.add_parser("methods", help="the warping methods and their parameters")
     return parser
+
+
+def cmd_methods(out_stream) -> int:
+    from . import methods
+
+    for s in methods.specs():
+        out_stream.write(f"{s.name:<15} {s.summary}\n")
+        for p in s.params:
+            choices = f" ({'|'.join(map(str, p.choices))})" if p.choices else ""
+            out_stream.write(f"    {p.name}={'exact' if p.kind == 'precision' and p.default is None else p.default}"
+                             f"{choices}  {p.help}\n")
+    return 0
 
 
 def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_stream: TextIO | None = None,
@@ -381,6 +490,8 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
             return cmd_info(args, out_stream, err_stream)
         if args.command == "export-mesh":
             return cmd_export_mesh(args, out_stream, err_stream)
+        if args.command == "methods":
+            return cmd_methods(out_stream)
         if args.command == "new":
             from .perspective_cli import cmd_new
 
