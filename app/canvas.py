@@ -38,7 +38,7 @@ PALETTE = [
     "#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4", "#f032e6", "#bfef45",
     "#fabed4", "#469990", "#ffe119", "#9a6324", "#800000", "#aaffc3", "#808000", "#000075",
 ]
-KIND_MARK = {"flexible": "", "linear": "L", "vertical": "V", "horizontal": "H", "angle": "\u2220"}
+KIND_MARK = {"flexible": "", "linear": "L", "vertical": "V", "horizontal": "H", "angle": "\u2220", "on-line": "\u2194"}
 
 
 def pair_colour(pair_id) -> QColor:
@@ -301,7 +301,7 @@ class PairsItem(_ModelItem):
         font.setBold(True)
         painter.setFont(font)
         sel = model.selection
-        error_ids = set(model.result.error_ids) if model.result is not None and not model.result.ok else set()
+        error_ids = model.result.conflict_ids if model.result is not None else set()
         warp = model.warp
         opts = self.view.options
 

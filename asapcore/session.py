@@ -39,7 +39,7 @@ Fields
     listed in :attr:`Session.missing` so that the user can be asked to find it.
 ``lines`` (optional, default ``[]``), each:
     ``id`` (required): a text or a whole number, unique among lines *and* points.
-    ``kind``: ``flexible`` (default), ``linear``, ``vertical``, ``horizontal`` or ``angle``.
+    ``kind``: ``flexible`` (default), ``linear``, ``vertical``, ``horizontal``, ``angle`` or ``on-line``.
     ``moving``: ``[[x0, y0], [x1, y1]]`` in moving-photo pixels (0-based, pixel centres at
     integers).  ``reference``: ``[[u0, v0], [u1, v1]]`` in reference pixels; required for
     flexible and linear, ``null`` (or absent) for vertical, horizontal and angle.
@@ -684,6 +684,9 @@ def from_dict(data: Any, folder: os.PathLike | str) -> Session:
     deep = limits.too_deep(data)
     if deep is not None:  # copying and saving recurse: refuse before either
         raise _problem(deep, f"nested more than {limits.MAX_DEPTH} levels deep")
+    broken = limits.bad_text(data)
+    if broken is not None:  # it could never be saved again
+        raise _problem(broken, "holds a text that is not valid Unicode (a lone surrogate such as \\ud800)")
     fmt = data.get("format")
     if fmt != FORMAT:
         got = "missing" if "format" not in data else f"expected {_show(FORMAT)}, got {_show(fmt)}"
@@ -944,7 +947,11 @@ def save(session: Session, path: os.PathLike | str) -> None:
     if is_read_only(path):
         raise SessionError(f"{head}: the file is read-only.", path=path)
     try:
-        atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+        encoded = text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise SessionError(f"{head}: the view or kept fields hold a text that is not valid Unicode.", path=path) from None
+    try:
+        atomic_write(path, lambda f: f.write(encoded))
     except IsADirectoryError:
         raise SessionError(f"{head}: a folder has that name.", path=path) from None
     except PermissionError:
