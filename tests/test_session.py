@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from asapcore.constraints import LINE_KINDS
+
 from asapcore import Grid, LinePair, PointPair, Warper, preset
 from asapcore import photo_io as pio
 from asapcore import session as sm
@@ -333,7 +335,7 @@ REFUSALS = [
     (_set("lines[0].id", 1.5), "lines[0].id", "expected a text or a whole number, got 1.5"),
     (_set("lines[0].id", None), "lines[0].id", "expected a text or a whole number, got null"),
     (_set("lines[1].kind", "curvy"), "lines[1].kind",
-     'expected one of flexible, linear, vertical, horizontal, angle, got "curvy"'),
+     f'expected one of {", ".join(LINE_KINDS)}, got "curvy"'),  # follows the engine's kind list
     (_set("lines[2].angle", DELETE), "lines[2].angle", "an angle line needs its angle in degrees"),
     (_set("lines[2].angle", "30"), "lines[2].angle", 'expected a number, got "30"'),
     (_set("lines[0].enabled", "yes"), "lines[0].enabled", 'expected true or false, got "yes"'),
