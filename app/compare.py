@@ -200,8 +200,9 @@ class CompareDialog(QDialog):
         work = compare_job(m.session, m.photos["moving"], ref, names, self._tiles)
         self._job = Job(work, name="compare")
         self._job.progressed.connect(self._drain, Qt.ConnectionType.QueuedConnection)
-        self._job.succeeded.connect(lambda job, value: self._finished(job), Qt.ConnectionType.QueuedConnection)
-        self._job.failed.connect(lambda job, msg: self._failed(job, msg), Qt.ConnectionType.QueuedConnection)
+        # bound methods of this GUI-thread dialog, not lambdas: the slots run on the GUI thread
+        self._job.succeeded.connect(self._succeeded, Qt.ConnectionType.QueuedConnection)
+        self._job.failed.connect(self._failed, Qt.ConnectionType.QueuedConnection)
         self.status.setText(f"Rendering 0 of {len(names)}\u2026")
         self._job.start()
 
@@ -224,6 +225,9 @@ class CompareDialog(QDialog):
             self.agreements[name] = agreement
             self._show_tile(name, result, agreement)
         self.status.setText(f"Rendered {len(self.results)} of {len(self._names)}")
+
+    def _succeeded(self, job, value) -> None:
+        self._finished(job)
 
     def _finished(self, job) -> None:
         self._drain()

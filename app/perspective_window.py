@@ -88,7 +88,7 @@ class _Worker(QThread):
     def start(self, *args) -> None:
         from . import worker
 
-        worker._started.add(self)  # so that the app's "no thread left running" checks see it
+        worker._keep(self)  # seen by the "no thread left running" checks, never collected while running
         super().start(*args)
 
     def submit(self, request) -> None:

@@ -22,6 +22,24 @@ __all__ = ["SolverWorker", "Job", "running_threads", "stop_all"]
 
 _log = logging.getLogger(__name__)
 _started: "weakref.WeakSet[QThread]" = weakref.WeakSet()
+#: strong references to every started thread until it has finished: an owner that drops its
+#: reference on a result signal (emitted from inside ``run()``) would otherwise let Python
+#: delete the QThread while it is still running, and Qt aborts the process ("QThread:
+#: Destroyed while thread is still running", the compare view's crash)
+_alive: "set[QThread]" = set()
+
+
+def _keep(thread: QThread) -> None:
+    """Hold ``thread`` until it finished (GUI thread); forget threads that already have."""
+    _started.add(thread)
+    for t in list(_alive):
+        try:
+            done = t.isFinished() and not t.isRunning()
+        except RuntimeError:
+            done = True
+        if done:
+            _alive.discard(t)
+    _alive.add(thread)
 
 
 def running_threads() -> list[QThread]:
@@ -31,8 +49,10 @@ def running_threads() -> list[QThread]:
         try:
             if t.isRunning():
                 out.append(t)
+            else:
+                _alive.discard(t)
         except RuntimeError:  # C++ side already gone: not running
-            pass
+            _alive.discard(t)
     return out
 
 
@@ -64,7 +84,7 @@ class SolverWorker(QThread):
         self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
 
     def start(self, *args) -> None:
-        _started.add(self)
+        _keep(self)
         super().start(*args)
 
     def submit(self, request: SolveRequest) -> None:
@@ -147,6 +167,7 @@ class SolverWorker(QThread):
             self._cond.notify_all()
         self.quit()
         self.wait()
+        _alive.discard(self)
 
 
 class Job(QThread):
@@ -174,7 +195,7 @@ class Job(QThread):
         self.outcome = None  # ("ok", value) | ("error", message) | ("cancelled", None)
 
     def start(self, *args) -> None:
-        _started.add(self)
+        _keep(self)
         super().start(*args)
 
     def cancel(self) -> None:
@@ -205,3 +226,4 @@ class Job(QThread):
         self.requestInterruption()
         self.quit()
         self.wait()
+        _alive.discard(self)

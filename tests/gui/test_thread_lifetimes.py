@@ -1,0 +1,84 @@
+"""Threads outlive the references their owners keep: Qt aborts the process when a QThread is
+deleted while it runs, so no owner's bookkeeping may be what keeps a running thread alive."""
+from __future__ import annotations
+
+import gc
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from PySide6.QtCore import Qt
+
+from asapcore import LinePair
+
+from app.worker import running_threads
+from conftest import moving_point
+from gui_helpers import open_new_session, wait_for_state
+
+pytestmark = pytest.mark.gui
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _pairs():
+    return [LinePair(moving=(moving_point(a), moving_point(b)), reference=(a, b), id=i)
+            for i, (a, b) in enumerate([((40, 60), (440, 60)), ((60, 80), (60, 306)),
+                                        ((20, 345), (460, 345)), ((380, 80), (380, 306))], 1)]
+
+
+def _names():
+    return sorted(t.objectName() for t in running_threads())
+
+
+def test_a_job_whose_owner_drops_it_while_it_runs_finishes_without_aborting():
+    # in a child process: without the fix this aborts ("QThread: Destroyed while thread is still
+    # running"), which would take the whole test session down with it
+    script = textwrap.dedent("""
+        import gc, threading, time, weakref
+        from PySide6.QtWidgets import QApplication
+        app = QApplication([])
+        from app.worker import Job, running_threads
+        go, done = threading.Event(), []
+        job = Job(lambda progress, cancelled: (go.wait(10), done.append(1)), name="dropped")
+        job.start()
+        seen = weakref.ref(job)
+        del job  # the owner's only reference, as the compare view dropped it on its result
+        gc.collect()
+        assert seen() is not None, "the running thread was collected"
+        go.set()
+        t0 = time.time()
+        while running_threads() and time.time() - t0 < 10:
+            app.processEvents()
+            time.sleep(0.01)
+        assert done == [1] and not running_threads()
+        print("finished cleanly")
+    """)
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "finished cleanly" in out.stdout
+
+
+def test_the_compare_view_closed_while_its_worker_runs_stops_it(qtbot, window, photos):
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    wait_for_state(qtbot, window)
+    window.act_compare.trigger()
+    dialog = window.compare_dialog
+    assert dialog.running and "rephoto-compare" in _names()  # the conftest's check sees it
+    dialog.close()
+    assert not dialog.running and "rephoto-compare" not in _names()
+    # opened again, rendered to the end, and rendered again straight away: the finished job is
+    # let go on its result signal, while its thread may still be ending
+    window.act_compare.trigger()
+    for _ in range(2):
+        qtbot.waitUntil(lambda: not dialog.running, timeout=120000)
+        gc.collect()
+        qtbot.mouseClick(dialog.render_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: not dialog.running and len(dialog.results) == len(dialog.chosen_names()),
+                    timeout=120000)
+    assert all(r.ok for r in dialog.results.values())
+    window.close()  # the window closes the view, which stops its job
+    assert _names() == []
