@@ -36,6 +36,7 @@ from . import core, edits, perspective_entry
 from .autosave import Autosaver
 from .canvas import PhotoView
 from .assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
+from . import gcguard  # apart from the line others edit
 from .commands import push_edit
 from .composites import composite
 from .exporting import OutputRefused, check_warp, collapse_reason, guard_export
@@ -106,6 +107,7 @@ class MainWindow(QMainWindow):
         self._closing = False
         self.errors_shown: list[tuple[str, str]] = []
 
+        gcguard.install()  # before any worker starts: Qt objects are never collected on a worker thread
         self.worker = SolverWorker()
         self.worker.result_ready.connect(self._on_worker_result, Qt.ConnectionType.QueuedConnection)
         self.worker.agreement_ready.connect(self._on_worker_agreement, Qt.ConnectionType.QueuedConnection)

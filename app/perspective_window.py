@@ -41,6 +41,7 @@ from asapcore.linefind import Suggestion, propose
 from asapcore.session import Method
 
 from . import core
+from . import gcguard
 from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
 from .perspective_live import PerspectiveRequest, PerspectiveSolver
 from .worker import Job
@@ -188,6 +189,7 @@ class PerspectiveWindow(QMainWindow):
         self.canvas = PerspectiveCanvas(self)
         self.setCentralWidget(self.canvas)
         self._relay = _Relay(self)
+        gcguard.install()  # Qt objects are never collected on a worker thread
         self._worker = _Worker()
         self._worker.result_ready.connect(self._relay.on_result, Qt.ConnectionType.QueuedConnection)
         self._worker.start()

@@ -90,6 +90,12 @@ def no_thread_left_running():
              if t not in before and t.is_alive() and not isinstance(t, threading._DummyThread)]
     if left:
         stop_all()  # so that the process does not abort on a destroyed running QThread
+    # the test's windows and dialogs are cyclic garbage: free them here, on the GUI thread,
+    # not in a later test's worker thread (app.gcguard)
+    import gc
+
+    gc.collect()
+    gc.enable()  # the core's tests after these run as a plain Python program (a window disables it again)
     if left or extra:
         pytest.fail(f"threads left running: {left + extra}")
 

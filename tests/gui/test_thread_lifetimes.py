@@ -82,3 +82,36 @@ def test_the_compare_view_closed_while_its_worker_runs_stops_it(qtbot, window, p
     assert all(r.ok for r in dialog.results.values())
     window.close()  # the window closes the view, which stops its job
     assert _names() == []
+
+
+def test_no_garbage_collection_runs_on_a_worker_thread_while_the_window_solves(qtbot, window, photos):
+    # a closed window's widgets are cyclic garbage; a collection on a worker thread destroyed
+    # them there, and Qt crashed at random places (a "CHOLMOD solve", the canvas)
+    import threading
+
+    from app import edits
+
+    off_thread = []
+
+    def watch(phase, info):
+        if phase == "start" and threading.current_thread() is not threading.main_thread():
+            off_thread.append(threading.current_thread().name)
+
+    assert not gc.isenabled()  # the window installed the GUI-thread collector
+    gc.callbacks.append(watch)
+    try:
+        open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+        model, start = window.model, window.model.session
+        p = start.find(1).reference[1]
+        for k in range(60):  # a drag: the worker solves and renders while the GUI makes garbage
+            model.set_session(edits.move_parts(start, [(1, "reference", 1, (p[0] - k, p[1] + k))]), "changing")
+            [object() for _ in range(50)]
+            cycle = []
+            cycle.append(cycle)
+            qtbot.wait(5)
+        model.set_session(model.session, "changed")
+        wait_for_state(qtbot, window)
+        qtbot.waitUntil(lambda: gc.get_count()[0] < 2 * gc.get_threshold()[0], timeout=5000)  # collected
+    finally:
+        gc.callbacks.remove(watch)
+    assert off_thread == []
