@@ -115,3 +115,18 @@ def test_no_garbage_collection_runs_on_a_worker_thread_while_the_window_solves(q
     finally:
         gc.callbacks.remove(watch)
     assert off_thread == []
+
+
+def test_a_perspective_window_s_worker_is_seen_and_stopped_with_it(qtbot, window, photos):
+    # the conftest's "no thread left running" check must see this window's own solver thread
+    from PySide6.QtTest import QTest
+
+    window.ask_path = lambda *a, **k: photos[1]
+    button = window.welcome.new_perspective_button
+    QTest.mouseClick(button, Qt.MouseButton.LeftButton, pos=button.rect().center())
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=5000)
+    win = window.perspective_windows[0]
+    assert "rephoto-perspective-solver" in _names()
+    win.saved_state = win.state  # nothing to ask about on closing
+    win.close()
+    qtbot.waitUntil(lambda: "rephoto-perspective-solver" not in _names(), timeout=5000)
