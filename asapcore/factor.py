@@ -25,9 +25,11 @@ except ImportError:  # pragma: no cover
 
 
 _LIVE: "weakref.WeakSet[SPDFactor]" = weakref.WeakSet()
-#: CHOLMOD calls are serialised across threads: with the live worker and a second job (the
-#: compare view, an export) factoring and solving at once, the test suite crashed in cholespy
-#: (a segfault in a solve, an abort); one lock costs nothing when only one thread solves
+#: CHOLMOD calls are serialised across threads.  This was not what crashed the GUI suite (a
+#: QThread collected while it ran, and Qt widgets destroyed by a garbage collection that a worker's
+#: allocation triggered: see app.worker and app.gcguard); separate factors solved from two threads
+#: at once ran clean in a stress test.  Kept as cheap insurance: one cholespy object is not
+#: documented as safe to share between threads, and the lock costs nothing when one thread solves
 _CHOLMOD_LOCK = threading.RLock()  # re-entrant: a collection may free a factor inside a locked call
 
 
