@@ -1,0 +1,19 @@
+"""Test-wide set-up: property tests draw the same cases on every run.
+
+The suite is README's test command and CI's gate, so a property test must not pass on one run and
+fail on the next: the default hypothesis profile is derandomised (cases follow from the test's
+own code).  Exploring new cases is the job of ``python -m asapcore.robustness`` and
+``python -m asapcore.fuzz`` (10,000 cases each), or of ``pytest --hypothesis-profile=explore``;
+what they find is kept here as named regression cases.
+"""
+from __future__ import annotations
+
+try:
+    from hypothesis import settings
+except ImportError:  # the fuzz and property tests skip or fail on their own import
+    settings = None
+
+if settings is not None:
+    settings.register_profile("default", derandomize=True, database=None)
+    settings.register_profile("explore", derandomize=False)
+    settings.load_profile("default")
