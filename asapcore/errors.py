@@ -1,7 +1,7 @@
 """Errors the core raises for bad input, each with a message meant for the user."""
 from __future__ import annotations
 
-__all__ = ["RephotoError", "ConstraintError", "ConstraintConflict"]
+__all__ = ["RephotoError", "ConstraintError", "ConstraintConflict", "UnstableSolve"]
 
 
 class RephotoError(Exception):
@@ -23,3 +23,8 @@ class ConstraintConflict(RephotoError):
         super().__init__(message)
         self.ids = tuple(ids)
         self.residual = residual
+
+
+class UnstableSolve(ConstraintError):
+    """The solve's result is numerically meaningless (far away, not finite, or missing rows it
+    claims to meet): never returned as a warp; ``ids`` names the constraints involved."""

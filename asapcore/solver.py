@@ -46,10 +46,10 @@ from scipy.linalg import lapack
 from . import limits
 from .assembly import assemble_grid, real_form
 from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
-from .errors import ConstraintConflict, ConstraintError
+from .errors import ConstraintConflict, ConstraintError, UnstableSolve
 from .factor import SPDFactor
 from .grid import Grid
-from .warp import Warp
+from .warp import Warp, corner_jacobians
 
 __all__ = ["Warper", "fixed_dofs", "constraint_rows"]
 
@@ -99,6 +99,15 @@ RANK_RTOL = float(np.finfo(float).eps)
 #: pixel: invisible even at 8x zoom (1/12 of a screen pixel), and 10^4 times the solve's own
 #: rounding (1e-6 px), so rounding never reads as a conflict and no visible miss goes unnamed.
 VISIBLE_PX = 0.01
+#: when an exact solve is meaningless (see ``Warper._check_meaningful``), it is redone with rows
+#: closer than this to a combination of other rows counted as dependent (the rows' own metric:
+#: a bilinear sample's weights, so a fraction of a cell).  Two samples a thousandth of a cell
+#: apart are one point to the warp; meeting both exactly turns any difference of their targets
+#: into a stretch of (difference / gap), and with beta -> 0 the factor of A cannot hold it
+#: (cond(A) 4e15 on street B with 16 linear lines, beta 1e-2: vertices at 1.7e12 px).
+DEPENDENT_GAP = 1e-3
+#: a warp with a vertex farther than this many photo sizes from the photo is no answer
+MAX_EXTENT = 100.0
 
 
 def _single_thread_blas():
@@ -228,6 +237,8 @@ class Warper:
     max_cached_vertices = 3000  # Gamma is (2 x this)^2 doubles: 288 MB at most
     #: vertices whose Green's functions are solved in one batch
     solve_chunk = 32
+    #: rows nearer than this to others count as dependent (None: rounding); see solve's retry
+    _gap = None
 
     def __init__(
         self,
@@ -471,8 +482,24 @@ class Warper:
         # at 61^2), so the solve runs its BLAS on one thread.
         prec = self.precision if isinstance(precision, str) and precision == "warper" else _check_precision(precision)
         shift = 0.0 if prec is None else prec * prec
+        constraints = list(constraints)
         with _single_thread_blas():
-            return self._solve(constraints, strict, shift)
+            try:
+                return self._solve(constraints, strict, shift)
+            except _NearDependent:
+                pass
+            except UnstableSolve:
+                if shift:
+                    raise
+            # The exact solve was meaningless (see _check_meaningful): rows the rounding-level
+            # rank rule kept as independent were too close to hold.  Solve once more with rows
+            # nearer than DEPENDENT_GAP counted as dependent: their misses are then shared in
+            # least squares and named in ``conflicts``; if even that fails, the error stands.
+            self._gap = DEPENDENT_GAP
+            try:
+                return self._solve(constraints, strict, shift)
+            finally:
+                self._gap = None
 
     def _solve(self, constraints: Iterable[Constraint], strict: bool = False, shift: float = 0.0) -> Warp:
         t_start = time.perf_counter()
@@ -703,6 +730,10 @@ class Warper:
             "ms_back": (t_back - t_dense) * 1e3,
             "ms_total": (t_end - t_start) * 1e3,
         }
+        if self._gap is None and shift == 0.0 and mc and self._near_dependent_folds(vertices, c_rows, kept[:mc].sum()):
+            raise _NearDependent()
+        held = system_residual()[kept] if m and kept.any() else np.zeros(0)
+        self._check_meaningful(vertices, held, conflicts, compiled, sol, owners, c_rows if shift == 0.0 else None)
         if conflicts and strict:
             self._raise_conflict(conflicts, sol, owners, compiled, m)
         return Warp(
@@ -784,7 +815,8 @@ class Warper:
             C = c_rows()
             G = (C @ C.T).toarray()
             m = A.shape[0]
-            _, kg, dg = _pivoted_cholesky(G)
+            # (a pivot of G is a squared distance of a row from the span of the rows before it)
+            _, kg, dg = _pivoted_cholesky(G, rtol=None if self._gap is None else self._gap**2 / max(1, G.shape[0]))
             rows = np.sort(np.r_[kg, np.arange(C.shape[0], m)])  # a gauge row is independent
             U, ka, da = _pivoted_cholesky(A[np.ix_(rows, rows)], rtol=RANK_RTOL**2)
             kept, dropped = rows[ka], np.r_[dg, rows[da]].astype(np.int64)
@@ -908,6 +940,70 @@ class Warper:
         free_null = vt[brank:].T if nnull else np.zeros((0, 0))
         return _Saddle(lam, a, order_kept, dropped, dense_solve, free_null, r.copy(), share)
 
+    def _near_dependent_folds(self, vertices, c_rows, rank) -> bool:
+        """True when the warp folds and some kept rows lie within ``DEPENDENT_GAP`` of others.
+
+        Then the fold is the price of meeting rows that are one point to the warp (noisy lines
+        sharing an end): 2 lines 1e-3 px apart asked 1.4 px apart fold 304 cells, 19,564 px out.
+        """
+        quads = vertices[np.asarray(self.grid.cells)]
+        if not np.any(corner_jacobians(quads).min(axis=1) <= 1e-12 * self.grid.cell_size**2):
+            return False
+        C = c_rows()
+        G = (C @ C.T).toarray()
+        _, kg, _ = _pivoted_cholesky(G, rtol=DEPENDENT_GAP**2 / max(1, G.shape[0]))
+        return len(kg) < rank
+
+    def _check_meaningful(self, vertices, held, conflicts, compiled, sol, owners, c_rows=None):
+        """Raise :class:`UnstableSolve` when the result is numerically meaningless.
+
+        The rule (docs/architecture.md, "Meaningless solves"): a warp is never returned when a
+        vertex is not finite, lies more than ``MAX_EXTENT`` photo sizes outside the photo, or
+        when a row the solve claims to meet (a kept row, met to its target) misses by more
+        than ``VISIBLE_PX``.  Any of these means the dense factor could not hold the rows.
+        """
+        x0, y0, x1, y1 = self.grid.extent
+        size = max(x1 - x0, y1 - y0)
+        reason = None
+        if not np.all(np.isfinite(vertices)) or (len(held) and not np.all(np.isfinite(held))):
+            reason = "has no finite solution"
+        else:
+            far = max(float(np.max(x0 - vertices[:, 0])), float(np.max(vertices[:, 0] - x1)),
+                      float(np.max(y0 - vertices[:, 1])), float(np.max(vertices[:, 1] - y1)), 0.0)
+            if far > MAX_EXTENT * size:
+                reason = f"sends the photo {far / size:.2g} photo sizes away"
+            elif len(held) and float(np.abs(held).max()) > VISIBLE_PX:
+                reason = f"misses rows it should meet by {float(np.abs(held).max()):.3g} px"
+        if reason is None:
+            return
+        ids = self._near_dependent_ids(c_rows, owners, compiled) if c_rows is not None else []
+        if not ids and conflicts:
+            ids = sorted(conflicts, key=lambda i: -conflicts[i])
+        ids = ids or [cc.id for cc in compiled]
+        names = ", ".join(str(i) for i in ids[:6]) + (f" and {len(ids) - 6} more" if len(ids) > 6 else "")
+        verb = "constraint {} is too close to another" if len(ids) == 1 else "constraints {} are too close to each other"
+        raise UnstableSolve(
+            f"the solve {reason}: {verb.format(names)} to hold exactly "
+            "(move or remove one of them, or use soft constraints)", tuple(ids))
+
+    @staticmethod
+    def _near_dependent_ids(c_rows, owners, compiled) -> list:
+        """Ids of the constraints whose rows come within ``1e-3`` of a cell of each other.
+
+        Read off the eigenvectors of ``C C^T`` with eigenvalues below ``(1e-3)^2`` of the
+        largest (only on failure: a dense eigen-decomposition of the rows' Gram matrix).
+        """
+        C = c_rows()
+        if C.shape[0] == 0:
+            return []
+        ev, vec = np.linalg.eigh((C @ C.T).toarray())
+        small = vec[:, ev < 1e-6 * max(float(ev[-1]), 1e-300)]
+        if not small.shape[1]:
+            return []
+        weight = np.abs(small).max(axis=1)
+        ks = np.unique(owners[: C.shape[0]][weight > 0.1])
+        return [compiled[k].id for k in ks]
+
     def _raise_conflict(self, conflicts, sol, owners, compiled, m):
         ids = sorted(conflicts, key=lambda i: -conflicts[i])
         miss = max(conflicts.values())
@@ -924,6 +1020,10 @@ class Warper:
             msg = f"constraints {names} cannot all hold at once"
         msg += f" (they miss by up to {miss:.3g} px)"
         raise ConstraintConflict(msg, tuple(ids), float(miss))
+
+
+class _NearDependent(Exception):
+    """Internal: the exact solve folds because it meets near-dependent rows; solve again."""
 
 
 @dataclass
