@@ -48,7 +48,7 @@ __all__ = [
 MEMORY_CAP = 2 << 30
 #: a case running longer than this (s) is a hang
 HANG_S = 60.0
-DOCUMENTED = ("SessionError", "PhotoError", "ConstraintError", "ConstraintConflict")
+DOCUMENTED = ("SessionError", "PhotoError", "ConstraintError", "ConstraintConflict", "UnstableSolve")
 DEMO = Path(__file__).resolve().parents[1] / "resources" / "demo"
 
 GOOD_PHOTOS = ("ref.png", "mov.png", "ref16.tif", "dogman_front.png", "dogman_angle.png")

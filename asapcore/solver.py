@@ -106,8 +106,10 @@ VISIBLE_PX = 0.01
 #: into a stretch of (difference / gap), and with beta -> 0 the factor of A cannot hold it
 #: (cond(A) 4e15 on street B with 16 linear lines, beta 1e-2: vertices at 1.7e12 px).
 DEPENDENT_GAP = 1e-3
-#: a warp with a vertex farther than this many photo sizes from the photo is no answer
-MAX_EXTENT = 100.0
+#: a warp with a vertex farther than this many photo sizes from the photo is no answer.  Exact
+#: rows can legitimately stretch far (a 0.5 px segment sent to a long reference: 260 sizes,
+#: test_limits); the street B blow-up was 2e9 sizes
+MAX_EXTENT = 1000.0
 
 
 def _single_thread_blas():

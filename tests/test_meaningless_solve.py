@@ -19,7 +19,7 @@ from asapcore import cli
 from asapcore.constraints import LinePair
 from asapcore.errors import ConstraintError, UnstableSolve
 from asapcore.grid import Grid
-from asapcore.solver import MAX_EXTENT, VISIBLE_PX, Warper
+from asapcore.solver import VISIBLE_PX, Warper
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,6 +109,7 @@ def test_the_cli_says_so_and_exits_2(tmp_path, monkeypatch):
     bad = tmp_path / "near.rephoto.json"
     bad.write_text(json.dumps(session))
     monkeypatch.setattr(solver, "DEPENDENT_GAP", 1e-12)  # no fallback: the exact solve is garbage
+    monkeypatch.setattr(solver, "MAX_EXTENT", 100.0)  # its vertices reach ~1,300 photo sizes: keep a margin
     out = tmp_path / "out.png"
     err = io.StringIO()
     code = cli.main(["warp", str(bad), "-o", str(out)], io.StringIO(), err, io.StringIO(""))
