@@ -106,6 +106,10 @@ VISIBLE_PX = 0.01
 #: into a stretch of (difference / gap), and with beta -> 0 the factor of A cannot hold it
 #: (cond(A) 4e15 on street B with 16 linear lines, beta 1e-2: vertices at 1.7e12 px).
 DEPENDENT_GAP = 1e-3
+#: also redo an exact solve that folds while near-dependent rows exist (noisy lines sharing an
+#: end).  Off: on consistent scenes with a held border that retry reported false conflicts of
+#: 0.02 px (tests/test_robustness.py); only meaningless solves are redone until it can tell them apart.
+RETRY_FOLDS = False
 #: a warp with a vertex farther than this many photo sizes from the photo is no answer.  Exact
 #: rows can legitimately stretch far (a 0.5 px segment sent to a long reference: 260 sizes,
 #: test_limits); the street B blow-up was 2e9 sizes
@@ -732,7 +736,7 @@ class Warper:
             "ms_back": (t_back - t_dense) * 1e3,
             "ms_total": (t_end - t_start) * 1e3,
         }
-        if self._gap is None and shift == 0.0 and mc and self._near_dependent_folds(vertices, c_rows, kept[:mc].sum()):
+        if RETRY_FOLDS and self._gap is None and shift == 0.0 and mc and self._near_dependent_folds(vertices, c_rows, kept[:mc].sum()):
             raise _NearDependent()
         held = system_residual()[kept] if m and kept.any() else np.zeros(0)
         self._check_meaningful(vertices, held, conflicts, compiled, sol, owners, c_rows if shift == 0.0 else None)
