@@ -24,7 +24,7 @@ import numpy as np
 from ..grid import Grid
 from ..solver import Warper
 from .data import apply_homography
-from .softsolve import GridModel, fit_homography, homography_points, loo_misses
+from .softsolve import GridModel, fit_homography, homography_points
 
 __all__ = ["solve", "local_names", "HomographyTransform", "loo_choice", "DEFAULT_GRID"]
 
@@ -177,60 +177,23 @@ def solve(name: str, image_size, pairs, points=(), **params):
     raise KeyError(f"unknown method {name!r}")
 
 
-#: what ``auto`` chooses between, simplest first: (method, params)
-AUTO_CANDIDATES = (
-    ("homography", {}),
-    ("aaap-h", {"precision": 4.0}),
-    ("aaap-h", {"precision": 1.0}),
-    ("aaap", {"precision": 1.0}),
-)
-#: with fewer lines than this, leave-one-out is too noisy to choose by; ``auto`` takes FALLBACK
-AUTO_MIN_LINES = 5
-AUTO_FALLBACK = ("aaap-h", {"precision": 4.0})
-#: a more flexible candidate must beat the simplest one within this fraction to be chosen
-AUTO_MARGIN = 0.1
+from ..methods import auto as _auto  # noqa: E402  (the registry's auto; one implementation)
+
+#: what ``auto`` chooses between, simplest first: (method, params); see :mod:`asapcore.methods.auto`
+AUTO_CANDIDATES = _auto.CANDIDATES
+AUTO_MIN_LINES = _auto.MIN_LINES
+AUTO_FALLBACK = _auto.CANDIDATES[_auto.FALLBACK]
+AUTO_MARGIN = _auto.MARGIN
 
 
 def loo_choice(image_size, pairs, points=(), candidates=AUTO_CANDIDATES, cells=60, spc=1.0, margin=AUTO_MARGIN):
-    """The candidate whose leave-one-line-out misses on the user's own lines are smallest.
+    """The candidate :func:`asapcore.methods.auto.loo_choice` takes, and every candidate's score.
 
-    Candidates are listed simplest first; the first whose score is within ``margin`` of the
-    best score (plus 0.05 px) is taken (a flexible warp must earn its freedom: on a planar scene with noisy
-    lines the homography and AAAP-H predict left-out lines about equally well, and the
-    homography is then the safer choice).
-
-    Each line in turn is left out, the candidate solved on the others, and the left-out
-    line's rows (its endpoints and sliding samples, in px) are measured against the solve.
-    With the factorisation of :class:`GridModel` a left-out solve is a dense solve of the
-    remaining rows only.  Returns ``(candidate, {candidate index: RMS miss})``.
+    Returns ``(candidate, {candidate index: RMS miss})``; the grid energies come from this
+    module's cache, so that the evaluation prepares each photo size once.
     """
-    pairs = list(pairs)
-    if len(pairs) < AUTO_MIN_LINES:
+    index, scores = _auto.loo_choice(lambda beta: _model(image_size, beta, cells, spc), pairs, points,
+                                     candidates, margin)
+    if not scores:
         return AUTO_FALLBACK, {}
-    scores = {}
-    rows_by_beta = {}  # candidates sharing an energy share their rows and Green's functions
-    for ci, (name, params) in enumerate(candidates):
-        beta = float(params.get("beta", PRESET_BETA.get(name, 1e-3)))
-        model = _model(image_size, beta, cells, spc)
-        if beta not in rows_by_beta:
-            C, d, owner = model.rows(pairs, points)
-            rows_by_beta[beta] = (C, d, owner, None)
-        C, d, owner, prep = rows_by_beta[beta]
-        if prep is None and name != "homography":
-            prep = model.prepare(C)
-            rows_by_beta[beta] = (C, d, owner, prep)
-        sigma = float(params.get("precision") or 0.0)
-        refits = [fit_homography(*homography_points(pairs[:k] + pairs[k + 1:], points)) for k in range(len(pairs))]
-        if name == "homography":
-            miss = np.concatenate([C[owner == k] @ model.base(refits[k]) - d[owner == k] for k in range(len(pairs))])
-        else:
-            bases = [model.base(H) for H in refits] if name == "aaap-h" else None
-            if bases is not None:
-                bases += [None] * (int(owner.max()) + 1 - len(bases))  # point constraints keep the full fit
-            miss = loo_misses(prep, d, owner, sigma, bases)
-            miss = miss[owner < len(pairs)]
-        scores[ci] = float(np.sqrt(np.mean(miss**2)))
-    low = min(scores.values())
-    # the absolute 0.05 px: differences far below a pixel are not evidence for either
-    best = next(ci for ci in sorted(scores) if scores[ci] <= low * (1 + margin) + 0.05)
-    return candidates[best], scores
+    return candidates[index], scores

@@ -194,7 +194,8 @@ class _Prepared:
         self.inner = inner
         self.image_size = image_size
 
-    def solve(self, pairs, points=()) -> Transform:
+    def solve(self, pairs, points=(), **options) -> Transform:
+        # ``options``: a method's own solve options (``auto``: ``choice=`` keeps a candidate)
         # small dense algebra: multi-threaded BLAS only adds hand-over cost, and under load
         # (the GUI rendering, other processes) it made a homography fit 100x slower (2 -> 250 ms)
         from ..solver import _single_thread_blas
@@ -202,7 +203,7 @@ class _Prepared:
 
         check_segments([*pairs, *points])
         with _single_thread_blas():
-            t = self.inner.solve(list(pairs), list(points))
+            t = self.inner.solve(list(pairs), list(points), **options)
         t.image_size = self.image_size
         return t
 

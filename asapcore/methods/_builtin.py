@@ -104,3 +104,17 @@ register(MethodSpec("apap", "APAP", "as-projective-as-possible moving DLT (Zarag
                      Param("gamma", "float", 0.01, "weight floor (1: the global homography)", 0, 1),
                      Param("spacing", "float", 40.0, "px between line-correspondence rows", 1, 1e4), TOLERANCE),
                     _build_apap))
+
+
+def _build_auto(image_size, **p):
+    from .auto import AutoMethod
+
+    return AutoMethod(image_size, **p)
+
+
+# the default of new sessions (issue 10): the evaluation found no single method within 1.1x of
+# the better of the homography and AAAP on both planar and parallax scenes; choosing per session does
+register(MethodSpec("auto", "Auto (chosen per session)",
+                    "the homography, AAAP-H (soft 4 px, 1 px) or AAAP (soft 1 px), chosen by leave-one-line-out",
+                    (Param("beta", "float", 1e-3, "weight of the non-similar part b of the grid candidates",
+                           1e-9, 1e9, log=True), CELLS, SAMPLES), _build_auto))
