@@ -251,9 +251,15 @@ class MethodPanel(QWidget):
             self.method.addItem(label, name)
             if name in registry.names():
                 self.method.setItemData(self.method.count() - 1, registry.spec(name).summary, Qt.ItemDataRole.ToolTipRole)
-        self.method.setToolTip("The warping method: AAAP keeps lines straight and is the default; "
+        self.method.setToolTip("The warping method: Auto (the default) chooses per session between the "
+                               "homography, AAAP-H and AAAP by how well each predicts a left-out line; "
                                "View > Compare Methods shows them side by side.")
         form.addRow("Method", self.method)
+        # what auto chose at the last solve, with the leave-one-line-out scores in its tooltip
+        self.auto_choice = QLabel()
+        self.auto_choice.setObjectName("auto_choice")
+        form.addRow("Chosen", self.auto_choice)
+        model.events.result.connect(self._on_result)
         self._form = form
         self._param_widgets: dict = {}
         self._param_rows: list = []
@@ -299,6 +305,17 @@ class MethodPanel(QWidget):
 
     def disconnect_model(self) -> None:
         self.model.events.session.disconnect(self._on_session)
+        self.model.events.result.disconnect(self._on_result)
+
+    def _on_result(self, result) -> None:
+        report = getattr(getattr(result, "warp", None), "info", {}).get("auto") if result is not None else None
+        if not report:
+            self.auto_choice.setText("" if self._shown is None or self._shown.name != "auto" else "-")
+            self.auto_choice.setToolTip("")
+            return
+        self.auto_choice.setText(report["choice"])
+        scores = "; ".join(f"{k} {v:.2f} px" for k, v in report["loo_rms_px"].items())
+        self.auto_choice.setToolTip(f"{report['reason']} ({report['lines']} lines)" + (f": {scores}" if scores else ""))
 
     def _on_session(self, session, phase) -> None:
         self.setEnabled(session is not None)

@@ -169,10 +169,13 @@ class Solver:
         self._warper: Warper | None = None
         self._key: tuple | None = None
         self.rebuilds = 0
+        #: ``auto``'s candidate chosen at the last settled edit, kept during a drag (choosing
+        #: costs 0.1-0.9 s, a drag frame must not)
+        self.auto_choice: int | None = None
 
-    def solve(self, session, moving_size) -> tuple[Any, bool]:
+    def solve(self, session, moving_size, settled: bool = True) -> tuple[Any, bool]:
         """The session's warp (a Warp, or a transform of asapcore.methods) and whether the
-        method had to be prepared anew."""
+        method had to be prepared anew.  ``settled``: not in a drag (``auto`` chooses anew)."""
         pairs = [*session.line_pairs, *session.point_pairs]
         if uses_engine(session.method):
             warper, rebuilt = self.warper_for(session, moving_size)
@@ -188,11 +191,17 @@ class Solver:
             self._warper = methods.prepare(name, moving_size, **params)
             self._key = key
             self.rebuilds += 1
+            self.auto_choice = None
         grid = getattr(self._warper, "grid", None)
         if grid is not None:
             session.check_limits(grid, photos=False)
         # as the engine's path: a least-squares warp with warp.conflicts naming the pairs
-        return self._warper.solve(pairs), rebuilt
+        if name != "auto":
+            return self._warper.solve(pairs), rebuilt
+        keep = not settled and self.auto_choice is not None
+        warp = self._warper.solve(pairs, choice=self.auto_choice if keep else None)
+        self.auto_choice = warp.info["auto"]["index"]
+        return warp, rebuilt
 
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
         key = warper_key(session, moving_size)
@@ -211,7 +220,7 @@ class Solver:
         session = request.session
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
-            warp, rebuilt = self.solve(session, request.moving_size)
+            warp, rebuilt = self.solve(session, request.moving_size, settled=request.settled)
         except MemoryError:
             return SolveResult(**base, error="Not enough memory to solve these lines; use fewer cells or lines.",
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())

@@ -154,7 +154,8 @@ def new_session(photo_path: os.PathLike | str, method=None):
     """A perspective session on one photo: no constraints yet, AAAP, free border, crop framing."""
     from .session import Method, Session
 
-    return Session(photo_path, photo_path, method=method if method is not None else Method(), mode="perspective")
+    # the correction solves the grid energy itself (its lines have no reference to leave out)
+    return Session(photo_path, photo_path, method=method if method is not None else Method(name="aaap"), mode="perspective")
 
 
 def solve_session(session, warper=None, method: str = "grid"):

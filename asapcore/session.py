@@ -47,7 +47,8 @@ Fields
     ``enabled``: true (default) or false.  ``samples_per_cell``: positive number or ``null``.
 ``points`` (optional), each: ``id``, ``moving`` ``[x, y]``, ``reference`` ``[u, v]``, ``enabled``.
 ``method`` (optional; each key has a default)
-    ``name`` (``"aaap"``; a preset of :func:`asapcore.energy.preset` or any label),
+    ``name`` (``"aaap"`` when absent, as in files written before there was a choice; new
+    sessions are written with ``"auto"``; a preset of :func:`asapcore.energy.preset` or any label),
     ``alpha`` and ``beta`` (positive; default: the preset's values), ``cells`` (whole number
     1-300, cells along the long side of the moving photo, 60), ``samples_per_cell`` (positive,
     1.0), ``border`` (``free``, ``fixed`` or ``sliding``; ``free``).  ``name`` may be any
@@ -290,7 +291,9 @@ class Method:
     Attributes
     ----------
     name : label; a preset name ("aaap", "asap", "two-triangle", "bilinear", "mean-value") when
-        alpha and beta come from it.
+        alpha and beta come from it, or a method of :mod:`asapcore.methods`.  The default,
+        ``"auto"``, is that of *new* sessions (issue 10: the warp chosen per session by
+        leave-one-line-out); a file without ``method.name`` still means ``"aaap"``.
     alpha, beta : positive weights of the square-cell energy.
     cells : cells along the long side of the moving photo (1-300; see :mod:`asapcore.limits`).
     samples_per_cell : default sampling density of line constraints.
@@ -301,7 +304,7 @@ class Method:
     SessionError : a value is out of range; ``json_path`` is ``method.<field>``.
     """
 
-    name: str = "aaap"
+    name: str = "auto"
     alpha: float = 1.0
     beta: float = 1e-3
     cells: int = 60
@@ -659,6 +662,8 @@ def _point_from(obj: dict, where: str) -> PointPair:
 
 def _method_from(value: Any) -> Method:
     obj = _object(value, "method")
+    # a file that names no method was written when AAAP was the only one: it keeps meaning AAAP
+    # (new sessions default to "auto" through Method(), never through a missing name)
     name = _text(obj.get("name", "aaap"), "method.name")
     alpha, beta = obj.get("alpha"), obj.get("beta")
     if (alpha is None or beta is None) and name not in PRESETS and name != "mean-value" and _registered(name):

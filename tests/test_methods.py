@@ -131,6 +131,7 @@ EXACT = [
     ("tps", {}, [similarity, affine]),
     ("apap", {}, [similarity, affine, homography]),
     ("aaap-h", {}, [similarity, affine, homography]),
+    ("auto", {}, [similarity, affine, homography]),  # exact lines: leave-one-out takes the homography
 ]
 
 

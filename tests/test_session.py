@@ -430,9 +430,28 @@ def test_missing_session_file_folder_and_huge_file(tmp_path, monkeypatch):
 
 def test_new_session_defaults(photos):
     s = Session.new(*photos)
-    assert s.method == Method.from_preset("aaap") == Method()
+    assert s.method == Method() and s.method.name == "auto"  # issue 10: the per-session choice
     assert (s.method.alpha, s.method.beta, s.method.cells, s.method.border) == (1.0, 1e-3, 60, "free")
     assert s.line_pairs == () and s.point_pairs == () and s.version == 2 and s.mode == "rephoto"
+
+
+def test_new_sessions_are_auto_but_files_without_a_method_stay_aaap(photos, tmp_path):
+    """A missing method (or method name) meant AAAP before ``auto`` existed, and still does; a new
+    session is saved naming ``auto``, and a file naming a method keeps it."""
+    ref, mov = photos
+    base = {"format": "rephoto-session", "version": 1, "reference": {"path": str(ref)}, "moving": {"path": str(mov)}}
+    for method in (None, {}, {"cells": 40}):
+        data = dict(base) if method is None else {**base, "method": method}
+        path = tmp_path / f"old{len(str(method))}.rephoto.json"
+        path.write_text(json.dumps(data))
+        assert load(path).method.name == "aaap"
+        assert load(path).method == Method.from_preset("aaap", cells=(method or {}).get("cells", 60))
+    new = tmp_path / "new.rephoto.json"
+    save(Session.new(ref, mov), new)
+    assert json.loads(new.read_text())["method"]["name"] == "auto" and load(new).method == Method()
+    named = tmp_path / "named.rephoto.json"
+    named.write_text(json.dumps({**base, "method": {"name": "homography"}}))
+    assert load(named).method.name == "homography"
 
 
 def test_method_values_are_checked_with_their_json_path():

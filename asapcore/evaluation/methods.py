@@ -131,7 +131,7 @@ def solve(name: str, image_size, pairs, points=(), **params):
     line kind: ``"flexible"`` or ``"linear"``), ``precision`` (px; 0 or None = exact).
     """
     reg = _registry()
-    if reg is not None and name in reg.names() and name not in ("auto",):
+    if reg is not None and name in reg.names():  # "auto" too: the registry's, as the app runs it
         rparams = {k: v for k, v in params.items() if k not in ("kind", "own_solver")}
         try:
             return registry_prepared(reg, name, image_size, rparams).solve(

@@ -116,6 +116,11 @@ class AutoMethod:
         self.candidates = tuple((name, {**params, **self._grid_params(name)}) for name, params in CANDIDATES)
         self._models: dict = {}
         self._prepared: dict = {}
+        # prepared once per photo size, here: a session's first choice must not pay for four
+        # factorisations inside a solve
+        self.model(self.beta)
+        for index in range(len(self.candidates)):
+            self.candidate(index)
 
     def _grid_params(self, name):
         if name == "homography":
