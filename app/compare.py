@@ -38,8 +38,8 @@ from .worker import Job
 __all__ = ["CompareDialog", "DEFAULT_METHODS", "session_with_method", "tile_label", "agreement_summary"]
 
 #: the paper's Fig. 8 compares AAAP, MLS, ASAP and triangle ASAP; the homography and AAAP-h
-#: are the baselines a photographer knows and the planar-scene answer
-DEFAULT_METHODS = ("aaap", "mls-affine", "asap", "tri-asap", "homography", "aaap-h")
+#: are the baselines a photographer knows and the planar-scene answer; auto is the default
+DEFAULT_METHODS = ("auto", "aaap", "mls-affine", "asap", "tri-asap", "homography", "aaap-h")
 #: pixel budget of one tile's render
 TILE_PIXELS = 160_000
 COLUMNS = 3

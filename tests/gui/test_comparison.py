@@ -10,7 +10,7 @@ from asapcore import LinePair
 
 from app.model import COMPARISON_MODES
 from conftest import moving_point
-from gui_helpers import open_new_session
+from gui_helpers import open_new_session, wait_for_state
 
 pytestmark = pytest.mark.gui
 
@@ -27,6 +27,11 @@ def shown(qtbot, window, photos):
     pairs = [LinePair(moving=(moving_point(a), moving_point(b)), reference=(a, b), id=i)
              for i, (a, b) in enumerate([((40, 60), (440, 60)), ((60, 80), (60, 306)), ((20, 345), (460, 345))], 1)]
     open_new_session(qtbot, window, *photos, line_pairs=pairs)
+    # AAAP, not the default auto: auto's homography aligns this facade so exactly that a blend
+    # of the two photos equals either, and the modes could not be told apart
+    panel = window.method_panel
+    panel.method.setCurrentIndex(panel.method.findData("aaap"))
+    wait_for_state(qtbot, window)
     window.model.select(None)
     return window
 

@@ -50,7 +50,7 @@ def test_method_list_offers_every_method_and_its_parameters(qtbot, window, photo
     window.undo()
     assert dict(window.model.session.method.params) == {}
     window.undo()
-    assert window.model.session.method.name == "aaap"
+    assert window.model.session.method.name == "auto"  # a new session's default (issue 10)
     assert window.method_panel.findChild(type(panel.method), "param_mesh") is None
     wait_for_state(qtbot, window)
 
@@ -58,6 +58,9 @@ def test_method_list_offers_every_method_and_its_parameters(qtbot, window, photo
 def test_line_precision_typed_into_the_panel_softens_the_lines(qtbot, window, photos):
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     panel = window.method_panel
+    # a new session is auto (which sets its own precisions); the user picks AAAP to set one
+    panel.method.setCurrentIndex(panel.method.findData("aaap"))
+    assert window.model.session.method.name == "aaap"
     wait_for_state(qtbot, window)
     exact = window.model.good_result.warp.max_residual
     precision = panel.findChild(type(panel.method), "param_precision")
@@ -102,18 +105,18 @@ def test_compare_view_from_the_menu_renders_each_method_and_a_click_adopts_it(qt
     assert np.abs(pictures["asap"] - pictures["homography"]).mean() > 1.0
     assert dialog.agreements["homography"][0] <= dialog.agreements["asap"][0] + 0.05
     # the session's method is the one marked; a click on another adopts it, one undoable edit
-    assert dialog.buttons["aaap"].isChecked()
+    assert dialog.buttons["auto"].isChecked()  # a new session's default (issue 10)
     n = window.undo_stack.count()
     qtbot.mouseClick(dialog.buttons["homography"], Qt.MouseButton.LeftButton)
     assert window.model.session.method.name == "homography"
-    assert dialog.buttons["homography"].isChecked() and not dialog.buttons["aaap"].isChecked()
+    assert dialog.buttons["homography"].isChecked() and not dialog.buttons["auto"].isChecked()
     assert window.undo_stack.count() == n + 1
     assert window.method_panel.method.currentData() == "homography"
     wait_for_state(qtbot, window)
     assert window.model.good_result.ok
     window.undo()
-    assert window.model.session.method.name == "aaap"
-    assert dialog.buttons["aaap"].isChecked()
+    assert window.model.session.method.name == "auto"
+    assert dialog.buttons["auto"].isChecked()
     dialog.close()
     wait_for_state(qtbot, window)
 

@@ -70,7 +70,8 @@ def test_stale_results_are_dropped(qtbot, window, photos):
 
 def test_the_warper_is_rebuilt_only_when_grid_or_energy_change(photos):
     ref, mov = photos
-    session = core.Session.new(ref, mov).with_line(_pairs()[0]).with_line(_pairs()[1])
+    # the engine's own path (AAAP, exact lines): new sessions default to auto, which softens them
+    session = core.Session.new(ref, mov, core.Method.from_preset("aaap")).with_line(_pairs()[0]).with_line(_pairs()[1])
     from PIL import Image
 
     size = Image.open(mov).size
