@@ -264,6 +264,10 @@ def test_swipe_divider_drags(qtbot, aligned):
 
 def test_status_bar_folds_and_conflicts(qtbot, aligned):
     win = aligned
+    # the exact solve names contradicting pairs; the default auto's soft lines absorb them, so
+    # this test picks AAAP (exact lines) in the method panel, as a user would
+    win.method_panel.method.setCurrentIndex(win.method_panel.method.findData("aaap"))
+    wait_for_state(qtbot, win)
     assert "solve" in win.status_labels["solve"].text()
     assert "residual" in win.status_labels["residual"].text()
     assert not win.fold_label.isVisible()
