@@ -281,19 +281,24 @@ def cmd_info(args, out_stream, err_stream) -> int:
     w(f"timing     factor {warper.assembly_ms + warper.factor_ms:.1f} ms, solve {warp.solve_time_ms:.1f} ms "
       f"(warper built in {build_ms:.1f} ms)\n")
     w(f"energy     {warp.energy:.6g}\n")
-    folded = len(warp.folded_cells)
+    _write_pairs_report(w, s, warp)
+    return 0
+
+
+def _write_pairs_report(w, s, t) -> None:
+    """Folds, the per-pair table, the largest residual and the conflicts of transform ``t``."""
+    folded = len(t.folded_cells)
     w(f"folded     {folded} cell{'s' if folded != 1 else ''}{'  <- the warp folds over' if folded else ''}\n")
     w(f"constraints ({len(s.enabled_pairs())} enabled of {len(s.pairs)}):\n")
     w(f"  {'id':>6}  {'kind':<10} {'enabled':<7} {'residual px':>12}\n")
     for p in s.pairs:
         kind = getattr(p, "kind", "point")
-        res = warp.residuals.get(p.id)
+        res = t.residuals.get(p.id)
         w(f"  {str(p.id):>6}  {kind:<10} {'yes' if p.enabled else 'no':<7} "
           f"{'-' if res is None else f'{res:.2e}':>12}\n")
-    w(f"largest residual {warp.max_residual:.2e} px\n")
-    if warp.conflicts:
-        w("conflicts  " + ", ".join(f"{i}: {v:.3g} px" for i, v in warp.conflicts.items()) + "\n")
-    return 0
+    w(f"largest residual {t.max_residual:.2e} px\n")
+    if t.conflicts:
+        w("conflicts  " + ", ".join(f"{i}: {v:.3g} px" for i, v in t.conflicts.items()) + "\n")
 
 
 def _info_of_transform(s, args, out_stream) -> int:
@@ -314,18 +319,7 @@ def _info_of_transform(s, args, out_stream) -> int:
             w(f"info       {key} {value:.4g}\n")
         elif isinstance(value, (int, str, bool)):
             w(f"info       {key} {value}\n")
-    folded = len(t.folded_cells)
-    w(f"folded     {folded} cell{'s' if folded != 1 else ''}{'  <- the warp folds over' if folded else ''}\n")
-    if t.conflicts:
-        w(f"conflicts  {', '.join(f'{k} ({v:.3g} px)' for k, v in t.conflicts.items())}\n")
-    w(f"constraints ({len(s.enabled_pairs())} enabled of {len(s.pairs)}):\n")
-    w(f"  {'id':>6}  {'kind':<10} {'enabled':<7} {'residual px':>12}\n")
-    for p in s.pairs:
-        kind = getattr(p, "kind", "point")
-        res = t.residuals.get(p.id)
-        w(f"  {str(p.id):>6}  {kind:<10} {'yes' if p.enabled else 'no':<7} "
-          f"{'-' if res is None else f'{res:.2e}':>12}\n")
-    w(f"largest residual {t.max_residual:.2e} px\n")
+    _write_pairs_report(w, s, t)
     return 0
 
 
