@@ -8,6 +8,13 @@ what they find is kept here as named regression cases.
 """
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
+import pytest
+
+DEMO = Path(__file__).resolve().parents[1] / "resources" / "demo"
+
 try:
     from hypothesis import settings
 except ImportError:  # the fuzz and property tests skip or fail on their own import
@@ -17,3 +24,11 @@ if settings is not None:
     settings.register_profile("default", derandomize=True, database=None)
     settings.register_profile("explore", derandomize=False)
     settings.load_profile("default")
+
+
+@pytest.fixture()
+def demo(tmp_path):
+    """A copy of the demo session in a scratch folder (so outputs never land in the repo)."""
+    for f in DEMO.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    return tmp_path / "demo.rephoto.json"

@@ -1,7 +1,6 @@
 """The command line on the demo session: outputs checked against the photos and the truth."""
 import io
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,15 +13,6 @@ from asapcore.composite import blend, checker, common_format, difference, side_b
 from asapcore.photo_io import read_image
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "resources" / "demo"
-
-
-@pytest.fixture()
-def demo(tmp_path):
-    """A copy of the demo session in a scratch folder (so outputs never land in the repo)."""
-    for f in DEMO.iterdir():
-        shutil.copy(f, tmp_path / f.name)
-    return tmp_path / "demo.rephoto.json"
 
 
 def run(*argv, stdin=""):

@@ -2,7 +2,6 @@
 import dataclasses
 import io
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +11,6 @@ from asapcore import cli, methods, render, session
 from asapcore.photo_io import image_size, read_image
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "resources" / "demo"
-
-
-@pytest.fixture()
-def demo(tmp_path):
-    for f in DEMO.iterdir():
-        shutil.copy(f, tmp_path / f.name)
-    return tmp_path / "demo.rephoto.json"
 
 
 def run(*argv):

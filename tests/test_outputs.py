@@ -2,7 +2,6 @@
 import io
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,14 +13,6 @@ from asapcore import cli
 from asapcore.outputs import OutputError, check_output, same_file
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "resources" / "demo"
-
-
-@pytest.fixture()
-def demo(tmp_path):
-    for f in DEMO.iterdir():
-        shutil.copy(f, tmp_path / f.name)
-    return tmp_path / "demo.rephoto.json"
 
 
 def run(*argv):
