@@ -72,12 +72,16 @@ def open_new_session(qtbot, win, reference, moving, line_pairs=(), point_pairs=(
 
 
 def wait_for_state(qtbot, win, timeout=15000):
-    """Wait until the overlay on screen was solved from the model's current session."""
+    """Wait until the overlay on screen was solved from the model's current session.
+
+    The result must answer the window's latest request: a release hands the drag's last session
+    value on again, settled, so a result of the same session value can still be the drag frame's."""
 
     def done():
         r = win.model.result
         assert win.model.ready
         assert r is not None and r.session is win.model.session
+        assert r.request_id == win.last_request_id
         assert not r.ok or win.reference_view.overlay_item.drawn_request_id == win.model.good_result.request_id
 
     qtbot.waitUntil(done, timeout=timeout)
