@@ -78,6 +78,7 @@ type = "layers"
 containers = ["asapcore"]
 layers = [
     "cli",
+    "bench",
     "experiments",
     "evaluation",
     "(methods)",
@@ -103,6 +104,18 @@ i = text.index("[tool.importlinter]")
 m = re.search(r"^\[(?!tool\.importlinter|\[tool\.importlinter)", text[i + 1:], flags=re.M)
 j = len(text) if m is None else i + 1 + m.start()
 p.write_text(text[:i] + CONTRACTS + ("\n" + text[j:] if j < len(text) else ""))
+
+# `python -m asapcore.bench` stays the benchmark command (the brief names it): a package with a __main__
+Path("asapcore/bench/__main__.py").write_text(
+    '"""``python -m asapcore.bench``: the solver benchmark, and the renderer\'s unless ``--no-render``."""\n'
+    "from .solver import main\n\n"
+    'if __name__ == "__main__":\n'
+    "    raise SystemExit(main())\n")
+for doc in ["README.md", *map(str, Path("docs").glob("*.md")), *map(str, Path("tests").rglob("*.py")),
+            *map(str, Path("asapcore").rglob("*.py"))]:
+    t = Path(doc).read_text()
+    if "python -m asapcore.bench.solver" in t:
+        Path(doc).write_text(t.replace("python -m asapcore.bench.solver", "python -m asapcore.bench"))
 
 if FAILED:
     print("fixups FAILED:\n  " + "\n  ".join(FAILED), file=sys.stderr)

@@ -56,8 +56,8 @@ CORE = {
     # the paper's experiments, benchmarks, generated stress runs
     "fig6": "experiments.fig6",
     "demo": "experiments.demo",
-    "bench": "experiments.bench",
-    "bench_render": "experiments.bench_render",
+    "bench": "bench.solver",
+    "bench_render": "bench.render",
     "fuzz": "experiments.fuzz",
     "robustness": "experiments.robustness",
 }
@@ -76,7 +76,8 @@ PACKAGE_DOCS = {
     "asapcore/rendering": "Rendering a warp to pixels, composites, output framing and image evidence on renders.",
     "asapcore/io": "Files: photos (pixels and metadata), sessions, the one output guard, temporary files.",
     "asapcore/perspective": "The single-photo perspective mode: line finding, upright homographies, the correction.",
-    "asapcore/experiments": "The paper's experiments, benchmarks and generated stress runs.",
+    "asapcore/experiments": "The paper's experiments, the demo and generated stress runs.",
+    "asapcore/bench": "Benchmarks (``python -m asapcore.bench``): the solver's and the renderer's.",
     "app/model": "The app's Qt-free part: the session model, edits, events, pointer logic, the live solve.",
     "app/qt": "The app's Qt face: windows, canvases, panels, dialogs, the worker thread.",
 }
