@@ -1,0 +1,1 @@
+"""The app's Qt-free part: the session model, edits, events, pointer logic, the live solve."""

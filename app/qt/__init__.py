@@ -1,0 +1,1 @@
+"""The app's Qt face: windows, canvases, panels, dialogs, the worker thread."""

@@ -1,0 +1,1 @@
+"""Benchmarks (``python -m asapcore.bench``): the solver's and the renderer's."""

@@ -1,0 +1,1 @@
+"""Files: photos (pixels and metadata), sessions, the one output guard, temporary files."""

@@ -1,0 +1,1 @@
+"""Meshes and their energies: per-cell matrices, the sparse assembly, square grids."""

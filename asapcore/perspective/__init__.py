@@ -1,0 +1,1 @@
+"""The single-photo perspective mode: line finding, upright homographies, the correction."""
