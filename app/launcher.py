@@ -3,7 +3,7 @@
 ``rephoto`` and ``rephoto SESSION.rephoto.json`` open the window; ``rephoto gui [SESSION]
 [--screenshot OUT.png]`` too.  Any other first word is a core sub-command (``warp``,
 ``composite``, ``map``, ``info``, ...), handled without importing Qt.  ``rephoto --selftest``
-checks that the installation is whole (:mod:`app.selftest`).
+checks that the installation is whole (:mod:`app.qt.selftest`).
 """
 from __future__ import annotations
 
@@ -24,12 +24,12 @@ def wants_gui(argv: list[str]) -> bool:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["--selftest"] or argv[:2] == ["gui", "--selftest"]:
-        from .selftest import main as selftest_main  # Qt, but only after checking its platform plugin
+        from .qt.selftest import main as selftest_main  # Qt, but only after checking its platform plugin
 
         return selftest_main(argv[2:] if argv[0] == "gui" else argv[1:])
     if wants_gui(argv):
         try:
-            from .gui import main as gui_main  # Qt is imported only here
+            from .qt.gui import main as gui_main  # Qt is imported only here
 
             return gui_main(argv[1:] if argv and argv[0] == "gui" else argv)
         except KeyboardInterrupt:  # Ctrl+C before the window's own handler is in place

@@ -6,14 +6,15 @@
 >>> warp = warper.solve([LinePair(moving=((100, 100), (700, 120)),
 ...                               reference=((90, 110), (690, 100)), id=1)])
 """
-from .constraints import BORDER_CONDITIONS, LINE_KINDS, LinePair, PointPair
-from .energy import PRESETS, preset, quad_matrices, square_matrix, triangle_matrices
+from .solve.constraints import BORDER_CONDITIONS, LINE_KINDS, LinePair, PointPair
+from .mesh.energy import PRESETS, preset, quad_matrices, square_matrix, triangle_matrices
 from .errors import ConstraintConflict, ConstraintError, RephotoError
-from .grid import Grid
-from .solver import Warper
-from .warp import Warp
+from .mesh.grid import Grid
+from .solve.solver import Warper
+from .transforms.grid_warp import Warp
 
-_LAZY = ("methods", "photo_io", "render", "session")  # heavier (Pillow, tifffile): imported on first use
+# heavier (Pillow, tifffile): imported on first use
+_LAZY = {"methods": ".methods", "photo_io": ".io.photos", "render": ".rendering.render", "session": ".io.session"}
 
 
 def __getattr__(name):
@@ -21,7 +22,7 @@ def __getattr__(name):
     if name in _LAZY:
         import importlib
 
-        return importlib.import_module(f".{name}", __name__)
+        return importlib.import_module(_LAZY[name], __name__)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __version__ = "0.1.0"

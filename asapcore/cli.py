@@ -77,7 +77,7 @@ def _method_options(s, method, params, precision):
 
 def _load(path: str, method: str | None = None, beta: float | None = None, params=None, precision=None):
     from . import methods
-    from . import session as sessions
+    from .io import session as sessions
 
     s = sessions.load(path)
     for role, photo in s.missing.items():
@@ -106,16 +106,16 @@ def _load(path: str, method: str | None = None, beta: float | None = None, param
 
 
 def _check_output(out: Path, overwrite: bool, inputs, kinds=("image",)) -> Path:
-    """The shared output guard (:mod:`asapcore.outputs`): inputs are the job's photos and session."""
-    from .outputs import check_output
+    """The shared output guard (:mod:`asapcore.io.outputs`): inputs are the job's photos and session."""
+    from .io.outputs import check_output
 
     return check_output(out, overwrite=overwrite, protected=inputs, kinds=kinds)
 
 
 def _refuse_empty(warp, mask) -> None:
     """A collapsed warp or an empty render is not a result: say so instead of writing it."""
-    from .degenerate import DegenerateWarp, check_warp
-    from .warp import Warp
+    from .transforms.degenerate import DegenerateWarp, check_warp
+    from .transforms.grid_warp import Warp
 
     grid = warp if isinstance(warp, Warp) else getattr(warp, "grid_warp", None)  # a method's transform
     if grid is not None:
@@ -150,8 +150,8 @@ def _solved(s, args, err_stream, warper=None):
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
     from .limits import photo_size
-    from .photo_io import read_image
-    from .render import render
+    from .io.photos import read_image
+    from .rendering.render import render
 
     warp = _solved(s, args, stream)
     moving = read_image(s.moving_path)
@@ -166,7 +166,7 @@ def _warped(s, args, stream) -> tuple:
 
 
 def cmd_warp(args, out_stream, err_stream) -> int:
-    from .photo_io import write_image
+    from .io.photos import write_image
 
     s = _load(args.session, None, args.beta) if args.method == "homography" else None
     if s is None or s.mode != "perspective":
@@ -174,7 +174,7 @@ def cmd_warp(args, out_stream, err_stream) -> int:
         s = _load_args(args)
     if s.mode == "perspective":
         # the perspective mode's own answers (--method homography: its global correction)
-        from .perspective_cli import cmd_warp_perspective
+        from .perspective.cli import cmd_warp_perspective
 
         return cmd_warp_perspective(s, args, out_stream, err_stream, _check_output)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
@@ -202,8 +202,8 @@ def cmd_warp(args, out_stream, err_stream) -> int:
 
 
 def cmd_composite(args, out_stream, err_stream) -> int:
-    from .composite import composite
-    from .photo_io import read_image, to_uint8, write_image
+    from .rendering.composite import composite
+    from .io.photos import read_image, to_uint8, write_image
 
     s = _load_args(args)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
@@ -261,7 +261,7 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
 def cmd_info(args, out_stream, err_stream) -> int:
     s = _load_args(args)
     s.check_limits()
-    from .energy import PRESETS
+    from .mesh.energy import PRESETS
 
     if not (s.method.name in PRESETS or s.method.name == "mean-value") or s.method.params:
         return _info_of_transform(s, args, out_stream)
@@ -325,8 +325,8 @@ def _info_of_transform(s, args, out_stream) -> int:
 
 def cmd_export_mesh(args, out_stream, err_stream) -> int:
     from .limits import photo_size
-    from .photo_io import atomic_write
-    from .render import sample_map
+    from .io.photos import atomic_write
+    from .rendering.render import sample_map
 
     s = _load_args(args)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session),
@@ -429,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     em = with_session(sub.add_parser("export-mesh", help="the deformed grid (.json) and a displacement map (.npz)"))
     em.add_argument("-o", "--output", required=True, help="mesh.json or mesh.npz")
     em.add_argument("--overwrite", action="store_true")
-    from .perspective_cli import add_new_parser
+    from .perspective.cli import add_new_parser
 
     add_new_parser(sub)
     ev = sub.add_parser("evaluate", help="every method against ground-truth pairs and parallax scenes")
@@ -487,7 +487,7 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
         if args.command == "methods":
             return cmd_methods(out_stream)
         if args.command == "new":
-            from .perspective_cli import cmd_new
+            from .perspective.cli import cmd_new
 
             return cmd_new(args, out_stream, err_stream)
         if args.command == "evaluate":
@@ -499,7 +499,7 @@ def main(argv: list[str] | None = None, out_stream: TextIO | None = None, err_st
 
             return experiments.main(args, out_stream, err_stream)
         if args.command == "demo":
-            from . import demo
+            from .experiments import demo
 
             return demo.main(["-o", args.output] + (["--overwrite"] if args.overwrite else []), out_stream, err_stream)
         if args.command == "gui":

@@ -78,7 +78,7 @@ MAX_DEPTH = 64
 
 
 def _problem(where: str, text: str):
-    from .session import SessionError  # session imports this module
+    from .io.session import SessionError  # session imports this module
 
     return SessionError(f"{where}: {text}" if where else text, where)
 
@@ -154,7 +154,7 @@ def check_regular_file(path: os.PathLike | str) -> None:
     ------
     PhotoError : the name is not a regular file; FileNotFoundError is left to the caller.
     """
-    from .photo_io import PhotoError
+    from .io.photos import PhotoError
 
     path = Path(path)
     try:
@@ -180,7 +180,7 @@ def photo_size(path: os.PathLike | str, role: str) -> tuple[int, int]:
     ------
     PhotoError : unreadable, or more pixels than :data:`MAX_PHOTO_PIXELS`.
     """
-    from .photo_io import PhotoError, image_size
+    from .io.photos import PhotoError, image_size
 
     width, height = image_size(path)
     if width * height > MAX_PHOTO_PIXELS:
@@ -225,7 +225,7 @@ def check_coordinates(pairs_with_paths: Iterable[tuple[str, object]], sizes: dic
 
 def samples_of(pair, grid, samples_per_cell: float) -> np.ndarray:
     """The moving-side sample points the solver will take for ``pair`` (as compile_constraint)."""
-    from .constraints import clip_segment
+    from .solve.constraints import clip_segment
 
     if not hasattr(pair, "kind"):
         return np.asarray([pair.moving], dtype=float)

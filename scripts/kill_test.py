@@ -55,7 +55,7 @@ def drive(session_path: str, journal_path: str, edits: int, seed: int) -> int:
     from PySide6.QtWidgets import QApplication
 
     app = QApplication([])
-    from app.main_window import MainWindow
+    from app.qt.main_window import MainWindow
 
     win = MainWindow(settings=QSettings(str(Path(journal_path).with_suffix(".ini")), QSettings.Format.IniFormat))
     win.ask_unsaved = lambda: "discard"
@@ -139,7 +139,7 @@ def one_run(k: int, args, scratch: Path) -> dict:
     done = entries[-1][0] if entries else 0
 
     sys.path.insert(0, str(ROOT))
-    from app.recovery import RecoveryStore
+    from app.model.recovery import RecoveryStore
 
     temps_before = sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp"))
     store = RecoveryStore(data)

@@ -1,7 +1,7 @@
 """Regenerates the perspective demo in resources/demo from HPatches v_dogman 1.ppm (run from the repo root).
 
 The leaning photo is image 1 of v_dogman seen by a camera tilted up 12 degrees and rolled 2
-(asapcore.keystone, a known homography); the constraints are the quick action "both" on it, kept
+(asapcore.perspective.keystone, a known homography); the constraints are the quick action "both" on it, kept
 only where the truth agrees (the segment is within 2 degrees of vertical / horizontal on the flat
 mural), so that the demo shows what the quick action does on a good day and nothing false.
 """
@@ -13,12 +13,12 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from asapcore import perspective as P  # noqa: E402
-from asapcore.framing import Framing  # noqa: E402
-from asapcore.keystone import keystone  # noqa: E402
-from asapcore.linefind import propose  # noqa: E402
-from asapcore.session import save  # noqa: E402
-from asapcore.upright import apply_homography  # noqa: E402
+from asapcore.perspective import correct as P  # noqa: E402
+from asapcore.rendering.framing import Framing  # noqa: E402
+from asapcore.perspective.keystone import keystone  # noqa: E402
+from asapcore.perspective.linefind import propose  # noqa: E402
+from asapcore.io.session import save  # noqa: E402
+from asapcore.perspective.upright import apply_homography  # noqa: E402
 
 KEYSTONE = dict(pitch=-12.0, roll=2.0, zoom=1.45)
 SIZE = (600, 400)

@@ -2,8 +2,8 @@
 
 The suite is README's test command and CI's gate, so a property test must not pass on one run and
 fail on the next: the default hypothesis profile is derandomised (cases follow from the test's
-own code).  Exploring new cases is the job of ``python -m asapcore.robustness`` and
-``python -m asapcore.fuzz`` (10,000 cases each), or of ``pytest --hypothesis-profile=explore``;
+own code).  Exploring new cases is the job of ``python -m asapcore.experiments.robustness`` and
+``python -m asapcore.experiments.fuzz`` (10,000 cases each), or of ``pytest --hypothesis-profile=explore``;
 what they find is kept here as named regression cases.
 """
 from __future__ import annotations

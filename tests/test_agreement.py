@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from asapcore import LinePair
-from asapcore.agreement import edge_offset, pair_agreements, segment_agreement, to_grey
-from asapcore.grid import Grid
-from asapcore.warp import Warp
+from asapcore.rendering.agreement import edge_offset, pair_agreements, segment_agreement, to_grey
+from asapcore.mesh.grid import Grid
+from asapcore.transforms.grid_warp import Warp
 
 
 def edge_image(x_edge: float, w=240, h=200, dark=0.2, light=0.8, angle_deg=0.0):

@@ -25,13 +25,13 @@ def test_render_is_callable_at_package_level_as_the_issue_writes_it():
     image = rng.integers(0, 255, (40, 60, 3), dtype=np.uint8)
     warp = asapcore.Warp.identity(grid)
     out, mask = asapcore.render(image, warp, (40, 60), quality="exact")
-    ref, ref_mask = asapcore.render.render(image, warp, (40, 60), quality="exact")
+    ref, ref_mask = asapcore.rendering.render.render(image, warp, (40, 60), quality="exact")
     assert np.array_equal(out, ref) and np.array_equal(mask, ref_mask)
     assert np.array_equal(out[mask], image[mask])  # the identity warp reproduces the photo
-    assert callable(asapcore.render.sample_map)
+    assert callable(asapcore.rendering.render.sample_map)
 
 
 def test_session_api_on_the_demo():
-    s = asapcore.session.load(ROOT / "resources" / "demo" / "demo.rephoto.json")
+    s = asapcore.io.session.load(ROOT / "resources" / "demo" / "demo.rephoto.json")
     warp = s.solve()
     assert warp.max_residual < 1e-5 and len(s.line_pairs) == 24

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from asapcore import cli
-from asapcore.composite import blend, checker, common_format, difference, side_by_side
-from asapcore.photo_io import read_image
+from asapcore.rendering.composite import blend, checker, common_format, difference, side_by_side
+from asapcore.io.photos import read_image
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from asapcore.assembly import assemble, assemble_grid, real_form
-from asapcore.energy import (
+from asapcore.mesh.assembly import assemble, assemble_grid, real_form
+from asapcore.mesh.energy import (
     PRESETS,
     mean_value_alpha,
     mean_value_matrix,
@@ -13,7 +13,7 @@ from asapcore.energy import (
     square_matrix,
     triangle_matrices,
 )
-from asapcore.grid import Grid
+from asapcore.mesh.grid import Grid
 
 SQUARE = np.array([0, 1, 1 + 1j, 1j])
 rng = np.random.default_rng(7)
@@ -243,7 +243,7 @@ def test_real_form_energy_and_symmetry():
 
 
 def test_triangulated_grid_energy_is_the_two_triangle_preset():
-    from asapcore.assembly import assemble_triangles, grid_triangles
+    from asapcore.mesh.assembly import assemble_triangles, grid_triangles
 
     grid = Grid(7, 5, 3.0)
     # either diagonal: S_tri is invariant under the quarter turn of the square (circulant)
@@ -257,8 +257,8 @@ def test_warper_accepts_any_energy_matrix():
     import scipy.sparse.linalg as spla
 
     from asapcore import LinePair, Warper
-    from asapcore.constraints import check_ids, compile_constraint
-    from asapcore.solver import constraint_rows
+    from asapcore.solve.constraints import check_ids, compile_constraint
+    from asapcore.solve.solver import constraint_rows
 
     # per-cell weights (the paper's "content-aware" suggestion): an energy no preset gives
     grid = Grid(12, 10, 10.0)

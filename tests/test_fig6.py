@@ -19,7 +19,7 @@ is nearer still in RMS; AAAP does not reproduce the homography's uneven spacing.
 """
 import pytest
 
-from asapcore.fig6 import FIG6_CASES, run_fig6
+from asapcore.experiments.fig6 import FIG6_CASES, run_fig6
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
 """Fuzzing: hypothesis-drawn session files (valid, near-valid, hostile, the demo mutated).
 
 Each case is loaded, solved and saved by a worker child process capped at 2 GiB of address
-space (asapcore.fuzz.Runner); a sample also goes through ``rephoto info`` in a capped child.
+space (asapcore.experiments.fuzz.Runner); a sample also goes through ``rephoto info`` in a capped child.
 Only the documented errors may come out, each in one line; no case may hang, kill the worker,
-write to stderr or change a photo.  ``python -m asapcore.fuzz --cases 10000`` runs the long
+write to stderr or change a photo.  ``python -m asapcore.experiments.fuzz --cases 10000`` runs the long
 version and prints the counts.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
 
-from asapcore import fuzz  # noqa: E402
+from asapcore.experiments import fuzz  # noqa: E402
 
 CASES = 200
 CLI_CASES = 8

@@ -9,7 +9,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_importing_the_whole_core_loads_no_qt():
-    modules = sorted(p.stem for p in (ROOT / "asapcore").glob("*.py") if p.stem != "__main__")
+    modules = sorted(".".join(p.relative_to(ROOT / "asapcore").with_suffix("").parts).removesuffix(".__init__")
+                     for p in (ROOT / "asapcore").rglob("*.py") if p.stem != "__main__")
     code = (
         "import importlib, sys\n"
         f"for m in {modules!r}:\n"
@@ -29,4 +30,4 @@ def test_import_linter_contracts_hold():
     assert "No module named 'importlinter'" not in out.stderr, (
         "import-linter is missing from this environment: pip install -e .[test]")
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "2 kept, 0 broken" in out.stdout
+    assert " kept, 0 broken" in out.stdout

@@ -18,12 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asapcore import LinePair, PointPair, limits, tempfiles
+from asapcore import LinePair, PointPair, limits
+from asapcore.io import tempfiles
 from asapcore import cli
 from asapcore.errors import ConstraintError
-from asapcore.fuzz import header_bomb
-from asapcore.photo_io import PhotoError, atomic_write, image_size, read_image, write_image
-from asapcore.session import Session, SessionError, from_dict, load, save
+from asapcore.experiments.fuzz import header_bomb
+from asapcore.io.photos import PhotoError, atomic_write, image_size, read_image, write_image
+from asapcore.io.session import Session, SessionError, from_dict, load, save
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -143,8 +144,8 @@ def test_sample_limit_refused_before_the_factorisation(folder):
 
 def test_sample_count_matches_the_solver(folder):
     """limits.samples_of must count what compile_constraint samples, or the bound means nothing."""
-    from asapcore.constraints import compile_constraint
-    from asapcore.grid import Grid
+    from asapcore.solve.constraints import compile_constraint
+    from asapcore.mesh.grid import Grid
 
     grid = Grid.for_image(240, 180, cells=37)
     rng = np.random.default_rng(0)
@@ -291,7 +292,7 @@ def test_stale_temps_removed_by_any_atomic_write(folder):
 
 
 def test_memory_error_said_in_words(folder, monkeypatch):
-    from asapcore import solver
+    from asapcore.solve import solver
 
     def no_memory(self, *args, **kwargs):
         raise MemoryError()
@@ -308,7 +309,7 @@ def test_memory_error_said_in_words(folder, monkeypatch):
 
 def test_png_header_bomb_under_the_pixel_limit_refused_before_decoding(folder, monkeypatch):
     """14000 x 14000 (196 MP) with 12 bytes of data: too little to hold it, refused without decoding."""
-    from asapcore import photo_io as pio
+    from asapcore.io import photos as pio
 
     (folder / "b.png").write_bytes(header_bomb(14000, 14000))
     monkeypatch.setattr(pio.cv2, "imdecode", lambda *a: pytest.fail("the decoder was called"))
@@ -320,7 +321,7 @@ def test_png_header_bomb_under_the_pixel_limit_refused_before_decoding(folder, m
 def test_libpng_messages_go_into_the_error_not_on_stderr(folder):
     """A PNG whose compressed data is damaged: libpng's own words end the PhotoError, fd 2 stays clean."""
     code = (
-        "import sys; from asapcore.photo_io import read_image, PhotoError\n"
+        "import sys; from asapcore.io.photos import read_image, PhotoError\n"
         "try:\n    read_image(sys.argv[1])\nexcept PhotoError as e:\n    print(e)\n"
     )
     good = bytearray((folder / "mov.png").read_bytes())

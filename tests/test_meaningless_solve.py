@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import asapcore.solver as solver
+import asapcore.solve.solver as solver
 from asapcore import cli
-from asapcore.constraints import LinePair
+from asapcore.solve.constraints import LinePair
 from asapcore.errors import ConstraintError, UnstableSolve
-from asapcore.grid import Grid
-from asapcore.solver import VISIBLE_PX, Warper
+from asapcore.mesh.grid import Grid
+from asapcore.solve.solver import VISIBLE_PX, Warper
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asapcore import LinePair, PointPair, methods, render
+from asapcore import LinePair, PointPair, methods
+from asapcore.rendering import render
 from asapcore.methods.transform import apply_homography
 
 SIZE = (400, 300)
@@ -251,8 +252,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def demo():
-    from asapcore import session
-    from asapcore.photo_io import image_size
+    from asapcore.io import session
+    from asapcore.io.photos import image_size
 
     s = session.load(ROOT / "resources" / "demo" / "demo.rephoto.json")
     return s, image_size(s.moving_path)
@@ -348,7 +349,7 @@ def test_preview_of_a_transform_without_grid_matches_its_exact_render():
 
 
 def test_collapse_check_judges_any_transform():
-    from asapcore.degenerate import collapse_reason
+    from asapcore.transforms.degenerate import collapse_reason
 
     pairs = _pairs_of(homography, _segments(6))
     h = methods.solve("homography", SIZE, pairs)

@@ -7,8 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asapcore import cli, methods, render, session
-from asapcore.photo_io import image_size, read_image
+from asapcore import cli, methods
+from asapcore.rendering import render
+from asapcore.io import session
+from asapcore.io.photos import image_size, read_image
 
 ROOT = Path(__file__).resolve().parents[1]
 

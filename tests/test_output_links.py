@@ -1,6 +1,6 @@
 """Issue 12, defect 5: no command writes over the session or its photos, whatever name reaches them.
 
-The guard itself is :mod:`asapcore.outputs` (issue 7); these tests hold every writing command
+The guard itself is :mod:`asapcore.io.outputs` (issue 7); these tests hold every writing command
 of the CLI to it through symlinks and hard links, with sha256 of the originals before and after.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("asapcore.outputs", reason="the output guard of issue 7 is not merged yet")
+pytest.importorskip("asapcore.io.outputs", reason="the output guard of issue 7 is not merged yet")
 
 from asapcore import cli  # noqa: E402
 

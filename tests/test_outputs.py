@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from asapcore import cli
-from asapcore.outputs import OutputError, check_output, same_file
+from asapcore.io.outputs import OutputError, check_output, same_file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -97,8 +97,8 @@ def test_demo_command_keeps_existing_files_and_refuses_bad_names(tmp_path):
 # --- collapsed results are no success ---------------------------------------------------------------
 def test_converging_verticals_with_a_free_border_do_not_write_a_blank_photo(demo, tmp_path):
     """Only direction lines: scale and position float; a collapsed warp is refused, not written."""
-    from asapcore import session as sessions
-    from asapcore.degenerate import collapse_reason
+    from asapcore.io import session as sessions
+    from asapcore.transforms.degenerate import collapse_reason
 
     s = sessions.load(demo)
     data = json.loads(demo.read_text())
@@ -122,7 +122,7 @@ def test_converging_verticals_with_a_free_border_do_not_write_a_blank_photo(demo
     if reason is None:
         # the engine no longer collapses (its robustness fix is in): then the photo must be real
         assert code == 0, err
-        from asapcore.photo_io import read_image
+        from asapcore.io.photos import read_image
 
         assert read_image(out).pixels[..., 3].any()
     else:
@@ -131,9 +131,9 @@ def test_converging_verticals_with_a_free_border_do_not_write_a_blank_photo(demo
 
 
 def test_collapse_reason_on_a_known_collapsed_and_a_known_good_warp():
-    from asapcore.degenerate import collapse_reason
-    from asapcore.grid import Grid
-    from asapcore.warp import Warp
+    from asapcore.transforms.degenerate import collapse_reason
+    from asapcore.mesh.grid import Grid
+    from asapcore.transforms.grid_warp import Warp
 
     g = Grid(4, 3, 10.0)
     assert collapse_reason(Warp.identity(g)) is None

@@ -29,7 +29,7 @@ def test_desktop_entry_starts_rephoto_with_the_app_icon():
     entry = _desktop_entry()
     assert entry["Type"] == "Application" and entry["Icon"] == APP_ID
     assert entry["Exec"].split()[0] == "rephoto" and "Graphics" in entry["Categories"].split(";")
-    code = ("from app.gui import make_application; a = make_application(); "
+    code = ("from app.qt.gui import make_application; a = make_application(); "
             "print(a.desktopFileName(), a.applicationName())")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGING.parent,
                          env={**os.environ, "QT_QPA_PLATFORM": "offscreen"}, timeout=60)

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from asapcore import Grid, LinePair, PointPair, Warper
-from asapcore import perspective as P
-from asapcore.framing import Framing, PixelRect, largest_rectangle, output_rect
-from asapcore.keystone import facade, facade_lines, keystone
-from asapcore.linefind import propose
-from asapcore.session import FORMAT_VERSION, Session, SessionError, load, save
-from asapcore.upright import apply_homography, upright_homography
+from asapcore.perspective import correct as P
+from asapcore.rendering.framing import Framing, PixelRect, largest_rectangle, output_rect
+from asapcore.perspective.keystone import facade, facade_lines, keystone
+from asapcore.perspective.linefind import propose
+from asapcore.io.session import FORMAT_VERSION, Session, SessionError, load, save
+from asapcore.perspective.upright import apply_homography, upright_homography
 
 W, H = 800, 600
 
@@ -270,7 +270,7 @@ def test_cli_new_and_warp_a_perspective_session(tmp_path, leaning):
     import cv2
 
     from asapcore.cli import main
-    from asapcore.photo_io import read_image
+    from asapcore.io.photos import read_image
 
     photo = tmp_path / "leaning.png"
     cv2.imwrite(str(photo), leaning.photo[:, :, ::-1])
@@ -375,7 +375,7 @@ def test_homography_transform_interface():
 
 
 def test_evaluation_command_goes_through_the_output_guard(tmp_path):
-    from asapcore import perspective_eval
+    from asapcore.perspective import evaluate as perspective_eval
 
     (tmp_path / "perspective-eval.md").write_text("mine")
     assert perspective_eval.main(["-o", str(tmp_path), "--data", str(tmp_path / "nothing")]) == 2
@@ -384,7 +384,7 @@ def test_evaluation_command_goes_through_the_output_guard(tmp_path):
 
 
 def test_evaluation_rows_on_a_synthetic_facade(leaning):
-    from asapcore.perspective_eval import Case, evaluate
+    from asapcore.perspective.evaluate import Case, evaluate
 
     rows = {r["method"]: r for r in evaluate(Case("facade", leaning.photo, leaning.to_front))}
     assert set(rows) == {"aaap", "asap", "homography"}

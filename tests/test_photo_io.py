@@ -1,4 +1,4 @@
-"""Tests of asapcore.photo_io against independent readers and writers (Pillow, tifffile, cv2, by hand)."""
+"""Tests of asapcore.io.photos against independent readers and writers (Pillow, tifffile, cv2, by hand)."""
 from __future__ import annotations
 
 import hashlib
@@ -15,9 +15,9 @@ import pytest
 import tifffile
 from PIL import Image, ImageOps
 
-from asapcore import photo_io as pio
+from asapcore.io import photos as pio
 from asapcore.errors import RephotoError
-from asapcore.photo_io import Photo, PhotoError, image_size, read_image, to_uint8, write_image
+from asapcore.io.photos import Photo, PhotoError, image_size, read_image, to_uint8, write_image
 from data_gen import images as gen
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"

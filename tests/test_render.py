@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from asapcore import Grid, RephotoError, Warp
-from asapcore.bench_render import realistic_warp, textured_image
-from asapcore.render import RenderCancelled, render, render_with_info, sample_map
+from asapcore.bench.render import realistic_warp, textured_image
+from asapcore.rendering.render import RenderCancelled, render, render_with_info, sample_map
 
 
 def pixel_centres(height, width, scale=1.0):

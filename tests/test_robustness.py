@@ -8,12 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from asapcore import ConstraintConflict, Grid, LinePair, PointPair, Warper
-from asapcore.robustness import (
-    HOLD_PX,
-    constraint_misses,
-    consistent_scene,
-    is_consistent,
-)
+from asapcore.experiments.robustness import HOLD_PX, constraint_misses, consistent_scene, is_consistent
 
 # --- the smallest refused cases, now solved --------------------------------------------
 
@@ -133,7 +128,7 @@ def test_converging_verticals_with_a_free_border_keep_the_photo(beta):
     kind=st.sampled_from(["box", "facade", "junctions", "border"]),
     cells=st.integers(10, 60),
     # beta up to 3 here: at beta 10 a crowded facade can miss by 6e-4 px (A's conditioning;
-    # no false conflict), a limitation reported by `python -m asapcore.robustness`
+    # no false conflict), a limitation reported by `python -m asapcore.experiments.robustness`
     log_beta=st.floats(-4, math.log10(3.0)),
 )
 def test_consistent_scenes_solve_exactly(seed, kind, cells, log_beta):
@@ -146,7 +141,7 @@ def test_consistent_scenes_solve_exactly(seed, kind, cells, log_beta):
         # only a scene with no exact grid solution within the photo may be reported as a
         # conflict (the oracle decides); where the refinement stalls on an ill-conditioned
         # factor a consistent scene can still miss (up to 6e-3 px seen: the named xfail case
-        # below; counted by `python -m asapcore.robustness`), but never visibly (0.01 px)
+        # below; counted by `python -m asapcore.experiments.robustness`), but never visibly (0.01 px)
         if is_consistent(sc, grid):
             assert warp.conflicts == {} and worst < 0.01, (dict(warp.conflicts), worst)
 

@@ -1,4 +1,4 @@
-"""Tests of asapcore.session: the file format, its refusals, atomic saving and solving."""
+"""Tests of asapcore.io.session: the file format, its refusals, atomic saving and solving."""
 from __future__ import annotations
 
 import copy
@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from asapcore import Grid, LinePair, PointPair, Warper, preset
-from asapcore import photo_io as pio
-from asapcore import session as sm
+from asapcore.io import photos as pio
+from asapcore.io import session as sm
 from asapcore.errors import RephotoError
-from asapcore.photo_io import PhotoError, write_image
-from asapcore.session import Extra, Method, Session, SessionError, load, save
+from asapcore.io.photos import PhotoError, write_image
+from asapcore.io.session import Extra, Method, Session, SessionError, load, save
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 DOGMAN = DATA / "hpatches_v_dogman"
@@ -708,7 +708,7 @@ def test_solve_on_a_real_pair_meets_every_pair(tmp_path):
 
 
 def test_on_line_kind_round_trips(tmp_path):
-    from asapcore.session import Session, load, save
+    from asapcore.io.session import Session, load, save
     from asapcore import LinePair
 
     src = Path(__file__).resolve().parents[1] / "resources" / "demo" / "demo.rephoto.json"

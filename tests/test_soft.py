@@ -5,9 +5,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from asapcore import Grid, LinePair, PointPair, Warper
-from asapcore.assembly import assemble_grid, real_form
-from asapcore.constraints import check_ids, compile_constraint
-from asapcore.solver import constraint_rows, fixed_dofs
+from asapcore.mesh.assembly import assemble_grid, real_form
+from asapcore.solve.constraints import check_ids, compile_constraint
+from asapcore.solve.solver import constraint_rows, fixed_dofs
 
 
 def soft_oracle(grid, pairs, alpha, beta, border, precision):

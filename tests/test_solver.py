@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from asapcore import ConstraintConflict, ConstraintError, Grid, LinePair, PointPair, Warper
-from asapcore.kkt import kkt_solve
-from asapcore.solver import constraint_rows
-from asapcore.constraints import check_ids, compile_constraint
+from asapcore.solve.kkt import kkt_solve
+from asapcore.solve.solver import constraint_rows
+from asapcore.solve.constraints import check_ids, compile_constraint
 
 
 def random_lines(rng, size, count, kinds=("flexible",), jitter=8.0):
@@ -327,7 +327,7 @@ def test_a_line_along_a_fixed_border_names_the_border():
 
 @pytest.mark.parametrize("border", ["free", "fixed", "sliding"])
 def test_reported_energy_is_the_quadratic_form(border):
-    from asapcore.assembly import grid_energy
+    from asapcore.mesh.assembly import grid_energy
 
     rng = np.random.default_rng(4)
     grid = Grid(20, 20, 10.0)

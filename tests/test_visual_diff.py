@@ -1,7 +1,7 @@
 """Luminance-normalised difference and edge overlay: readable across a B&W / colour pair."""
 import numpy as np
 
-from asapcore.visual_diff import edge_overlay, luminance_difference
+from asapcore.rendering.visual_diff import edge_overlay, luminance_difference
 
 
 def _scene(shift=0):

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from asapcore import Grid, LinePair, Warp, Warper
-from asapcore.warp import inverse_bilinear
+from asapcore.transforms.grid_warp import inverse_bilinear
 
 
 def test_grid_for_image_sizes():

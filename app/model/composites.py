@@ -1,9 +1,9 @@
-"""Composites for export: the names the dialog offers and one call into :mod:`asapcore.composite`."""
+"""Composites for export: the names the dialog offers and one call into :mod:`asapcore.rendering.composite`."""
 from __future__ import annotations
 
 import numpy as np
 
-from asapcore import composite as _core
+from asapcore.rendering import composite as _core
 
 __all__ = ["COMPOSITES", "composite"]
 

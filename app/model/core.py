@@ -1,8 +1,8 @@
 """The asapcore entry points the app uses, gathered in one place (no Qt here)."""
 from __future__ import annotations
 
-from asapcore import photo_io, session as session_module
-from asapcore import render as render_module
+from asapcore.io import photos as photo_io, session as session_module
+from asapcore.rendering import render as render_module
 
 render = render_module.render
 RenderCancelled = render_module.RenderCancelled

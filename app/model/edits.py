@@ -13,7 +13,7 @@ from typing import Iterable
 import numpy as np
 
 from asapcore import LinePair, PointPair
-from asapcore.constraints import DIRECTION_KINDS
+from asapcore.solve.constraints import DIRECTION_KINDS
 
 __all__ = [
     "SIDES",

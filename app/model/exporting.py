@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import os
 
-from asapcore.degenerate import DegenerateWarp, check_warp, collapse_reason
-from asapcore.outputs import OutputError, check_output
+from asapcore.transforms.degenerate import DegenerateWarp, check_warp, collapse_reason
+from asapcore.io.outputs import OutputError, check_output
 
 __all__ = ["OutputRefused", "guard_export", "check_warp", "collapse_reason", "DegenerateWarp", "export_protected"]
 
@@ -23,7 +23,7 @@ def export_protected(session, session_path: str | None) -> tuple:
 
 
 def guard_export(path: str, session, session_path: str | None, ask_overwrite) -> str:
-    """Check ``path`` with :func:`asapcore.outputs.check_output`; an existing file is replaced only
+    """Check ``path`` with :func:`asapcore.io.outputs.check_output`; an existing file is replaced only
     when ``ask_overwrite(path)`` says yes.  Returns the path; raises :class:`OutputRefused`."""
     protected = export_protected(session, session_path)
     try:

@@ -78,14 +78,14 @@ class SessionModel:
     selection(selection) : the selection changed (None for nothing).
     path(path) : the file the session is saved to changed.
     photos(side) : the photo of side "reference" or "moving" was (re)loaded.
-    result(result) : a new solve result arrived (see :class:`app.solving.SolveResult`); the last
+    result(result) : a new solve result arrived (see :class:`app.model.solving.SolveResult`); the last
         successful one stays in ``good_result``.
     dirty(bool) : the unsaved-changes state flipped.
     """
 
     def __init__(self):
         self.events = EmitterGroup("session", "selection", "path", "photos", "result", "dirty", "agreement")
-        #: {pair id: asapcore.agreement.Agreement} of the latest settled solve
+        #: {pair id: asapcore.rendering.agreement.Agreement} of the latest settled solve
         self.agreement: dict = {}
         self.session = None
         self.path: str | None = None
@@ -186,7 +186,7 @@ class SessionModel:
         self.events.result.emit(result)
 
     def set_agreement(self, values: dict) -> None:
-        """The image-agreement figures of the pairs (see :mod:`asapcore.agreement`)."""
+        """The image-agreement figures of the pairs (see :mod:`asapcore.rendering.agreement`)."""
         self.agreement = dict(values)
         self.events.agreement.emit(self.agreement)
 

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from asapcore import Grid, Warper
-from asapcore import perspective as P
-from asapcore.framing import Framing, PixelRect, border_outline, fit_rect, output_rect
-from asapcore.render import render
-from asapcore.warp import Warp
+from asapcore.perspective import correct as P
+from asapcore.rendering.framing import Framing, PixelRect, border_outline, fit_rect, output_rect
+from asapcore.rendering.render import render
+from asapcore.transforms.grid_warp import Warp
 
 __all__ = ["PerspectiveRequest", "PerspectiveResult", "PerspectiveSolver", "scaled_warp"]
 

@@ -1,6 +1,6 @@
 """Reading photos for the screen and finding straight line segments in them (no Qt).
 
-Decoding goes through :func:`asapcore.photo_io.read_image`; this module only derives the
+Decoding goes through :func:`asapcore.io.photos.read_image`; this module only derives the
 8-bit RGB copy shown on screen and the detected segments used for Ctrl-snapping.
 """
 from __future__ import annotations

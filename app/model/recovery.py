@@ -25,9 +25,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from asapcore import session as sessions
-from asapcore.photo_io import atomic_write
-from asapcore.tempfiles import remove_stale_temps
+from asapcore.io import session as sessions
+from asapcore.io.photos import atomic_write
+from asapcore.io.tempfiles import remove_stale_temps
 
 __all__ = ["app_data_folder", "process_start", "alive", "Orphan", "RecoveryStore", "RECOVERY_FORMAT"]
 

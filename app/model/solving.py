@@ -2,7 +2,7 @@
 
 :class:`Solver` keeps an :class:`asapcore.Warper` and rebuilds it only when the grid, alpha, beta,
 the border condition or the sampling density change; every request then costs one
-prefactored solve plus a preview render of about a megapixel.  :mod:`app.worker` runs it on a
+prefactored solve plus a preview render of about a megapixel.  :mod:`app.qt.worker` runs it on a
 thread.
 """
 from __future__ import annotations
@@ -131,7 +131,7 @@ def warper_key(session, moving_size) -> tuple:
 def uses_engine(method) -> bool:
     """True for the engine's own quad-grid presets with no method parameters: solved by the kept
     Warper (its incremental drag path); every other method goes through the registry."""
-    from asapcore.energy import PRESETS
+    from asapcore.mesh.energy import PRESETS
 
     return (method.name in PRESETS or method.name == "mean-value" or method.name not in methods.names()) \
         and not method.params

@@ -1,6 +1,6 @@
 """Autosave in the window: the recovery file written shortly after edits, and the restore offer.
 
-The file logic (where, atomically, locks, crash vs. second instance) is :mod:`app.recovery`;
+The file logic (where, atomically, locks, crash vs. second instance) is :mod:`app.model.recovery`;
 this is the Qt part: a timer fed by the model's session events, and the dialog at start.
 
 Timing: the recovery file is written ``idle_s`` after the last edit, and during a long run of
@@ -16,7 +16,7 @@ import time
 from PySide6.QtCore import QObject, QTimer
 from PySide6.QtWidgets import QMessageBox
 
-from .recovery import Orphan, RecoveryStore
+from ..model.recovery import Orphan, RecoveryStore
 
 __all__ = ["Autosaver", "IDLE_S", "MAX_WAIT_S"]
 

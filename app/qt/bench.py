@@ -1,4 +1,4 @@
-"""``python -m app.bench``: replay a scripted drag and measure the live loop as a user sees it.
+"""``python -m app.qt.bench``: replay a scripted drag and measure the live loop as a user sees it.
 
 A drag of ``--moves`` real mouse moves (QMouseEvents on the reference view's viewport, one every
 ``--interval-ms``, driven by a timer so the event loop runs between them as with a real mouse)
@@ -45,10 +45,10 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
     from PySide6.QtGui import QMouseEvent
     from PySide6.QtWidgets import QApplication
 
-    from . import edits
+    from ..model import edits
     from .gui import make_application
     from .main_window import MainWindow, demo_session_path
-    from .solving import PREVIEW_PIXELS, preview_scale
+    from ..model.solving import PREVIEW_PIXELS, preview_scale
 
     app = app or make_application()
     session_path = session_path or str(demo_session_path())
@@ -230,7 +230,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m app.bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m app.qt.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--session", help="session to drag in (default: the demo session)")
     p.add_argument("--moves", type=int, default=300)
     p.add_argument("--interval-ms", type=float, default=8.0, help="time between mouse moves (default 8 ms)")

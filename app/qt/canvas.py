@@ -3,7 +3,7 @@
 Scene coordinates are image pixel coordinates (pixel centres at integers, the photo covering
 ``[-0.5, w - 0.5] x [-0.5, h - 0.5]``).  Handles, labels and lines are drawn at a constant size
 on screen by painting them in device coordinates.  Mouse events go to
-:class:`app.interaction.CanvasController`, which edits the session through the model.
+:class:`app.model.interaction.CanvasController`, which edits the session through the model.
 """
 from __future__ import annotations
 
@@ -28,9 +28,9 @@ from PySide6.QtWidgets import QFrame, QGraphicsItem, QGraphicsPixmapItem, QGraph
 
 from asapcore import LinePair, PointPair
 
-from . import edits
-from .interaction import CanvasController, Pointer
-from .model import SessionModel, ViewOptions
+from ..model import edits
+from ..model.interaction import CanvasController, Pointer
+from ..model.model import SessionModel, ViewOptions
 
 __all__ = ["PhotoView", "pair_colour", "PALETTE", "array_to_qimage"]
 
@@ -99,7 +99,7 @@ class OverlayItem(_ModelItem):
             return None
         import cv2
 
-        from asapcore.visual_diff import edge_overlay, luminance_difference
+        from asapcore.rendering.visual_diff import edge_overlay, luminance_difference
 
         h, w = ov.shape[:2]
         reference = ref.display if ref.display.shape[:2] == (h, w) else cv2.resize(ref.display, (w, h),

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-from .model import SessionModel
+from ..model.model import SessionModel
 
 __all__ = ["SessionEdit", "push_edit", "MERGE_ID"]
 

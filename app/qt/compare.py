@@ -1,9 +1,9 @@
 """The "compare methods" view: the current session warped by several methods side by side
 (the paper's Fig. 8 layout), each tile labelled with the method, its solve time and the image
-agreement of the line pairs (:mod:`asapcore.agreement`, RMS edge offset); clicking a tile makes
+agreement of the line pairs (:mod:`asapcore.rendering.agreement`, RMS edge offset); clicking a tile makes
 that method the session's.
 
-The solving and rendering run on a :class:`~app.worker.Job` thread, one method after the other,
+The solving and rendering run on a :class:`~app.qt.worker.Job` thread, one method after the other,
 each tile shown as soon as it is ready.
 """
 from __future__ import annotations
@@ -32,7 +32,7 @@ from PySide6.QtWidgets import (
 from asapcore import methods as registry
 from asapcore.methods.for_session import method_with
 
-from .solving import SolveRequest, Solver
+from ..model.solving import SolveRequest, Solver
 from .worker import Job
 
 __all__ = ["CompareDialog", "DEFAULT_METHODS", "session_with_method", "tile_label", "agreement_summary"]
@@ -55,7 +55,7 @@ def session_with_method(session, name: str):
 
 def agreement_summary(agreements: dict, min_confidence: float = 0.4) -> tuple[float, int, int]:
     """``(rms offset px, measured, total)`` of the pairs' image agreement
-    (:mod:`asapcore.agreement`): how far the warped modern edges lie from the vintage ones
+    (:mod:`asapcore.rendering.agreement`): how far the warped modern edges lie from the vintage ones
     along the line pairs, over the pairs whose edge is clear enough to measure."""
     good = [a.offset for a in agreements.values() if a.measured and a.confidence >= min_confidence]
     rms = math.sqrt(sum(o * o for o in good) / len(good)) if good else math.nan
@@ -80,7 +80,7 @@ def tile_label(name: str, result, agreement=None) -> str:
 def compare_job(session, moving, reference, names, tiles: "queue.Queue", tile_pixels: int = TILE_PIXELS):
     """The job function: solve and render each method and measure its image agreement, putting
     ``(name, SolveResult, agreement summary or None)`` on ``tiles``."""
-    from asapcore.agreement import pair_agreements, to_grey
+    from asapcore.rendering.agreement import pair_agreements, to_grey
 
     def work(progress, cancelled):
         display = moving.bgra if moving.bgra is not None else moving.display

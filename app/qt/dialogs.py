@@ -23,7 +23,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from .composites import COMPOSITES
+from ..model.composites import COMPOSITES
 from .filedialogs import get_path
 
 __all__ = ["PHOTO_FILTER", "SESSION_FILTER", "NewSessionDialog", "ExportDialog", "ExportChoice", "WelcomePage"]

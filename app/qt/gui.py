@@ -49,7 +49,7 @@ def make_application(argv=None):
     """The QApplication (created once), with names for QSettings and the dark Fusion look."""
     from PySide6.QtWidgets import QApplication
 
-    from asapcore import photo_io
+    from asapcore.io import photos as photo_io
 
     photo_io.capture_library_messages = False  # fd 2 is shared with Qt and the app's threads
     app = QApplication.instance()
@@ -60,7 +60,7 @@ def make_application(argv=None):
         # the desktop entry's name (packaging/): Wayland shells find the window's icon and menu entry by it
         app.setDesktopFileName("org.rephoto.Rephoto")
         _dark_palette(app)
-    from . import gcguard
+    from .. import gcguard
 
     gcguard.install()  # cyclic garbage (closed windows, dialogs) freed on the GUI thread, never a worker's
     return app
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rephoto: no such session file: {args.session}", file=sys.stderr)
         return 2
     if args.screenshot:
-        from asapcore.outputs import OutputError, check_output
+        from asapcore.io.outputs import OutputError, check_output
 
         try:  # the photos are checked too, once the session is read
             check_output(args.screenshot, overwrite=args.overwrite, protected=[args.session], kinds="screenshot")

@@ -32,20 +32,21 @@ from PySide6.QtWidgets import (
 
 import numpy as np
 
-from . import core, edits, perspective_entry
+from ..model import core, edits
+from . import perspective_entry
 from .autosave import Autosaver
 from .canvas import PhotoView
-from .assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
-from . import gcguard  # apart from the line others edit
+from ..assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
+from .. import gcguard  # apart from the line others edit
 from .commands import push_edit
-from .composites import composite
-from .exporting import OutputRefused, check_warp, collapse_reason, guard_export
+from ..model.composites import composite
+from ..model.exporting import OutputRefused, check_warp, collapse_reason, guard_export
 from .filedialogs import get_path
 from .dialogs import PHOTO_FILTER, PHOTO_SUFFIXES, SESSION_FILTER, ExportDialog, NewSessionDialog, WelcomePage
-from .model import COMPARISON_MODES, SessionModel, ViewOptions
+from ..model.model import COMPARISON_MODES, SessionModel, ViewOptions
 from .panels import MethodPanel, PairTable
-from .photos import detect_segments, load_photo
-from .solving import PREVIEW_PIXELS, SolveRequest, Solver
+from ..model.photos import detect_segments, load_photo
+from ..model.solving import PREVIEW_PIXELS, SolveRequest, Solver
 from .worker import Job, SolverWorker
 
 __all__ = ["MainWindow", "icon", "demo_session_path", "RESOURCES"]
@@ -591,7 +592,7 @@ class MainWindow(QMainWindow):
         hit = view.controller.hit_test(ev.xy, ev.tolerance)
         if hit is None:
             return
-        from .model import Selection
+        from ..model.model import Selection
 
         self.model.select(Selection(hit.pair_id, side, hit.part))
         menu = self.build_pair_menu()

@@ -23,15 +23,15 @@ from PySide6.QtWidgets import (
 )
 
 from asapcore import LinePair
-from asapcore.constraints import BORDER_CONDITIONS
+from asapcore.solve.constraints import BORDER_CONDITIONS
 from asapcore import methods as registry
-from asapcore.energy import PRESETS, preset
+from asapcore.mesh.energy import PRESETS, preset
 from asapcore.limits import MAX_CELLS
 from asapcore.methods.for_session import method_with
 
-from . import edits
+from ..model import edits
 from .canvas import pair_colour
-from .model import Selection, SessionModel
+from ..model.model import Selection, SessionModel
 
 __all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
 
@@ -50,7 +50,7 @@ def _swatch(colour: QColor) -> QIcon:
 class PairTable(QTableWidget):
     """Line and point pairs: number, colour, kind, edge offset, enabled.
 
-    The third column is the image agreement of a line pair (:mod:`asapcore.agreement`): how far the
+    The third column is the image agreement of a line pair (:mod:`asapcore.rendering.agreement`): how far the
     warped modern edge lies from the vintage edge along the segment, and how sure that is.  With
     exact constraints the residual is 0 px by construction and says nothing; a stated precision or a
     conflict still shows its miss there.
@@ -298,7 +298,7 @@ class MethodPanel(QWidget):
         self.samples.valueChanged.connect(lambda v: self._set("samples_per_cell", float(v), f"Samples per cell {v}"))
         self.border.currentTextChanged.connect(lambda v: self._set("border", v, f"Border {v}"))
         model.events.session.connect(self._on_session)
-        from .core import Method
+        from ..model.core import Method
 
         self.show_method(Method())
         self.setEnabled(False)

@@ -13,9 +13,9 @@ from pathlib import Path
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import QPushButton
 
-from asapcore import perspective as P
+from asapcore.perspective import correct as P
 
-from . import core
+from ..model import core
 
 __all__ = ["install", "route", "new_perspective", "open_any", "open_window", "perspective_demo_path"]
 

@@ -35,15 +35,15 @@ from PySide6.QtWidgets import (
 )
 
 from asapcore import LinePair
-from asapcore import perspective as P
-from asapcore.framing import Framing
-from asapcore.linefind import Suggestion, propose
-from asapcore.session import Method
+from asapcore.perspective import correct as P
+from asapcore.rendering.framing import Framing
+from asapcore.perspective.linefind import Suggestion, propose
+from asapcore.io.session import Method
 
-from . import core
-from . import gcguard
+from ..model import core
+from .. import gcguard
 from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
-from .perspective_live import PerspectiveRequest, PerspectiveSolver
+from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver
 from .worker import Job
 
 __all__ = ["PerspectiveState", "PerspectiveWindow", "PREVIEW_PIXELS", "default_export_path"]
@@ -814,7 +814,7 @@ class PerspectiveWindow(QMainWindow):
                                  "Images (*.png *.jpg *.jpeg *.tif *.tiff)")
         if not path:
             return None
-        from asapcore.outputs import OutputError, check_output
+        from asapcore.io.outputs import OutputError, check_output
 
         try:  # the shared output guard; the file dialog has already asked about replacing a file
             check_output(path, overwrite=True, protected=(*self._protected(), self.path), kinds="image")

@@ -24,10 +24,10 @@ def save_window_picture(window, path: str, overwrite: bool, protected=()) -> Non
 
     Raises
     ------
-    asapcore.outputs.OutputError or OSError with a one-line message.
+    asapcore.io.outputs.OutputError or OSError with a one-line message.
     """
-    from asapcore.outputs import check_output
-    from asapcore.photo_io import atomic_write
+    from asapcore.io.outputs import check_output
+    from asapcore.io.photos import atomic_write
 
     out = check_output(path, overwrite=overwrite, protected=protected, kinds="screenshot")
     image = window.grab().toImage()
@@ -114,7 +114,7 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
                 finish(2, f"cannot find {names} (open the session in the app to relink it)")
                 return state["code"]
             # fail now, before any waiting, when the picture could not be written anyway
-            from asapcore.outputs import OutputError, check_output
+            from asapcore.io.outputs import OutputError, check_output
 
             try:
                 check_output(out, overwrite=overwrite, protected=protected, kinds="screenshot")

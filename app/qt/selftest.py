@@ -16,7 +16,7 @@ import tempfile
 import time
 from collections.abc import Callable
 
-from . import assets
+from .. import assets
 
 __all__ = ["main", "platform_name", "check_platform_plugin"]
 
@@ -107,14 +107,14 @@ def _check_demo(app, window, timeout_s: float) -> str:
     pairs = len(window.model.session.line_pairs)
     if not result.max_residual < 1.0:
         raise CheckFailed(f"the demo session solved badly: largest residual {result.max_residual:.2f} px")
-    from asapcore import factor
+    from asapcore.solve import factor
 
     backend = "CHOLMOD" if factor.HAVE_CHOLMOD else "SuperLU (cholespy is missing: slower)"
     return f"opened and solved with {backend} ({pairs} line pairs, largest residual {result.max_residual:.2f} px)"
 
 
 def _check_export(app, window, folder: str, timeout_s: float) -> str:
-    from . import core
+    from ..model import core
     from .dialogs import ExportChoice
 
     path = os.path.join(folder, "selftest_warped.png")

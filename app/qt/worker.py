@@ -16,7 +16,7 @@ from typing import Callable
 from PySide6.QtCore import QThread, Signal
 from PySide6.QtGui import QImage
 
-from .solving import SolveRequest, Solver
+from ..model.solving import SolveRequest, Solver
 
 __all__ = ["SolverWorker", "Job", "running_threads", "stop_all"]
 
@@ -70,7 +70,7 @@ class SolverWorker(QThread):
     """
 
     result_ready = Signal(object)
-    #: (request_id, generation, {pair id: asapcore.agreement.Agreement}), after a settled solve
+    #: (request_id, generation, {pair id: asapcore.rendering.agreement.Agreement}), after a settled solve
     agreement_ready = Signal(object)
 
     def __init__(self, parent=None):
@@ -103,7 +103,7 @@ class SolverWorker(QThread):
 
     def run(self) -> None:
         try:  # the mean-value preset is computed by quadrature once: do it here, not on the GUI thread
-            from asapcore.energy import preset
+            from asapcore.mesh.energy import preset
 
             preset("mean-value")
         except Exception:
@@ -135,7 +135,7 @@ class SolverWorker(QThread):
             return self._pending is not None or self.isInterruptionRequested()
 
     def _grey(self, display):
-        from asapcore.agreement import to_grey
+        from asapcore.rendering.agreement import to_grey
 
         hit = self._greys.get(id(display))
         if hit is None or hit[0] is not display:
@@ -150,7 +150,7 @@ class SolverWorker(QThread):
         if (result.warp is None or not request.settled or request.reference_display is None
                 or request.moving_full is None or self._newer_waiting()):
             return
-        from asapcore.agreement import pair_agreements
+        from asapcore.rendering.agreement import pair_agreements
 
         try:
             values = pair_agreements(self._grey(request.reference_display), self._grey(request.moving_full),

@@ -1,7 +1,7 @@
 """Renderer benchmarks: exact and preview renders of a 1 MP output, and a 24 MP export.
 
 ``render_benchmarks()`` returns rows ``(name, value, unit, note)`` for ``python -m
-asapcore.bench``; ``python -m asapcore.bench_render`` prints them alone.
+asapcore.bench.solver``; ``python -m asapcore.bench.render`` prints them alone.
 
 Times are the best of several runs (the machine may be shared; the median is in the note).
 The 24 MP export runs in a child process so that its peak resident set size (``VmHWM``, reset
@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-from .constraints import LinePair
-from .grid import Grid
-from .solver import Warper
-from .warp import Warp
+from ..solve.constraints import LinePair
+from ..mesh.grid import Grid
+from ..solve.solver import Warper
+from ..transforms.grid_warp import Warp
 
 __all__ = ["render_benchmarks", "realistic_warp", "textured_image"]
 
@@ -101,7 +101,7 @@ def preview_error(warp: Warp, out_shape, scale: float = 1.0) -> tuple[float, flo
         both maps cover.
     mask_mismatch : fraction of output pixels where the two masks differ.
     """
-    from .render import sample_map
+    from ..rendering.render import sample_map
 
     ex, ey, em = sample_map(warp, out_shape, "exact", scale)
     px, py, pm = sample_map(warp, out_shape, "preview", scale)
@@ -114,7 +114,7 @@ def _export_child() -> None:
     """Run in a child process: time a 24 MP exact export and print JSON on stdout."""
     import tracemalloc
 
-    from .render import render
+    from ..rendering.render import render
 
     def rss_mb(field: str) -> float:
         with open("/proc/self/status") as fh:
@@ -145,7 +145,7 @@ def _export_child() -> None:
 
 def render_benchmarks(quick: bool = False) -> list[tuple[str, float, str, str]]:
     """Rows ``(name, value, unit, note)`` measured on this machine."""
-    from .render import render, render_with_info
+    from ..rendering.render import render, render_with_info
 
     repeat = 5 if quick else 15
     h, w = ONE_MP
@@ -174,7 +174,7 @@ def render_benchmarks(quick: bool = False) -> list[tuple[str, float, str, str]]:
                  f"in output px ({p999:.3f} moving-photo px), max {worst * 0.25:.3f} output px"))
     rows.append(("render.folded_cells_1mp_warp", float(info.folded_cells), "", f"{info.overlap_pixels} overlapping px"))
     if not quick:
-        res = subprocess.run([sys.executable, "-c", "from asapcore.bench_render import _export_child; _export_child()"],
+        res = subprocess.run([sys.executable, "-c", "from asapcore.bench.render import _export_child; _export_child()"],
                              capture_output=True, text=True, check=True)
         export = json.loads(res.stdout.strip().splitlines()[-1])
         eh, ew = EXPORT

@@ -20,10 +20,10 @@ import time
 
 import numpy as np
 
-from .constraints import LinePair
-from .grid import Grid
-from .kkt import kkt_solve
-from .solver import Warper
+from ..solve.constraints import LinePair
+from ..mesh.grid import Grid
+from ..solve.kkt import kkt_solve
+from ..solve.solver import Warper
 
 PHOTO = 1200
 
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     rows = []
     for cells in (int(c) for c in args.sizes.split(",")):
-        cmd = [sys.executable, "-m", "asapcore.bench", "--one", str(cells), "--edits", str(edits)]
+        cmd = [sys.executable, "-m", "asapcore.bench.solver", "--one", str(cells), "--edits", str(edits)]
         if args.quick:
             cmd.append("--quick")
         res = subprocess.run(cmd, capture_output=True, text=True, check=True)
@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     print_solver_table(rows)
     if not args.no_render:
         try:
-            from .bench_render import render_benchmarks
+            from .render import render_benchmarks
         except ImportError:
             render_benchmarks = None
         if render_benchmarks is not None:

@@ -13,7 +13,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from ..constraints import LinePair
+from ..solve.constraints import LinePair
 
 __all__ = ["detect_segments", "select_segments", "trim", "snap_endpoints", "make_pairs", "add_noise"]
 

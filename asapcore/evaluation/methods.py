@@ -21,8 +21,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..grid import Grid
-from ..solver import Warper
+from ..mesh.grid import Grid
+from ..solve.solver import Warper
 from .data import apply_homography
 from .softsolve import GridModel, fit_homography, homography_points
 

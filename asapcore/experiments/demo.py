@@ -1,4 +1,4 @@
-"""``python -m asapcore.demo [-o fig6.png]``: the paper's Fig. 6 as a picture and a table.
+"""``python -m asapcore.experiments.demo [-o fig6.png]``: the paper's Fig. 6 as a picture and a table.
 
 A checkerboard square warped onto a trapezoid with linear or flexible side constraints,
 beta = 1e-4 (AAAP) and beta = 3 (ASAP); the thin red lines are the true homography's grid,
@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 
 from .fig6 import CELL_PX, CELLS, FIG6_CASES, SIDE, apply_homography, fig6_setup, run_fig6
-from .grid import Grid
-from .outputs import OutputError, check_output
-from .photo_io import PhotoError, write_image
-from .render import render
-from .warp import Warp
+from ..mesh.grid import Grid
+from ..io.outputs import OutputError, check_output
+from ..io.photos import PhotoError, write_image
+from ..rendering.render import render
+from ..transforms.grid_warp import Warp
 
 PAD = 20
 CHECK = 80  # px per checkerboard square: 8 x 8 squares over the 640 px square
@@ -75,7 +75,7 @@ def render_figure() -> tuple[np.ndarray, list]:
 def main(argv: list[str] | None = None, out_stream=None, err_stream=None) -> int:
     out_stream = out_stream or sys.stdout
     err_stream = err_stream or sys.stderr
-    parser = argparse.ArgumentParser(prog="python -m asapcore.demo", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m asapcore.experiments.demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("-o", "--output", default="fig6.png", help="PNG to write (default fig6.png)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     args = parser.parse_args(argv)

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .constraints import LinePair
-from .grid import Grid
-from .solver import Warper
-from .warp import Warp
+from ..solve.constraints import LinePair
+from ..mesh.grid import Grid
+from ..solve.solver import Warper
+from ..transforms.grid_warp import Warp
 
 __all__ = ["Fig6Result", "fig6_setup", "run_fig6", "grid_line_bend", "FIG6_CASES"]
 

@@ -1,4 +1,4 @@
-"""``python -m asapcore.fuzz --cases 10000``: hostile session files against the engine.
+"""``python -m asapcore.experiments.fuzz --cases 10000``: hostile session files against the engine.
 
 Sessions are drawn with hypothesis strategies in four families: *valid* (within every limit),
 *near-valid* (a valid one with one to three fields broken), *hostile* (what an attacker or a
@@ -49,7 +49,7 @@ MEMORY_CAP = 2 << 30
 #: a case running longer than this (s) is a hang
 HANG_S = 60.0
 DOCUMENTED = ("SessionError", "PhotoError", "ConstraintError", "ConstraintConflict", "UnstableSolve")
-DEMO = Path(__file__).resolve().parents[1] / "resources" / "demo"
+DEMO = Path(__file__).resolve().parents[2] / "resources" / "demo"
 
 GOOD_PHOTOS = ("ref.png", "mov.png", "ref16.tif", "dogman_front.png", "dogman_angle.png")
 HOSTILE_PHOTOS = (
@@ -125,7 +125,7 @@ def session_cases():
     """A hypothesis strategy of ``(family, text)``: a session file's text and its family."""
     from hypothesis import strategies as st
 
-    from . import limits
+    from .. import limits
 
     coord = st.floats(0, 110, allow_nan=False, allow_infinity=False)  # inside every good photo
     point = st.tuples(coord, coord).map(list)
@@ -273,7 +273,7 @@ def session_cases():
 
 
 def _one_case(folder: Path, text: str) -> dict:
-    from . import session as sessions
+    from ..io import session as sessions
 
     path = folder / "case.rephoto.json"
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
@@ -332,14 +332,14 @@ class Runner:
     def __init__(self, folder: os.PathLike | str, hang_s: float = HANG_S, command: list | None = None):
         self.folder = Path(folder)
         self.hang_s = hang_s
-        self.command = command or [sys.executable, "-m", "asapcore.fuzz", "--worker", str(self.folder)]
+        self.command = command or [sys.executable, "-m", "asapcore.experiments.fuzz", "--worker", str(self.folder)]
         self.proc = None
         self.stderr_path = self.folder / "worker-stderr.txt"
         self.originals = _sha(self.folder)
 
     def _start(self) -> None:
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", PYTHONWARNINGS="default")
-        root = str(Path(__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
         self._stderr = open(self.stderr_path, "ab")
         self.proc = subprocess.Popen(
@@ -396,7 +396,7 @@ def run_cli(folder: Path, text: str, timeout: float = HANG_S) -> dict:
     """``rephoto info`` on the case in a capped child: exit status and what it printed."""
     path = folder / "cli-case.rephoto.json"
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
-    root = str(Path(__file__).resolve().parents[1])
+    root = str(Path(__file__).resolve().parents[2])
     env = dict(os.environ, PYTHONPATH=root, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     try:
         done = subprocess.run(
@@ -419,7 +419,7 @@ def run_cli(folder: Path, text: str, timeout: float = HANG_S) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m asapcore.fuzz", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m asapcore.experiments.fuzz", description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=1000)
     parser.add_argument("--cli-every", type=int, default=25, help="run the CLI on every Nth case (0: never)")
     parser.add_argument("--seed", type=int, default=0)
@@ -431,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from hypothesis import HealthCheck, Phase, given, seed, settings
     except ImportError:
-        print("python -m asapcore.fuzz needs hypothesis: pip install -e .[test]", file=sys.stderr)
+        print("python -m asapcore.experiments.fuzz needs hypothesis: pip install -e .[test]", file=sys.stderr)
         return 2
 
     counts: Counter = Counter()

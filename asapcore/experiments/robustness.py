@@ -7,7 +7,7 @@ conflict, whatever beta, grid size or border.  *Contradictory* scenes (the same 
 two places, a common vertex pulled apart, hand noise on facade endpoints) must give a finite,
 fold-free warp naming the pairs that miss.
 
-``python -m asapcore.robustness --cases 10000`` runs that many consistent scenes and prints the
+``python -m asapcore.experiments.robustness --cases 10000`` runs that many consistent scenes and prints the
 counts (the issue's acceptance run); the property tests draw from the same generators.
 """
 from __future__ import annotations
@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .constraints import LinePair, PointPair, check_ids, compile_constraint
-from .grid import Grid
-from .solver import Warper
+from ..solve.constraints import LinePair, PointPair, check_ids, compile_constraint
+from ..mesh.grid import Grid
+from ..solve.solver import Warper
 
 __all__ = [
     "Scene",
@@ -277,7 +277,7 @@ def rows_consistent(scene: Scene, grid: Grid, samples_per_cell: float = 1.0) -> 
     """
     import scipy.linalg as sla
 
-    from .solver import constraint_rows, fixed_dofs
+    from ..solve.solver import constraint_rows, fixed_dofs
 
     compiled = [compile_constraint(c, grid.extent, grid.cell_size, samples_per_cell) for c in check_ids(scene.pairs)]
     C, d, _ = constraint_rows(grid, compiled)
@@ -348,7 +348,7 @@ def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = No
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m asapcore.robustness", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m asapcore.experiments.robustness", description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", type=int, default=1000, help="consistent scenes to solve (default 1000)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-seconds", type=float, default=None, help="stop after this long and report what ran")

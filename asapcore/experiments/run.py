@@ -13,13 +13,13 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import Delaunay
 
-from ..assembly import assemble, assemble_grid, assemble_triangles, grid_energy, real_form
-from ..constraints import LinePair
-from ..energy import mean_value_alpha, square_matrix
+from ..mesh.assembly import assemble, assemble_grid, assemble_triangles, grid_energy, real_form
+from ..solve.constraints import LinePair
+from ..mesh.energy import mean_value_alpha, square_matrix
 from ..errors import RephotoError
-from ..grid import Grid
-from ..solver import Warper
-from ..warp import Warp
+from ..mesh.grid import Grid
+from ..solve.solver import Warper
+from ..transforms.grid_warp import Warp
 
 __all__ = ["main", "fig4", "fig5", "fig7", "appendix"]
 
@@ -213,7 +213,7 @@ def _checker(size, sq):
 
 
 def _render_warp(tex, warp, size):
-    from ..render import render
+    from ..rendering.render import render
 
     img, mask = render(tex, warp, (size, size))
     return np.where(mask[..., None], img, 255).astype(np.uint8).copy()
@@ -246,7 +246,7 @@ def _render_inverse(tex, transform, size):
 # --- Fig. 6 -------------------------------------------------------------------------------
 
 def fig6(out: Path, quick=False):
-    from ..demo import render_figure
+    from .demo import render_figure
 
     figure, results = render_figure()
     cv2.imwrite(str(out / "fig6.png"), cv2.cvtColor(figure, cv2.COLOR_RGB2BGR))
@@ -403,7 +403,7 @@ def main(args, out_stream, err_stream) -> int:
     if out.exists() and not out.is_dir():
         raise RephotoError(f"{out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    from ..outputs import check_output
+    from ..io.outputs import check_output
 
     overwrite = bool(getattr(args, "overwrite", False))
     for name in ("fig4.png", "fig5.png", "fig6.png", "fig7.png"):

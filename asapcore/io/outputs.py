@@ -3,12 +3,12 @@
 It refuses, with a one-line message, a write that could destroy a photographer's files: an
 existing file without ``overwrite``, any of the job's own photos or its session (also through a
 symlink or a hard link), a folder, an unknown file ending, a missing folder (never created).
-It only checks; the writers themselves write atomically (:func:`asapcore.photo_io.atomic_write`).
+It only checks; the writers themselves write atomically (:func:`asapcore.io.photos.atomic_write`).
 
 >>> check_output("out.xyz", overwrite=False)
 Traceback (most recent call last):
 ...
-asapcore.outputs.OutputError: cannot write out.xyz: use a name ending in .png, .jpg, .jpeg, .tif or .tiff
+asapcore.io.outputs.OutputError: cannot write out.xyz: use a name ending in .png, .jpg, .jpeg, .tif or .tiff
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import os
 from pathlib import Path
 from typing import Iterable
 
-from .errors import RephotoError
+from ..errors import RephotoError
 
 __all__ = ["OutputError", "check_output", "KINDS", "same_file"]
 

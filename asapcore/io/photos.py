@@ -57,7 +57,7 @@ import numpy as np
 import tifffile
 from PIL import Image, TiffImagePlugin
 
-from .errors import RephotoError
+from ..errors import RephotoError
 
 __all__ = [
     "Photo",
@@ -294,7 +294,7 @@ def _open(path: Path) -> BinaryIO:
     """Open a photo for reading, turning the usual failures into one-line PhotoErrors."""
     try:
         # never open a FIFO or a device: open() blocks on the one, reads forever from the other
-        from .limits import check_regular_file
+        from ..limits import check_regular_file
 
         check_regular_file(path)
         # A small buffer: the header walks seek over the pixel data, which need not be read.

@@ -48,7 +48,7 @@ Fields
 ``points`` (optional), each: ``id``, ``moving`` ``[x, y]``, ``reference`` ``[u, v]``, ``enabled``.
 ``method`` (optional; each key has a default)
     ``name`` (``"aaap"`` when absent, as in files written before there was a choice; new
-    sessions are written with ``"auto"``; a preset of :func:`asapcore.energy.preset` or any label),
+    sessions are written with ``"auto"``; a preset of :func:`asapcore.mesh.energy.preset` or any label),
     ``alpha`` and ``beta`` (positive; default: the preset's values), ``cells`` (whole number
     1-300, cells along the long side of the moving photo, 60), ``samples_per_cell`` (positive,
     1.0), ``border`` (``free``, ``fixed`` or ``sliding``; ``free``).  ``name`` may be any
@@ -64,7 +64,7 @@ Fields
     own pixel coordinates.
 ``framing`` (optional, perspective only)
     ``{"mode": "keep" | "fit" | "crop", "keep_aspect": false}``; default crop (see
-    :mod:`asapcore.framing`).
+    :mod:`asapcore.rendering.framing`).
 
 Anything else is kept: unknown top-level keys, unknown keys inside ``reference``, ``moving``,
 ``method`` and inside each line and point object are written back on save (see :class:`Extra`).
@@ -86,15 +86,15 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
-from .energy import PRESETS, preset
-from .errors import ConstraintError, RephotoError
-from . import limits
-from .framing import FRAMINGS, Framing
-from .grid import Grid
-from .photo_io import atomic_write, image_size, is_read_only
-from .solver import Warper, fixed_dofs
-from .warp import Warp
+from ..solve.constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
+from ..mesh.energy import PRESETS, preset
+from ..errors import ConstraintError, RephotoError
+from .. import limits
+from ..rendering.framing import FRAMINGS, Framing
+from ..mesh.grid import Grid
+from .photos import atomic_write, image_size, is_read_only
+from ..solve.solver import Warper, fixed_dofs
+from ..transforms.grid_warp import Warp
 
 __all__ = [
     "FORMAT",
@@ -399,8 +399,8 @@ class Session:
     version : format version of the file it came from (kept when a newer file is re-saved).
     warnings : sentences about the loading (e.g. a newer format); not part of equality.
     mode : "rephoto" (two photos) or "perspective" (one photo: ``reference_path`` is always
-        ``moving_path``, which :func:`asapcore.perspective.new_session` sets).
-    framing : :class:`asapcore.framing.Framing` of a perspective session's output.
+        ``moving_path``, which :func:`asapcore.perspective.correct.new_session` sets).
+    framing : :class:`asapcore.rendering.framing.Framing` of a perspective session's output.
 
     Notes
     -----
@@ -687,7 +687,7 @@ def _method_from(value: Any) -> Method:
 
 def _registered(name: str) -> bool:
     """True if ``name`` is a method of :mod:`asapcore.methods` (imported only when needed)."""
-    from . import methods
+    from .. import methods
 
     return name in methods.names()
 

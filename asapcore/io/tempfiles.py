@@ -1,6 +1,6 @@
 """Temporary files of interrupted saves: recognised by name, removed once they are stale.
 
-:func:`asapcore.photo_io.atomic_write` writes ``.NAME.XXXXXXXX.tmp`` beside ``NAME`` and renames
+:func:`asapcore.io.photos.atomic_write` writes ``.NAME.XXXXXXXX.tmp`` beside ``NAME`` and renames
 it over ``NAME``; a save killed in between (power cut, ``kill -9``) leaves the temporary file.
 Only files of exactly that pattern, for that target, and older than a save can take, are
 removed, so a save running at the same time in another process is never disturbed.

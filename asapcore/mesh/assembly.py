@@ -39,7 +39,7 @@ def assemble(elements: np.ndarray, matrices: np.ndarray, n_vertices: int) -> sp.
 
 
 def assemble_grid(grid, alpha: float, beta: float) -> sp.csr_matrix:
-    """``L(alpha, beta)`` of a square-cell :class:`~asapcore.grid.Grid`."""
+    """``L(alpha, beta)`` of a square-cell :class:`~asapcore.mesh.grid.Grid`."""
     return assemble(grid.cells, square_matrix(alpha, beta), grid.n_vertices)
 
 

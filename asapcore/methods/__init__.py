@@ -198,7 +198,7 @@ class _Prepared:
         # ``options``: a method's own solve options (``auto``: ``choice=`` keeps a candidate)
         # small dense algebra: multi-threaded BLAS only adds hand-over cost, and under load
         # (the GUI rendering, other processes) it made a homography fit 100x slower (2 -> 250 ms)
-        from ..solver import _single_thread_blas
+        from ..solve.solver import _single_thread_blas
         from .transform import check_segments
 
         check_segments([*pairs, *points])

@@ -1,7 +1,7 @@
 """The methods shipped with Rephoto, registered in the order the GUI lists them."""
 from __future__ import annotations
 
-from ..constraints import BORDER_CONDITIONS
+from ..solve.constraints import BORDER_CONDITIONS
 from ..limits import MAX_CELLS
 from . import MethodSpec, Param, register
 

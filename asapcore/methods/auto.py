@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from ..grid import Grid
+from ..mesh.grid import Grid
 from .softsolve import GridModel, fit_homography, homography_points, loo_misses
 
 __all__ = ["CANDIDATES", "MIN_LINES", "FALLBACK", "MARGIN", "ABSOLUTE_MARGIN_PX", "loo_choice",
@@ -143,7 +143,7 @@ class AutoMethod:
 
     def choose(self, pairs, points=()) -> tuple[int, dict]:
         """``(candidate index, {index: LOO RMS px})`` for these constraints (see :func:`loo_choice`)."""
-        from ..constraints import LinePair
+        from ..solve.constraints import LinePair
 
         lines = [p for p in pairs if isinstance(p, LinePair)]
         pts = [p for p in pairs if not isinstance(p, LinePair)] + list(points)

@@ -11,7 +11,7 @@ _FIELDS = ("alpha", "beta", "cells", "samples_per_cell", "border")
 
 def registry_call(method) -> tuple[str, dict]:
     """``(name, params)`` for :func:`asapcore.methods.solve` from a session's
-    :class:`~asapcore.session.Method`.
+    :class:`~asapcore.io.session.Method`.
 
     A name the registry does not know (a label for custom alpha and beta) is the quad grid with
     those weights, as before the registry.  The Method's fields fill the parameters the method
@@ -33,7 +33,7 @@ def prepare_session(session, image_size):
 def solve_session(session, image_size=None):
     """The transform of a session's enabled pairs with its method."""
     if image_size is None:
-        from ..photo_io import image_size as read_size
+        from ..io.photos import image_size as read_size
 
         image_size = read_size(session.moving_path)
     name, params = registry_call(session.method)
@@ -45,7 +45,7 @@ def method_with(method, name: str, **params):
     fields; a grid preset's alpha and beta come from the preset unless given."""
     from dataclasses import replace
 
-    from ..energy import PRESETS
+    from ..mesh.energy import PRESETS
 
     s = spec(name)
     known = {p.name for p in s.params}

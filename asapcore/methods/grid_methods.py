@@ -4,9 +4,9 @@ from __future__ import annotations
 import inspect
 import time
 
-from ..energy import preset
-from ..grid import Grid
-from ..solver import Warper
+from ..mesh.energy import preset
+from ..mesh.grid import Grid
+from ..solve.solver import Warper
 from .transform import GridTransform
 
 __all__ = ["GridMethod", "warper_takes_precision"]

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ..constraints import DIRECTION_KINDS
+from ..solve.constraints import DIRECTION_KINDS
 from ..errors import ConstraintError
 from .transform import HomographyTransform, apply_homography, constraint_residuals, split_constraints
 

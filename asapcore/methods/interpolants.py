@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from ..constraints import DIRECTION_KINDS
+from ..solve.constraints import DIRECTION_KINDS
 from ..errors import ConstraintError
 from .homography import _hom, _normaliser, correspondences, fit_homography
 from .transform import LatticeTransform, apply_homography, constraint_residuals, split_constraints

@@ -4,7 +4,7 @@ Minimise ``delta^T M delta`` (``M`` the real form of a Hermitian ``L`` whose nul
 similarity motions) subject to ``C delta = r``, where ``C`` holds the engine's constraint rows
 applied to the samples' interpolation weights and ``r = d - C(base)``: the constraints' miss of
 a base map (the rest mesh, or a global homography for AAAP-h, so that ``x = h + delta``).
-As in :mod:`asapcore.solver`, ``K = M + E^T E`` (E pins two vertices) is factored once and
+As in :mod:`asapcore.solve.solver`, ``K = M + E^T E`` (E pins two vertices) is factored once and
 
     delta = K^-1 C^T lam + N a,   [[C K^-1 C^T + s^2 I, C N], [(C N)^T, 0]] [lam; a] = [r; 0]
 
@@ -27,12 +27,12 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
-from ..assembly import assemble_grid, assemble_triangles, grid_triangles, real_form
-from ..constraints import check_ids, compile_constraint
+from ..mesh.assembly import assemble_grid, assemble_triangles, grid_triangles, real_form
+from ..solve.constraints import check_ids, compile_constraint
 from ..errors import ConstraintError
-from ..factor import SPDFactor
-from ..grid import Grid
-from ..warp import Warp
+from ..solve.factor import SPDFactor
+from ..mesh.grid import Grid
+from ..transforms.grid_warp import Warp
 from .transform import TriangleLocator
 
 __all__ = ["MeshSolver", "grid_mesh_solver", "equilateral_mesh", "triangle_mesh_solver", "CONFLICT_TOLERANCE"]
@@ -198,7 +198,7 @@ class MeshSolver:
 
 def grid_mesh_solver(grid: Grid, alpha: float, beta: float, border: str = "free", samples_per_cell: float = 1.0):
     """A :class:`MeshSolver` of the square-cell energy of ``grid`` (bilinear interpolation)."""
-    from ..solver import fixed_dofs
+    from ..solve.solver import fixed_dofs
 
     solver = MeshSolver(grid.vertices, assemble_grid(grid, alpha, beta), grid.interpolation, grid.extent,
                         grid.cell_size, samples_per_cell, fixed_dofs(grid, border))

@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from ..grid import Grid
+from ..mesh.grid import Grid
 from .homography import fit_homography
 from .mesh import grid_mesh_solver, triangle_mesh_solver
 from .transform import MeshTransform, Transform, apply_homography, split_constraints

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from ..constraints import DIRECTION_KINDS
+from ..solve.constraints import DIRECTION_KINDS
 from ..errors import ConstraintError
 from .transform import LatticeTransform, constraint_residuals, split_constraints
 

@@ -28,12 +28,12 @@ import warnings
 
 from scipy.linalg import LinAlgWarning, lu_factor, lu_solve
 
-from ..assembly import assemble_grid, real_form
-from ..constraints import compile_constraint
-from ..factor import SPDFactor
-from ..grid import Grid
-from ..solver import constraint_rows
-from ..warp import Warp
+from ..mesh.assembly import assemble_grid, real_form
+from ..solve.constraints import compile_constraint
+from ..solve.factor import SPDFactor
+from ..mesh.grid import Grid
+from ..solve.solver import constraint_rows
+from ..transforms.grid_warp import Warp
 
 __all__ = ["GridModel", "fit_homography", "homography_points"]
 

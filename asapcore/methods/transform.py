@@ -7,7 +7,7 @@ constraints that could not all hold; empty when consistent), ``solve_time_ms`` a
 
 Rendering needs a sampling map for a pixel grid: :meth:`Transform.sample_map` gives one from
 ``inverse`` for any transform; a transform backed by a quad grid exposes it as ``grid_warp``,
-and :mod:`asapcore.render` then takes its exact, banded grid path.
+and :mod:`asapcore.rendering.render` then takes its exact, banded grid path.
 """
 from __future__ import annotations
 
@@ -18,10 +18,10 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from ..constraints import LinePair, PointPair, check_ids, compile_constraint
+from ..solve.constraints import LinePair, PointPair, check_ids, compile_constraint
 from ..errors import ConstraintError
-from ..grid import Grid
-from ..warp import Warp
+from ..mesh.grid import Grid
+from ..transforms.grid_warp import Warp
 
 __all__ = [
     "Transform",
@@ -39,7 +39,7 @@ def pixel_centres(r0: int, r1: int, width: int, scale: float = 1.0) -> np.ndarra
     """Reference-frame points shown by output rows ``r0:r1`` (shape (r1 - r0, width, 2)).
 
     Output pixel ``(x_o, y_o)`` shows ``((x_o + 0.5) / scale - 0.5, (y_o + 0.5) / scale - 0.5)``,
-    as in :mod:`asapcore.render`.
+    as in :mod:`asapcore.rendering.render`.
     """
     xs = (np.arange(width) + 0.5) / scale - 0.5
     ys = (np.arange(r0, r1) + 0.5) / scale - 0.5
@@ -150,7 +150,7 @@ class Transform:
 
 
 class GridTransform(Transform):
-    """A quad-grid :class:`~asapcore.warp.Warp` (the engine's presets, AAAP-h's deviation)."""
+    """A quad-grid :class:`~asapcore.transforms.grid_warp.Warp` (the engine's presets, AAAP-h's deviation)."""
 
     def __init__(self, warp: Warp, **kwargs):
         kwargs.setdefault("residuals", warp.residuals)
@@ -486,7 +486,7 @@ def constraint_residuals(fn: Callable[[np.ndarray], np.ndarray], constraints, im
 def check_segments(items) -> None:
     """Refuse zero-length segments (moving, and reference for the two-sided kinds) with the
     engine's message, for every method alike."""
-    from ..constraints import DIRECTION_KINDS
+    from ..solve.constraints import DIRECTION_KINDS
 
     for c in items:
         if not isinstance(c, LinePair) or not c.enabled:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import RephotoError
+from ..errors import RephotoError
 
 __all__ = ["add_new_parser", "cmd_new", "cmd_warp_perspective"]
 
@@ -32,19 +32,19 @@ def add_new_parser(sub) -> None:
 
 
 def cmd_new(args, out_stream, err_stream) -> int:
-    from . import perspective as P
-    from .framing import Framing
-    from .photo_io import image_size, read_image
-    from .session import Session, save
+    from . import correct as P
+    from ..rendering.framing import Framing
+    from ..io.photos import image_size, read_image
+    from ..io.session import Session, save
 
-    from .outputs import check_output
+    from ..io.outputs import check_output
 
     if args.perspective is None and len(args.photos) != 2:
         raise _CliError("give two photos (REFERENCE MOVING) or --perspective PHOTO")
     if args.perspective is not None and args.photos:
         raise _CliError("--perspective takes one photo; leave out the others")
     photos = [Path(args.perspective)] if args.perspective else [Path(p) for p in args.photos]
-    from .photo_io import DEFAULT_MAX_PIXELS
+    from ..io.photos import DEFAULT_MAX_PIXELS
 
     for photo in photos:
         w, h = image_size(photo)  # a clear message now rather than when the session is opened
@@ -75,8 +75,8 @@ def cmd_new(args, out_stream, err_stream) -> int:
 
 def cmd_warp_perspective(s, args, out_stream, err_stream, check_output, progress_bar=None) -> int:
     """``rephoto warp`` on a perspective session: solve, frame (crop by default), write."""
-    from . import perspective as P
-    from .photo_io import write_image
+    from . import correct as P
+    from ..io.photos import write_image
 
     out = check_output(Path(args.output), args.overwrite, (s.moving_path, args.session))
     method = "homography" if args.method == "homography" else "grid"
@@ -88,7 +88,7 @@ def cmd_warp_perspective(s, args, out_stream, err_stream, check_output, progress
     suffix = out.suffix.lower()
     if suffix in (".jpg", ".jpeg"):
         if image.dtype == np.uint16:
-            from .photo_io import to_uint8
+            from ..io.photos import to_uint8
 
             image = to_uint8(image)
             print("rephoto: JPEG holds 8 bits per channel; the 16-bit render was reduced", file=err_stream)

@@ -14,7 +14,7 @@ verticals near the frame stay leaning, while the crop takes care of the empty co
 border leaves.  Direction lines alone leave the warp's scale open (the cheapest warp would
 shrink the photo to a point); the engine's no-collapse rule holds it at the photo's own.
 
-:func:`correct` renders with one of the framings of :mod:`asapcore.framing`.
+:func:`correct` renders with one of the framings of :mod:`asapcore.rendering.framing`.
 """
 from __future__ import annotations
 
@@ -25,11 +25,11 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .constraints import LinePair, PointPair
-from .framing import Framing, PixelRect, largest_rectangle, output_rect
-from .grid import Grid
+from ..solve.constraints import LinePair, PointPair
+from ..rendering.framing import Framing, PixelRect, largest_rectangle, output_rect
+from ..mesh.grid import Grid
 from .upright import HomographyTransform, upright_homography
-from .warp import Warp
+from ..transforms.grid_warp import Warp
 
 __all__ = [
     "QUICK_ACTIONS",
@@ -128,7 +128,7 @@ def correct(
     photo is rendered first and the largest rectangle is taken in the renderer's own mask, so
     that the crop has no empty pixel at all.
     """
-    from .render import render
+    from ..rendering.render import render
 
     h, w = image.shape[:2]
     if grid is None:
@@ -152,7 +152,7 @@ def correct(
 
 def new_session(photo_path: os.PathLike | str, method=None):
     """A perspective session on one photo: no constraints yet, AAAP, free border, crop framing."""
-    from .session import Method, Session
+    from ..io.session import Method, Session
 
     # the correction solves the grid energy itself (its lines have no reference to leave out)
     return Session(photo_path, photo_path, method=method if method is not None else Method(name="aaap"), mode="perspective")
@@ -163,7 +163,7 @@ def solve_session(session, warper=None, method: str = "grid"):
 
     Returns ``(transform, warper)``; pass the warper back while only constraints change.
     """
-    from .photo_io import image_size
+    from ..io.photos import image_size
 
     if method not in PERSPECTIVE_METHODS:
         raise ValueError(f"unknown method {method!r} (expected one of {', '.join(PERSPECTIVE_METHODS)})")
@@ -177,7 +177,7 @@ def solve_session(session, warper=None, method: str = "grid"):
 def correct_session(session, method: str = "grid", quality: str = "exact", interpolation: str = "bilinear",
                     progress=None):
     """Solve and render a perspective session with its framing: ``(Corrected, transform, photo)``."""
-    from .photo_io import read_image
+    from ..io.photos import read_image
 
     photo = read_image(session.moving_path)
     transform, warper = solve_session(session, method=method)

@@ -1,6 +1,6 @@
 """Evaluation of perspective correction: AAAP, ASAP and the global homography on the same segments.
 
-``python -m asapcore.perspective_eval [-o resources/figures] [--data ../shared/data]``
+``python -m asapcore.perspective.evaluate [-o resources/figures] [--data ../shared/data]``
 
 For every photo the quick action "both" picks its constraints (the detected, long,
 vanishing-point-consistent near-vertical and near-horizontal segments, spread over the photo),
@@ -34,20 +34,20 @@ from pathlib import Path
 
 import numpy as np
 
-from . import perspective as P
-from .framing import Framing
-from .grid import Grid
+from . import correct as P
+from ..rendering.framing import Framing
+from ..mesh.grid import Grid
 from .keystone import facade, keystone
 from .linefind import _tilt, detect_segments, propose, vanishing_point
-from .session import Method
-from .solver import Warper
+from ..io.session import Method
+from ..solve.solver import Warper
 from .upright import apply_homography
 
 __all__ = ["Case", "cases", "evaluate", "main"]
 
 METHODS = ("aaap", "asap", "homography")
 #: the checkout's own figures folder, whose tables this command keeps up to date
-_CHECKOUT_FIGURES = Path(__file__).resolve().parents[1] / "resources" / "figures"
+_CHECKOUT_FIGURES = Path(__file__).resolve().parents[2] / "resources" / "figures"
 
 
 @dataclass
@@ -260,9 +260,9 @@ def write_table(rows: list[dict], out: Path, elapsed_s: float) -> None:
     lines = [
         "# Perspective correction: AAAP, ASAP and the global homography",
         "",
-        "Made by `python -m asapcore.perspective_eval` (" + f"{elapsed_s:.0f} s" + "). Constraints: the quick action "
+        "Made by `python -m asapcore.perspective.evaluate` (" + f"{elapsed_s:.0f} s" + "). Constraints: the quick action "
         "\"both\" on each photo; all three methods solve from the same ones (AAAP beta 1e-3, ASAP beta 3, both on "
-        "60-cell grids with a free border; the homography is the camera rotation of `asapcore.upright`).",
+        "60-cell grids with a free border; the homography is the camera rotation of `asapcore.perspective.upright`).",
         "",
         "Columns: held-out angle error (RMS degrees, before -> after) and bend (RMS px) of detected segments that "
         "are not constraints; error to the known fronto-parallel homography (RMS px after the best per-axis scale "
@@ -332,14 +332,14 @@ def before_after(case: Case, path: Path) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m asapcore.perspective_eval", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m asapcore.perspective.evaluate", description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default=str(_CHECKOUT_FIGURES), help="folder for perspective-eval.md / .csv / the figure")
     ap.add_argument("--overwrite", action="store_true", help="replace existing files (the checkout's own tables are always replaced)")
-    ap.add_argument("--data", default=str(Path(__file__).resolve().parents[2] / "shared" / "data"),
+    ap.add_argument("--data", default=str(Path(__file__).resolve().parents[3] / "shared" / "data"),
                     help="the shared data folder (default ../shared/data beside the repository)")
     args = ap.parse_args(argv)
-    from .errors import RephotoError
-    from .outputs import check_output
+    from ..errors import RephotoError
+    from ..io.outputs import check_output
 
     out_dir = Path(args.output)
     if not out_dir.is_dir():

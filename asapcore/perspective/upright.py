@@ -20,7 +20,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from .constraints import DIRECTION_KINDS, LinePair
+from ..solve.constraints import DIRECTION_KINDS, LinePair
 
 __all__ = ["HomographyTransform", "upright_homography", "apply_homography", "target_direction"]
 
@@ -103,7 +103,7 @@ class HomographyTransform:
 
     def as_warp(self, grid):
         """The grid warp through this homography's images of the grid vertices (for rendering)."""
-        from .warp import Warp
+        from ..transforms.grid_warp import Warp
 
         return Warp.from_vertices(grid, self(grid.vertices), residuals=self.residuals, info={"method": "homography"})
 

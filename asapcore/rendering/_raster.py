@@ -43,7 +43,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .warp import inverse_bilinear
+from ..transforms.grid_warp import inverse_bilinear
 
 __all__ = ["CellSet", "BandMaps", "rasterise_band", "SENTINEL"]
 
@@ -93,7 +93,7 @@ class CellSet:
 
     @cached_property
     def _jacobians(self):
-        """Corner Jacobian determinants (4, m), as :func:`asapcore.warp.corner_jacobians`."""
+        """Corner Jacobian determinants (4, m), as :func:`asapcore.transforms.grid_warp.corner_jacobians`."""
         x, y = self._corners
         nxt, prv = [1, 2, 3, 0], [3, 0, 1, 2]
         return _cross(x[nxt] - x, y[nxt] - y, x[prv] - x, y[prv] - y)

@@ -1,7 +1,7 @@
 """Comparison pictures of the reference photo and the warped moving photo.
 
 All functions take the reference pixels and the warped moving pixels *in the reference frame*
-(as returned by :func:`asapcore.render.render`, with its mask) and return a new image; the
+(as returned by :func:`asapcore.rendering.render.render`, with its mask) and return a new image; the
 inputs are never modified.  Grey and RGB(A), 8 and 16 bit may be mixed: both are brought to RGB
 at the deeper of the two depths first (8-bit values scaled by 257, alpha dropped).
 """

@@ -1,4 +1,4 @@
-"""Render the moving photo into the reference frame through a :class:`~asapcore.warp.Warp`.
+"""Render the moving photo into the reference frame through a :class:`~asapcore.transforms.grid_warp.Warp`.
 
 Each output pixel looks up the deformed cell covering it, inverts that cell's bilinear map to
 get ``(u, v)``, and samples the moving photo at the corresponding source position with
@@ -16,14 +16,14 @@ Interpolation replicates the photo's edge pixels, so nothing outside the photo b
 
 Where cells overlap (a fold, or two parts of the grid sliding over each other) the cell with
 the lowest index is drawn, as in :meth:`Warp.inverse`; a folded cell covering a pixel twice
-shows the preimage :func:`~asapcore.warp.inverse_bilinear` returns.  A pixel centre exactly on
+shows the preimage :func:`~asapcore.transforms.grid_warp.inverse_bilinear` returns.  A pixel centre exactly on
 an edge between two cells is drawn by one of them (a top-left rule for convex cells).
 :func:`render_with_info` returns a :class:`RenderInfo` with the number of folded cells and of
 output pixels covered more than once.
 
 Quality
 -------
-``"exact"``: the inverse bilinear map at every pixel (see :mod:`asapcore._raster`), in bands
+``"exact"``: the inverse bilinear map at every pixel (see :mod:`asapcore.rendering._raster`), in bands
 of rows run on two threads; a banded render equals an unbanded one bit for bit.
 ``"preview"``: the exact map on a lattice every ``PREVIEW_STEP`` output pixels, upsampled
 bilinearly.  The grid is extended by extrapolated rings of cells so the lattice has values
@@ -43,8 +43,8 @@ import cv2
 import numpy as np
 
 from ._raster import CellSet, rasterise_band
-from .errors import RephotoError
-from .warp import Warp
+from ..errors import RephotoError
+from ..transforms.grid_warp import Warp
 
 __all__ = [
     "render",
@@ -529,7 +529,7 @@ def render(
 
 class _CallableModule(types.ModuleType):
     """The module, callable as :func:`render`: the public API is ``asapcore.render(image, warp, shape)``
-    while ``asapcore.render.sample_map`` and the rest stay where they are."""
+    while ``asapcore.rendering.render.sample_map`` and the rest stay where they are."""
 
     def __call__(self, *args, **kwargs):
         return render(*args, **kwargs)

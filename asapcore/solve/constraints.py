@@ -13,8 +13,8 @@ from typing import Iterable, Union
 
 import numpy as np
 
-from .errors import ConstraintError
-from .limits import MAX_SAMPLES, MIN_SEGMENT_PX
+from ..errors import ConstraintError
+from ..limits import MAX_SAMPLES, MIN_SEGMENT_PX
 
 __all__ = [
     "LinePair",

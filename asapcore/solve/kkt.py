@@ -11,9 +11,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .assembly import assemble_grid, real_form
+from ..mesh.assembly import assemble_grid, real_form
 from .constraints import Constraint, check_ids, compile_constraint
-from .grid import Grid
+from ..mesh.grid import Grid
 from .solver import constraint_rows, fixed_dofs
 
 __all__ = ["kkt_solve"]

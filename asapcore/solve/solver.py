@@ -43,13 +43,13 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from . import limits
-from .assembly import assemble_grid, real_form
+from .. import limits
+from ..mesh.assembly import assemble_grid, real_form
 from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
-from .errors import ConstraintConflict, ConstraintError, UnstableSolve
+from ..errors import ConstraintConflict, ConstraintError, UnstableSolve
 from .factor import SPDFactor
-from .grid import Grid
-from .warp import Warp, corner_jacobians
+from ..mesh.grid import Grid
+from ..transforms.grid_warp import Warp, corner_jacobians
 
 __all__ = ["Warper", "fixed_dofs", "constraint_rows"]
 
@@ -229,7 +229,7 @@ class Warper:
     border : {"free", "fixed", "sliding"}
     samples_per_cell : default sampling density of line constraints.
     matrix : optional Hermitian ``L`` over the grid's vertices to use instead of the square-cell
-        energy (e.g. :func:`asapcore.assembly.assemble_triangles` on the grid's triangulation,
+        energy (e.g. :func:`asapcore.mesh.assembly.assemble_triangles` on the grid's triangulation,
         the triangle ASAP the paper compares with).  Its null space must be the similarity
         motions; alpha and beta are then only labels.
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import RephotoError
+from ..errors import RephotoError
 
 __all__ = ["DegenerateWarp", "check_warp", "collapse_reason", "MIN_AREA_RATIO"]
 

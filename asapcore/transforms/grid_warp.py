@@ -8,7 +8,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .grid import Grid, bilinear_weights
+from ..mesh.grid import Grid, bilinear_weights
 
 __all__ = ["Warp", "inverse_bilinear", "corner_jacobians"]
 

@@ -21,8 +21,8 @@ app/model/       Qt-free: the session model, pure edits, events, pointer logic, 
 asapcore/        numpy / scipy / OpenCV only: mathematics, files, rendering, CLI (never Qt, never app)
 ```
 
-Contracts: `asapcore` never imports Qt or `app`; `app.model` never imports Qt (nor `app.qt`);
-`app.launcher > app.qt > app.model > asapcore`; inside the core
+Contracts: `asapcore` never imports Qt or `app`; `app.model.model` never imports Qt (nor `app.qt`);
+`app.launcher > app.qt > app.model.model > asapcore`; inside the core
 `cli > experiments > evaluation > methods > perspective > io > rendering > solve > transforms > mesh`.
 `asapcore/errors.py` (the exception types) and `asapcore/limits.py` (the guard values every layer
 checks against) sit beside the layers; `limits` names two of `io`'s error types lazily, the one
@@ -43,7 +43,7 @@ import the layer contract is told to ignore.
 | `cli.py` | | the Qt-free `rephoto` sub-commands |
 
 Public names stay importable from `asapcore` (`Grid`, `LinePair`, `PointPair`, `Warper`, `Warp`,
-energies, errors) and `asapcore.render(...)`, `asapcore.session`, `asapcore.photo_io` load their
+energies, errors) and `asapcore.render(...)`, `asapcore.io.session`, `asapcore.io.photos` load their
 modules on first use.
 
 '''

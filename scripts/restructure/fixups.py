@@ -63,14 +63,14 @@ allow_indirect_imports = false
 [[tool.importlinter.contracts]]
 name = "The app's model never imports Qt"
 type = "forbidden"
-source_modules = ["app.model"]
+source_modules = ["app.model.model"]
 forbidden_modules = ["PySide6", "shiboken6", "PyQt5", "PyQt6", "qtpy", "app.qt", "app.launcher"]
 allow_indirect_imports = false
 
 [[tool.importlinter.contracts]]
 name = "Layers of the program: launcher > Qt face > Qt-free model > core"
 type = "layers"
-layers = ["app.launcher", "app.qt", "app.model", "asapcore"]
+layers = ["app.launcher", "app.qt", "app.model.model", "asapcore"]
 
 [[tool.importlinter.contracts]]
 name = "Layers of the core"
@@ -105,17 +105,17 @@ m = re.search(r"^\[(?!tool\.importlinter|\[tool\.importlinter)", text[i + 1:], f
 j = len(text) if m is None else i + 1 + m.start()
 p.write_text(text[:i] + CONTRACTS + ("\n" + text[j:] if j < len(text) else ""))
 
-# `python -m asapcore.bench` stays the benchmark command (the brief names it): a package with a __main__
+# `python -m asapcore.bench.solver` stays the benchmark command (the brief names it): a package with a __main__
 Path("asapcore/bench/__main__.py").write_text(
-    '"""``python -m asapcore.bench``: the solver benchmark, and the renderer\'s unless ``--no-render``."""\n'
+    '"""``python -m asapcore.bench.solver``: the solver benchmark, and the renderer\'s unless ``--no-render``."""\n'
     "from .solver import main\n\n"
     'if __name__ == "__main__":\n'
     "    raise SystemExit(main())\n")
 for doc in ["README.md", *map(str, Path("docs").glob("*.md")), *map(str, Path("tests").rglob("*.py")),
             *map(str, Path("asapcore").rglob("*.py"))]:
     t = Path(doc).read_text()
-    if "python -m asapcore.bench.solver" in t:
-        Path(doc).write_text(t.replace("python -m asapcore.bench.solver", "python -m asapcore.bench"))
+    if "python -m asapcore.bench.solver.solver" in t:
+        Path(doc).write_text(t.replace("python -m asapcore.bench.solver.solver", "python -m asapcore.bench.solver"))
 
 if FAILED:
     print("fixups FAILED:\n  " + "\n  ".join(FAILED), file=sys.stderr)

@@ -7,8 +7,8 @@
 2. Rewrites every import statement (found with ``ast``) in asapcore/, app/, tests/, scripts/,
    packaging/, setup.py: a name that was a module follows the module; relative imports stay
    relative (``app`` installs as ``rephoto_app``, so it must), absolute stay absolute.
-3. Rewrites dotted references outside import statements (``"asapcore.photo_io.x"`` in
-   monkeypatch strings, ``python -m asapcore.demo``, ``asapcore/photo_io.py`` paths) in the
+3. Rewrites dotted references outside import statements (``"asapcore.io.photos.x"`` in
+   monkeypatch strings, ``python -m asapcore.experiments.demo``, ``asapcore/io/photos.py`` paths) in the
    same files and in README.md, docs/*.md, packaging/*, pyproject.toml, .ci/run.
 Modules that the mapping does not know (new ones merged from branches) are reported, not moved.
 """
@@ -77,7 +77,7 @@ PACKAGE_DOCS = {
     "asapcore/io": "Files: photos (pixels and metadata), sessions, the one output guard, temporary files.",
     "asapcore/perspective": "The single-photo perspective mode: line finding, upright homographies, the correction.",
     "asapcore/experiments": "The paper's experiments, the demo and generated stress runs.",
-    "asapcore/bench": "Benchmarks (``python -m asapcore.bench``): the solver's and the renderer's.",
+    "asapcore/bench": "Benchmarks (``python -m asapcore.bench.solver``): the solver's and the renderer's.",
     "app/model": "The app's Qt-free part: the session model, edits, events, pointer logic, the live solve.",
     "app/qt": "The app's Qt face: windows, canvases, panels, dialogs, the worker thread.",
 }
@@ -89,7 +89,7 @@ TEXT_FILES = ["README.md", "pyproject.toml", ".ci/run", "packaging/README.md", "
 
 def build_mapping(root: Path) -> dict[str, str]:
     mapping = {f"asapcore.{k}": f"asapcore.{v}" for k, v in CORE.items()}
-    mapping.update({f"app.{m}": f"app.model.{m}" for m in APP_MODEL})
+    mapping.update({f"app.{m}": f"app.model.model.{m}" for m in APP_MODEL})
     mapping.update({f"app.{m}": f"app.qt.{m}" for m in APP_QT})
     for pkg, stay in (("asapcore", STAY_CORE), ("app", STAY_APP)):
         for p in sorted((root / pkg).glob("*.py")):

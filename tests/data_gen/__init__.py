@@ -1,1 +1,1 @@
-"""Small test photos made on the fly, with writers independent of asapcore.photo_io."""
+"""Small test photos made on the fly, with writers independent of asapcore.io.photos."""

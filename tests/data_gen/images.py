@@ -1,6 +1,6 @@
 """Test photos with known pixels, written by hand or by Pillow/tifffile, never by photo_io.
 
-The writers here are deliberately independent of :mod:`asapcore.photo_io`, so that a reader
+The writers here are deliberately independent of :mod:`asapcore.io.photos`, so that a reader
 bug and a writer bug cannot cancel out in a round trip.
 """
 from __future__ import annotations

@@ -83,7 +83,7 @@ def no_thread_left_running():
     """Fail the test when it leaves a QThread of the app, or a Python thread, running."""
     before = set(threading.enumerate())
     yield
-    from app.worker import running_threads, stop_all
+    from app.qt.worker import running_threads, stop_all
 
     left = [t.objectName() for t in running_threads()]
     extra = [t.name for t in threading.enumerate()
@@ -103,7 +103,7 @@ def no_thread_left_running():
 @pytest.fixture
 def window(qtbot, settings):
     """A shown MainWindow with isolated settings; closed and its threads stopped afterwards."""
-    from app.main_window import MainWindow
+    from app.qt.main_window import MainWindow
 
     win = MainWindow(settings=settings, preview_pixels=300_000)
     win.ask_unsaved = lambda: "discard"

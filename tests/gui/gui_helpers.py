@@ -61,7 +61,7 @@ def key(widget, k, modifiers=NO_MODS) -> None:
 
 def open_new_session(qtbot, win, reference, moving, line_pairs=(), point_pairs=()):
     """Start a session on two photos and wait until its first warp is on screen."""
-    from app import core
+    from app.model import core
 
     session = core.Session.new(reference, moving)
     if line_pairs or point_pairs:

@@ -19,8 +19,8 @@ from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
 
 from asapcore import LinePair
 
-from app import core
-from app.recovery import RecoveryStore, alive, app_data_folder, process_start
+from app.model import core
+from app.model.recovery import RecoveryStore, alive, app_data_folder, process_start
 from conftest import moving_point
 from gui_helpers import drag, key, line, mouse, wait_for_state
 
@@ -138,8 +138,8 @@ CHILD = textwrap.dedent("""
     from PySide6.QtCore import QSettings
     from PySide6.QtWidgets import QApplication
     app = QApplication([])
-    from app.main_window import MainWindow
-    from app.model import Selection
+    from app.qt.main_window import MainWindow
+    from app.model.model import Selection
     win = MainWindow(settings=QSettings(sys.argv[2], QSettings.Format.IniFormat))
     win.show()
     assert win.open_session(sys.argv[1])
@@ -262,7 +262,7 @@ def test_an_endpoint_dragged_onto_its_other_end_stays_a_line(qtbot, window, save
 def test_the_app_start_offers_the_crashed_work(qtbot, qapp, saved_session, tmp_path, app_data, monkeypatch):
     """``rephoto`` as started from the menu: after a kill, the start-up dialog restores the work
     (answered through its Restore button), then closing it asks about the unsaved work."""
-    from app import gui
+    from app.qt import gui
 
     crash_child(saved_session, tmp_path, app_data)
     monkeypatch.setattr(sys, "excepthook", sys.excepthook)

@@ -8,7 +8,7 @@ from PySide6.QtGui import QImage
 
 from asapcore import LinePair
 
-from app.model import COMPARISON_MODES
+from app.model.model import COMPARISON_MODES
 from conftest import moving_point
 from gui_helpers import open_new_session, wait_for_state
 

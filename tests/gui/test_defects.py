@@ -9,7 +9,7 @@ from PySide6.QtCore import QPointF, Qt
 from PySide6.QtTest import QTest
 
 from asapcore import LinePair
-from asapcore.photo_io import read_image
+from asapcore.io.photos import read_image
 
 from conftest import moving_point
 from gui_helpers import drag, line, mouse, open_new_session, wait_for_state, wheel

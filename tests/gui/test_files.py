@@ -11,8 +11,8 @@ from PySide6.QtCore import Qt
 
 from asapcore import LinePair
 
-from app import core
-from app.dialogs import ExportChoice
+from app.model import core
+from app.qt.dialogs import ExportChoice
 from conftest import moving_point
 from gui_helpers import drag, key, line, open_new_session, wait_for_state
 
@@ -197,7 +197,7 @@ def test_welcome_page_new_session_from_dropped_photos(qtbot, window, photos):
 
 
 def test_settings_remember_layout_folders_and_preferences(qtbot, window, photos, tmp_path, settings):
-    from app.main_window import MainWindow
+    from app.qt.main_window import MainWindow
 
     open_new_session(qtbot, window, *photos)
     window.options.mode = "difference"
@@ -231,7 +231,7 @@ def test_a_photo_dropped_on_a_view_replaces_that_photo_undoably(qtbot, window, p
 
 
 def test_export_dialog_choices(qtbot, tmp_path):
-    from app.dialogs import ExportDialog
+    from app.qt.dialogs import ExportDialog
 
     dlg = ExportDialog(str(tmp_path / "out.png"), composite=False)
     qtbot.addWidget(dlg)
@@ -249,8 +249,8 @@ def test_export_dialog_choices(qtbot, tmp_path):
 def test_an_unexpected_error_saves_the_work_and_says_so(qtbot, window, photos, tmp_path, monkeypatch):
     import sys
 
-    from app import gui
-    from app.recovery import RecoveryStore
+    from app.qt import gui
+    from app.model.recovery import RecoveryStore
 
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     shown = []

@@ -14,7 +14,7 @@ from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QLineEdit, QPushButton
 
 from asapcore import cli
-from asapcore.photo_io import read_image
+from asapcore.io.photos import read_image
 
 from conftest import moving_point
 from gui_helpers import drag, line, mouse, wait_for_state, wheel
@@ -321,7 +321,7 @@ def test_journey_with_vertical_lines(qtbot, window, photos):
         wait_for_state(qtbot, window)
     assert [p.kind for p in window.model.session.line_pairs] == ["vertical", "vertical"]
     status = window.error_label.text()
-    from asapcore.degenerate import collapse_reason
+    from asapcore.transforms.degenerate import collapse_reason
 
     if collapse_reason(window.model.warp) is None:
         return  # the engine's no-collapse rule is in: nothing degenerate to report

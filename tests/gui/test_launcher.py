@@ -10,8 +10,9 @@ import pytest
 
 from asapcore import LinePair
 
-from app import core, launcher
-from app.main_window import demo_session_path
+from app.model import core
+from app import launcher
+from app.qt.main_window import demo_session_path
 from conftest import moving_point
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -98,7 +99,7 @@ def test_screenshot_mode_with_a_broken_session_says_why_and_exits_2(tmp_path):
 
 @pytest.mark.gui
 def test_bench_runs_and_reports(photos, tmp_path, qapp):
-    from app import bench
+    from app.qt import bench
 
     figures = bench.run(str(_session_file(photos, tmp_path)), moves=40, interval_ms=8, app=qapp)
     assert figures["moves"] == 40

@@ -8,9 +8,9 @@ import pytest
 
 from asapcore import LinePair, PointPair
 
-from app import core, edits
-from app.interaction import CanvasController, Pointer, nearest_on_segments, snap_point
-from app.model import LoadedPhoto, Selection, SessionModel, ViewOptions
+from app.model import core, edits
+from app.model.interaction import CanvasController, Pointer, nearest_on_segments, snap_point
+from app.model.model import LoadedPhoto, Selection, SessionModel, ViewOptions
 
 
 def _session(lines=(), points=()):
@@ -39,7 +39,7 @@ def _pair(i, a, b, ra=None, rb=None, kind="flexible"):
 def test_model_does_not_import_qt():
     import subprocess
 
-    code = ("import sys; import app.model, app.edits, app.interaction, app.solving, app.events, app.launcher; "
+    code = ("import sys; import app.model.model, app.model.edits, app.model.interaction, app.model.solving, app.model.events, app.launcher; "
             "print(any(m.startswith('PySide6') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -13,9 +13,9 @@ from PySide6.QtCore import QPoint, Qt
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
-from asapcore.keystone import facade, facade_lines, keystone
-from asapcore.photo_io import read_image
-from asapcore.upright import apply_homography
+from asapcore.perspective.keystone import facade, facade_lines, keystone
+from asapcore.io.photos import read_image
+from asapcore.perspective.upright import apply_homography
 
 W, H = 640, 480
 LEFT = Qt.MouseButton.LeftButton
@@ -301,8 +301,8 @@ def test_angle_move_line_and_pin_tools(qtbot, window, photo_path):
 
 
 def test_a_moved_photo_is_asked_for_and_relinked(qtbot, window, photo_path, tmp_path):
-    from asapcore import perspective as P
-    from asapcore.session import save
+    from asapcore.perspective import correct as P
+    from asapcore.io.session import save
 
     s = P.new_session(photo_path).with_line(
         __import__("asapcore").LinePair(((100, 100), (104, 300)), kind="vertical", id=1))
@@ -312,7 +312,7 @@ def test_a_moved_photo_is_asked_for_and_relinked(qtbot, window, photo_path, tmp_
     Path(photo_path).rename(moved)
     window.errors = []
     asked = []
-    from app import perspective_window as pw
+    from app.qt import perspective_window as pw
 
     original = pw.PerspectiveWindow.ask_path
 

@@ -136,7 +136,7 @@ def test_ctrl_c_in_the_terminal_quits_the_app(demo, tmp_path):
 
 def test_recovery_file_is_not_in_a_doubled_folder(qapp, tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
-    from app.gui import _recovery_path
+    from app.qt.gui import _recovery_path
 
     names = qapp.organizationName(), qapp.applicationName()
     qapp.setOrganizationName("Rephoto")  # as make_application names the real app

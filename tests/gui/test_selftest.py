@@ -33,8 +33,8 @@ def _resources_without(tmp_path, *relative):
 def test_the_window_asks_only_for_icons_the_helper_finds(qtbot, settings, monkeypatch):
     from PySide6.QtGui import QIcon
 
-    from app import main_window
-    from app.main_window import MainWindow
+    from app.qt import main_window
+    from app.qt.main_window import MainWindow
 
     asked = []
     real = assets.icon_path

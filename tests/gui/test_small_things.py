@@ -46,7 +46,7 @@ def test_the_line_kind_does_not_carry_into_the_next_session(qtbot, window, photo
     assert combo.currentText() == "flexible" and window.options.new_kind == "flexible"
     combo.setCurrentIndex(combo.findText("vertical"))
     window.close()
-    from app.main_window import MainWindow
+    from app.qt.main_window import MainWindow
 
     again = MainWindow(settings=settings)
     qtbot.addWidget(again)

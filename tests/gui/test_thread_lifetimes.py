@@ -14,7 +14,7 @@ from PySide6.QtCore import Qt
 
 from asapcore import LinePair
 
-from app.worker import running_threads
+from app.qt.worker import running_threads
 from conftest import moving_point
 from gui_helpers import open_new_session, wait_for_state
 
@@ -39,7 +39,7 @@ def test_a_job_whose_owner_drops_it_while_it_runs_finishes_without_aborting():
         import gc, threading, time, weakref
         from PySide6.QtWidgets import QApplication
         app = QApplication([])
-        from app.worker import Job, running_threads
+        from app.qt.worker import Job, running_threads
         go, done = threading.Event(), []
         job = Job(lambda progress, cancelled: (go.wait(10), done.append(1)), name="dropped")
         job.start()
@@ -89,7 +89,7 @@ def test_no_garbage_collection_runs_on_a_worker_thread_while_the_window_solves(q
     # them there, and Qt crashed at random places (a "CHOLMOD solve", the canvas)
     import threading
 
-    from app import edits
+    from app.model import edits
 
     off_thread = []
 

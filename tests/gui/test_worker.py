@@ -6,9 +6,9 @@ import pytest
 
 from asapcore import LinePair
 
-from app import core, edits
-from app.photos import load_photo
-from app.solving import SolveRequest, Solver
+from app.model import core, edits
+from app.model.photos import load_photo
+from app.model.solving import SolveRequest, Solver
 from conftest import moving_point
 from gui_helpers import open_new_session, wait_for_state
 
@@ -125,7 +125,7 @@ def test_method_panel_edits_are_commands_and_rebuild(qtbot, window, photos):
 def test_a_shrunk_preview_source_renders_the_same_picture(photos):
     import cv2
 
-    from app.solving import scaled_warp
+    from app.model.solving import scaled_warp
 
     ref, mov = photos
     session = core.Session.new(ref, mov)
