@@ -6,10 +6,10 @@
 >>> warp = warper.solve([LinePair(moving=((100, 100), (700, 120)),
 ...                               reference=((90, 110), (690, 100)), id=1)])
 """
-from .solve.constraints import BORDER_CONDITIONS, LINE_KINDS, LinePair, PointPair
-from .mesh.energy import PRESETS, preset, quad_matrices, square_matrix, triangle_matrices
 from .errors import ConstraintConflict, ConstraintError, RephotoError
+from .mesh.energy import PRESETS, preset, quad_matrices, square_matrix, triangle_matrices
 from .mesh.grid import Grid
+from .solve.constraints import BORDER_CONDITIONS, LINE_KINDS, LinePair, PointPair
 from .solve.solver import Warper
 from .transforms.grid_warp import Warp
 

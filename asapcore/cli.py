@@ -12,8 +12,9 @@ import json
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -80,7 +81,7 @@ def _load(path: str, method: str | None = None, beta: float | None = None, param
     from .io import session as sessions
 
     s = sessions.load(path)
-    for role, photo in s.missing.items():
+    for _role, photo in s.missing.items():
         if os.path.lexists(photo):  # there, but a folder, a FIFO, a device, a dangling link
             from .limits import check_regular_file
 
@@ -149,8 +150,8 @@ def _solved(s, args, err_stream, warper=None):
 
 def _warped(s, args, stream) -> tuple:
     """Solve the session and render its moving photo in the reference frame."""
-    from .limits import photo_size
     from .io.photos import read_image
+    from .limits import photo_size
     from .rendering.render import render
 
     warp = _solved(s, args, stream)
@@ -202,8 +203,8 @@ def cmd_warp(args, out_stream, err_stream) -> int:
 
 
 def cmd_composite(args, out_stream, err_stream) -> int:
-    from .rendering.composite import composite
     from .io.photos import read_image, to_uint8, write_image
+    from .rendering.composite import composite
 
     s = _load_args(args)
     out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
@@ -324,8 +325,8 @@ def _info_of_transform(s, args, out_stream) -> int:
 
 
 def cmd_export_mesh(args, out_stream, err_stream) -> int:
-    from .limits import photo_size
     from .io.photos import atomic_write
+    from .limits import photo_size
     from .rendering.render import sample_map
 
     s = _load_args(args)

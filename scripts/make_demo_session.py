@@ -1,5 +1,9 @@
 # Regenerates resources/demo from the HPatches v_dogman pair in ../shared/data (run from the repo root).
-import cv2, numpy as np, json
+import json
+
+import cv2
+import numpy as np
+
 d='../shared/data/hpatches_v_dogman/'
 H=np.loadtxt(d+'H_1_4'); Hi=np.linalg.inv(H)
 def hp(H,p):

@@ -13,12 +13,12 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from asapcore.io.session import save  # noqa: E402
 from asapcore.perspective import correct as P  # noqa: E402
-from asapcore.rendering.framing import Framing  # noqa: E402
 from asapcore.perspective.keystone import keystone  # noqa: E402
 from asapcore.perspective.linefind import propose  # noqa: E402
-from asapcore.io.session import save  # noqa: E402
 from asapcore.perspective.upright import apply_homography  # noqa: E402
+from asapcore.rendering.framing import Framing  # noqa: E402
 
 KEYSTONE = dict(pitch=-12.0, roll=2.0, zoom=1.45)
 SIZE = (600, 400)

@@ -117,7 +117,7 @@ def photo_rects(img: np.ndarray, photo_sizes):
         raise RuntimeError("could not find the two photo views on the screen")
     y_row, runs = best
     rects = []
-    for (x0, x1), (pw, ph) in zip(runs, photo_sizes):
+    for (x0, x1), (_pw, _ph) in zip(runs, photo_sizes):
         xc = (x0 + x1) // 2
         col = bg[:, xc]
         y = y_row

@@ -1,13 +1,12 @@
 """The image-agreement figure of a pair, on synthetic pairs whose true offset is known."""
 import math
 
-import cv2
 import numpy as np
 import pytest
 
 from asapcore import LinePair
-from asapcore.rendering.agreement import edge_offset, pair_agreements, segment_agreement, to_grey
 from asapcore.mesh.grid import Grid
+from asapcore.rendering.agreement import edge_offset, pair_agreements, segment_agreement, to_grey
 from asapcore.transforms.grid_warp import Warp
 
 

@@ -6,11 +6,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from asapcore import cli
-from asapcore.rendering.composite import blend, checker, common_format, difference, side_by_side
 from asapcore.io.photos import read_image
+from asapcore.rendering.composite import blend, checker, common_format, difference, side_by_side
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,7 +10,7 @@ from asapcore.experiments import run as exp
 
 def test_appendix_matrices_equal_quadrature_and_mean_value_alpha():
     mats, mv = exp.appendix()
-    for name, alpha, beta, row, ev, worst in mats:
+    for _name, alpha, beta, _row, ev, worst in mats:
         assert worst < 1e-9  # q* S q equals the integrated conformal energy
         assert np.allclose(ev, [0, 0, 4 * alpha, 4 * beta], atol=1e-12)
     assert mv == pytest.approx(0.085516, abs=2e-6) and abs(mv - 62 / 725) < 1e-5

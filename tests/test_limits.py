@@ -5,7 +5,6 @@ fails to hold shows up as a MemoryError or a dead child, not as a stalled machin
 """
 from __future__ import annotations
 
-import copy
 import io
 import json
 import os
@@ -18,13 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asapcore import LinePair, PointPair, limits
-from asapcore.io import tempfiles
-from asapcore import cli
+from asapcore import LinePair, cli, limits
 from asapcore.errors import ConstraintError
 from asapcore.experiments.fuzz import header_bomb
+from asapcore.io import tempfiles
 from asapcore.io.photos import PhotoError, atomic_write, image_size, read_image, write_image
-from asapcore.io.session import Session, SessionError, from_dict, load, save
+from asapcore.io.session import Session, SessionError, load, save
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -144,8 +142,8 @@ def test_sample_limit_refused_before_the_factorisation(folder):
 
 def test_sample_count_matches_the_solver(folder):
     """limits.samples_of must count what compile_constraint samples, or the bound means nothing."""
-    from asapcore.solve.constraints import compile_constraint
     from asapcore.mesh.grid import Grid
+    from asapcore.solve.constraints import compile_constraint
 
     grid = Grid.for_image(240, 180, cells=37)
     rng = np.random.default_rng(0)

@@ -16,9 +16,9 @@ import pytest
 
 import asapcore.solve.solver as solver
 from asapcore import cli
-from asapcore.solve.constraints import LinePair
 from asapcore.errors import ConstraintError, UnstableSolve
 from asapcore.mesh.grid import Grid
+from asapcore.solve.constraints import LinePair
 from asapcore.solve.solver import VISIBLE_PX, Warper
 
 ROOT = Path(__file__).resolve().parents[1]

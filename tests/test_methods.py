@@ -1,15 +1,14 @@
 """The method registry and each method against maps it can represent exactly."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from asapcore import LinePair, PointPair, methods
-from asapcore.rendering import render
 from asapcore.methods.transform import apply_homography
+from asapcore.rendering import render
 
 SIZE = (400, 300)
 RNG_SEED = 7
@@ -357,8 +356,8 @@ def test_collapse_check_judges_any_transform():
     assert "covers no pixel" in collapse_reason(h, np.zeros((3, 3), dtype=bool))
     g = methods.solve("aaap", SIZE, pairs)
     assert collapse_reason(g) is None
-    from asapcore.methods.transform import GridTransform
     from asapcore import Warp
+    from asapcore.methods.transform import GridTransform
 
     flat = Warp(g.grid_warp.grid, np.zeros_like(g.grid_warp.vertices) + 5.0)
     assert "collapses" in collapse_reason(GridTransform(flat))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from asapcore import cli, methods
-from asapcore.rendering import render
 from asapcore.io import session
 from asapcore.io.photos import image_size, read_image
+from asapcore.rendering import render
 
 ROOT = Path(__file__).resolve().parents[1]
 

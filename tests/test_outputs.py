@@ -2,8 +2,6 @@
 import io
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -131,8 +129,8 @@ def test_converging_verticals_with_a_free_border_do_not_write_a_blank_photo(demo
 
 
 def test_collapse_reason_on_a_known_collapsed_and_a_known_good_warp():
-    from asapcore.transforms.degenerate import collapse_reason
     from asapcore.mesh.grid import Grid
+    from asapcore.transforms.degenerate import collapse_reason
     from asapcore.transforms.grid_warp import Warp
 
     g = Grid(4, 3, 10.0)

@@ -50,8 +50,8 @@ def test_metainfo_names_the_desktop_entry_and_the_current_version():
 
 
 def test_icons_at_every_size_are_square_and_drawn():
-    from PIL import Image
     import numpy as np
+    from PIL import Image
 
     for n in SIZES:
         img = Image.open(PACKAGING / "icons" / "hicolor" / f"{n}x{n}" / "apps" / f"{APP_ID}.png")

@@ -6,13 +6,13 @@ import json
 import numpy as np
 import pytest
 
-from asapcore import Grid, LinePair, PointPair, Warper
+from asapcore import Grid, LinePair, Warper
+from asapcore.io.session import FORMAT_VERSION, SessionError, load, save
 from asapcore.perspective import correct as P
-from asapcore.rendering.framing import Framing, PixelRect, largest_rectangle, output_rect
 from asapcore.perspective.keystone import facade, facade_lines, keystone
 from asapcore.perspective.linefind import propose
-from asapcore.io.session import FORMAT_VERSION, Session, SessionError, load, save
 from asapcore.perspective.upright import apply_homography, upright_homography
+from asapcore.rendering.framing import Framing, PixelRect, largest_rectangle, output_rect
 
 W, H = 800, 600
 

@@ -13,12 +13,12 @@ import cv2
 import numpy as np
 import pytest
 import tifffile
+from data_gen import images as gen
 from PIL import Image, ImageOps
 
-from asapcore.io import photos as pio
 from asapcore.errors import RephotoError
+from asapcore.io import photos as pio
 from asapcore.io.photos import Photo, PhotoError, image_size, read_image, to_uint8, write_image
-from data_gen import images as gen
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"shared test photos not found at {DATA}")

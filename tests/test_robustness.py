@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from asapcore import ConstraintConflict, Grid, LinePair, PointPair, Warper
-from asapcore.experiments.robustness import HOLD_PX, constraint_misses, consistent_scene, is_consistent
+from asapcore.experiments.robustness import HOLD_PX, consistent_scene, constraint_misses, is_consistent
 
 # --- the smallest refused cases, now solved --------------------------------------------
 

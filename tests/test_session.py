@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from asapcore import Grid, LinePair, PointPair, Warper, preset
+from asapcore.errors import RephotoError
 from asapcore.io import photos as pio
 from asapcore.io import session as sm
-from asapcore.errors import RephotoError
 from asapcore.io.photos import PhotoError, write_image
 from asapcore.io.session import Extra, Method, Session, SessionError, load, save
 
@@ -119,7 +119,7 @@ def test_unicode_paths_round_trip_and_are_stored_as_utf8(tmp_path):
     s = Session.new(ref, mov)
     save(s, folder / "Sitzung ü.rephoto")
     raw = (folder / "Sitzung ü.rephoto").read_bytes()
-    assert "Straße 1890 — 北京.png".encode("utf-8") in raw  # readable, not \\u escapes
+    assert "Straße 1890 — 北京.png".encode() in raw  # readable, not \\u escapes
     again = load(folder / "Sitzung ü.rephoto")
     assert again == s and again.missing == {}
 
@@ -708,8 +708,8 @@ def test_solve_on_a_real_pair_meets_every_pair(tmp_path):
 
 
 def test_on_line_kind_round_trips(tmp_path):
-    from asapcore.io.session import Session, load, save
     from asapcore import LinePair
+    from asapcore.io.session import load, save
 
     src = Path(__file__).resolve().parents[1] / "resources" / "demo" / "demo.rephoto.json"
     s = load(src)

@@ -1,7 +1,6 @@
 """Soft constraints ("line precision"): the Warper against an independent sparse least squares."""
 import numpy as np
 import pytest
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from asapcore import Grid, LinePair, PointPair, Warper
@@ -75,7 +74,7 @@ def test_soft_drag_reuses_the_factor_and_matches_a_fresh_solve():
     warper = Warper(grid, precision=1.0)
     warper.drag_min_rows = 1
     warper.solve(pairs)
-    for step in range(3):
+    for _step in range(3):
         p = pairs[0]
         pairs[0] = LinePair(p.moving, (p.reference[0], (p.reference[1][0] + 2, p.reference[1][1] + 1)), id=p.id)
         got = warper.solve(pairs)

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from asapcore import ConstraintConflict, ConstraintError, Grid, LinePair, PointPair, Warper
+from asapcore.solve.constraints import check_ids, compile_constraint
 from asapcore.solve.kkt import kkt_solve
 from asapcore.solve.solver import constraint_rows
-from asapcore.solve.constraints import check_ids, compile_constraint
 
 
 def random_lines(rng, size, count, kinds=("flexible",), jitter=8.0):
@@ -112,7 +112,7 @@ def test_no_constraints_gives_identity_and_one_point_a_least_motion_similarity()
     assert np.abs(warp.vertices - grid.vertices).max() < 1e-12
     p, q = np.array([30.0, 20.0]), np.array([41.0, 26.0])
     warp = warper.solve([PointPair(p, q, id="a")])
-    assert np.abs(warp((p[None]))[0] - q).max() < 1e-9
+    assert np.abs(warp(p[None])[0] - q).max() < 1e-9
     assert warp.energy < 1e-9
     # closed form: among similarities z -> q + r (z - p), the one moving the vertices least
     z = grid.vertices[:, 0] + 1j * grid.vertices[:, 1]
@@ -138,7 +138,6 @@ def test_line_kinds_do_what_they_say():
         t = np.linspace(0, 1, 40)[:, None]
         pts = np.array(pair.moving[0]) * (1 - t) + np.array(pair.moving[1]) * t
         img = warp(pts)
-        samples = img[:: max(1, len(img) // 10)]
         # the sampled points line up exactly; in between, bilinear cells stay within a fraction of a px
         assert np.ptp(img[[0, -1], check]) < 1e-6
         assert np.ptp(img[:, check]) < 0.5
@@ -295,7 +294,7 @@ def test_drags_reuse_the_factor_and_stay_exact():
     warper.drag_min_rows = 1
     warper.solve(pairs)
     for side in ("reference", "moving", "reference"):
-        for step in range(4):
+        for _step in range(4):
             p = pairs[-1]
             if side == "reference":
                 pairs[-1] = LinePair(p.moving, (p.reference[0], (p.reference[1][0] + 3, p.reference[1][1] + 1)), id=p.id)

@@ -1,7 +1,8 @@
 """The asapcore entry points the app uses, gathered in one place (no Qt here)."""
 from __future__ import annotations
 
-from asapcore.io import photos as photo_io, session as session_module
+from asapcore.io import photos as photo_io
+from asapcore.io import session as session_module
 from asapcore.rendering import render as render_module
 
 render = render_module.render

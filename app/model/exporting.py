@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import os
 
-from asapcore.transforms.degenerate import DegenerateWarp, check_warp, collapse_reason
 from asapcore.io.outputs import OutputError, check_output
+from asapcore.transforms.degenerate import DegenerateWarp, check_warp, collapse_reason
 
 __all__ = ["OutputRefused", "guard_export", "check_warp", "collapse_reason", "DegenerateWarp", "export_protected"]
 

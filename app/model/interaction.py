@@ -9,8 +9,8 @@ Pointer values directly; the GUI tests drive the same code through real QMouseEv
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

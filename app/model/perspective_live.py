@@ -79,7 +79,7 @@ class PerspectiveResult:
     error: str = ""
     elapsed_ms: float = 0.0
     folded: int = 0
-    compare: "PerspectiveResult | None" = None  # the homography's result when asked for
+    compare: PerspectiveResult | None = None  # the homography's result when asked for
 
 
 def scaled_warp(warp: Warp, factor: float) -> Warp:

@@ -41,14 +41,14 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         preview_pixels: int | None = None, radius: float = 25.0, window_size=(1500, 900), app=None) -> dict:
     """Run the bench; returns the figures as a dict (see :func:`main` for their meaning)."""
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-    from PySide6.QtCore import QEventLoop, QElapsedTimer, QEvent, QPointF, QSettings, Qt, QTimer
+    from PySide6.QtCore import QElapsedTimer, QEvent, QEventLoop, QPointF, QSettings, Qt, QTimer
     from PySide6.QtGui import QMouseEvent
     from PySide6.QtWidgets import QApplication
 
     from ..model import edits
+    from ..model.solving import PREVIEW_PIXELS, preview_scale
     from .gui import make_application
     from .main_window import MainWindow, demo_session_path
-    from ..model.solving import PREVIEW_PIXELS, preview_scale
 
     app = app or make_application()
     session_path = session_path or str(demo_session_path())

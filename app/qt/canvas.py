@@ -64,7 +64,7 @@ def _photo_rect(photo) -> QRectF:
 class _ModelItem(QGraphicsItem):
     """Base of items that paint from the model; their bounds are the photo plus a margin."""
 
-    def __init__(self, view: "PhotoView"):
+    def __init__(self, view: PhotoView):
         super().__init__()
         self.view = view
         self._rect = QRectF(0, 0, 1, 1)
@@ -454,7 +454,7 @@ class Loupe(QWidget):
     SIZE = 168
     ZOOM = 4.0
 
-    def __init__(self, view: "PhotoView"):
+    def __init__(self, view: PhotoView):
         super().__init__(view.viewport())
         self.view = view
         self.centre = QPointF()

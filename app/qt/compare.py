@@ -32,7 +32,7 @@ from PySide6.QtWidgets import (
 from asapcore import methods as registry
 from asapcore.methods.for_session import method_with
 
-from ..model.solving import SolveRequest, Solver
+from ..model.solving import Solver, SolveRequest
 from .worker import Job
 
 __all__ = ["CompareDialog", "DEFAULT_METHODS", "session_with_method", "tile_label", "agreement_summary"]
@@ -77,7 +77,7 @@ def tile_label(name: str, result, agreement=None) -> str:
     return text
 
 
-def compare_job(session, moving, reference, names, tiles: "queue.Queue", tile_pixels: int = TILE_PIXELS):
+def compare_job(session, moving, reference, names, tiles: queue.Queue, tile_pixels: int = TILE_PIXELS):
     """The job function: solve and render each method and measure its image agreement, putting
     ``(name, SolveResult, agreement summary or None)`` on ``tiles``."""
     from asapcore.rendering.agreement import pair_agreements, to_grey
@@ -124,7 +124,7 @@ class CompareDialog(QDialog):
         self.setWindowTitle("Compare Methods")
         self.model = model
         self._job: Job | None = None
-        self._tiles: "queue.Queue" = queue.Queue()
+        self._tiles: queue.Queue = queue.Queue()
         self.results: dict = {}
         self.agreements: dict = {}
         self.buttons: dict[str, QToolButton] = {}

@@ -7,6 +7,7 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import QObject, QPointF, QSettings, QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup, QIcon, QKeySequence, QUndoStack
 from PySide6.QtWidgets import (
@@ -30,23 +31,22 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-import numpy as np
-
+from .. import gcguard  # apart from the line others edit
+from ..assets import demo_session, icon_path  # apart from the line others edit
+from ..assets import root as resource_root
 from ..model import core, edits
+from ..model.composites import composite
+from ..model.exporting import OutputRefused, check_warp, collapse_reason, guard_export
+from ..model.model import COMPARISON_MODES, SessionModel, ViewOptions
+from ..model.photos import detect_segments, load_photo
+from ..model.solving import PREVIEW_PIXELS, Solver, SolveRequest
 from . import perspective_entry
 from .autosave import Autosaver
 from .canvas import PhotoView
-from ..assets import demo_session, icon_path, root as resource_root  # apart from the line others edit
-from .. import gcguard  # apart from the line others edit
 from .commands import push_edit
-from ..model.composites import composite
-from ..model.exporting import OutputRefused, check_warp, collapse_reason, guard_export
-from .filedialogs import get_path
 from .dialogs import PHOTO_FILTER, PHOTO_SUFFIXES, SESSION_FILTER, ExportDialog, NewSessionDialog, WelcomePage
-from ..model.model import COMPARISON_MODES, SessionModel, ViewOptions
+from .filedialogs import get_path
 from .panels import MethodPanel, PairTable
-from ..model.photos import detect_segments, load_photo
-from ..model.solving import PREVIEW_PIXELS, SolveRequest, Solver
 from .worker import Job, SolverWorker
 
 __all__ = ["MainWindow", "icon", "demo_session_path", "RESOURCES"]

@@ -23,15 +23,15 @@ from PySide6.QtWidgets import (
 )
 
 from asapcore import LinePair
-from asapcore.solve.constraints import BORDER_CONDITIONS
 from asapcore import methods as registry
-from asapcore.mesh.energy import PRESETS, preset
 from asapcore.limits import MAX_CELLS
+from asapcore.mesh.energy import preset
 from asapcore.methods.for_session import method_with
+from asapcore.solve.constraints import BORDER_CONDITIONS
 
 from ..model import edits
-from .canvas import pair_colour
 from ..model.model import Selection, SessionModel
+from .canvas import pair_colour
 
 __all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
 

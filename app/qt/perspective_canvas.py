@@ -17,10 +17,10 @@ from dataclasses import replace
 
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QColor, QImage, QPainter, QPen, QBrush, QPainterPath
+from PySide6.QtGui import QBrush, QColor, QImage, QPainter, QPainterPath, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
-from asapcore import LinePair, PointPair
+from asapcore import PointPair
 
 __all__ = ["PerspectiveCanvas", "KIND_COLOURS", "TOOLS"]
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QObject, QSettings, QThread, Qt, Signal, Slot
+from PySide6.QtCore import QObject, QSettings, Qt, QThread, Signal, Slot
 from PySide6.QtGui import QAction, QActionGroup, QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import (
     QCheckBox,
@@ -35,15 +35,15 @@ from PySide6.QtWidgets import (
 )
 
 from asapcore import LinePair
-from asapcore.perspective import correct as P
-from asapcore.rendering.framing import Framing
-from asapcore.perspective.linefind import Suggestion, propose
 from asapcore.io.session import Method
+from asapcore.perspective import correct as P
+from asapcore.perspective.linefind import Suggestion, propose
+from asapcore.rendering.framing import Framing
 
-from ..model import core
 from .. import gcguard
-from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
+from ..model import core
 from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver
+from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
 from .worker import Job
 
 __all__ = ["PerspectiveState", "PerspectiveWindow", "PREVIEW_PIXELS", "default_export_path"]
@@ -448,7 +448,7 @@ class PerspectiveWindow(QMainWindow):
     def _fill_lists(self) -> None:
         self.suggestion_list.blockSignals(True)
         self.suggestion_list.clear()
-        for k, sug in enumerate(self.state.suggestions):
+        for _k, sug in enumerate(self.state.suggestions):
             item = QListWidgetItem(f"{sug.kind}  {sug.length:.0f} px, leaning {sug.tilt:+.1f}\u00b0")
             item.setForeground(KIND_COLOURS[sug.kind])
             self.suggestion_list.addItem(item)

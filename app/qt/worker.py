@@ -11,22 +11,22 @@ import logging
 import threading
 import traceback
 import weakref
-from typing import Callable
+from collections.abc import Callable
 
 from PySide6.QtCore import QThread, Signal
 from PySide6.QtGui import QImage
 
-from ..model.solving import SolveRequest, Solver
+from ..model.solving import Solver, SolveRequest
 
 __all__ = ["SolverWorker", "Job", "running_threads", "stop_all"]
 
 _log = logging.getLogger(__name__)
-_started: "weakref.WeakSet[QThread]" = weakref.WeakSet()
+_started: weakref.WeakSet[QThread] = weakref.WeakSet()
 #: strong references to every started thread until it has finished: an owner that drops its
 #: reference on a result signal (emitted from inside ``run()``) would otherwise let Python
 #: delete the QThread while it is still running, and Qt aborts the process ("QThread:
 #: Destroyed while thread is still running", the compare view's crash)
-_alive: "set[QThread]" = set()
+_alive: set[QThread] = set()
 
 
 def _keep(thread: QThread) -> None:

@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from ..solve.constraints import LinePair
 from ..mesh.grid import Grid
+from ..solve.constraints import LinePair
 from ..solve.solver import Warper
 from ..transforms.grid_warp import Warp
 

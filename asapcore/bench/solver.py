@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 
-from ..solve.constraints import LinePair
 from ..mesh.grid import Grid
+from ..solve.constraints import LinePair
 from ..solve.kkt import kkt_solve
 from ..solve.solver import Warper
 

@@ -8,7 +8,6 @@ and held-out point correspondences that are never used as constraints.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -69,8 +68,8 @@ def planar_case(pair: PlanarPair, max_lines: int, rng: np.random.Generator, held
     while sum(len(s) for s in src) < heldout:
         cand = rng.uniform([0, 0], [size1[0] - 1, size1[1] - 1], size=(4 * heldout, 2))
         q = np.c_[cand, np.ones(len(cand))] @ H.T
-        ok = (q[:, 2] > 0) & _inside(q[:, :2] / np.where(q[:, 2:3] > 0, q[:, 2:3], 1), size2, 0.0)
-        src.append(cand[ok])
+        keep = (q[:, 2] > 0) & _inside(q[:, :2] / np.where(q[:, 2:3] > 0, q[:, 2:3], 1), size2, 0.0)
+        src.append(cand[keep])
     src = np.concatenate(src)[:heldout]
     return Case(pair.name, "planar", size1, seg, carried, src, apply_homography(H, src))
 

@@ -8,7 +8,7 @@ once per *distinct* endpoint, so segments snapped to a common vertex stay joined
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -42,7 +42,7 @@ def trim(seg: np.ndarray, ok: Callable[[np.ndarray], np.ndarray], min_length: fl
     t = np.linspace(0, 1, samples)
     pts = seg[0][None, :] * (1 - t[:, None]) + seg[1][None, :] * t[:, None]
     good = np.asarray(ok(pts), dtype=bool)
-    best, start, run = (0, 0), None, 0
+    best, start, _run = (0, 0), None, 0
     for i, g in enumerate(np.r_[good, False]):
         if g and start is None:
             start = i
@@ -58,7 +58,7 @@ def trim(seg: np.ndarray, ok: Callable[[np.ndarray], np.ndarray], min_length: fl
     return np.array([a, b])
 
 
-def select_segments(segments: np.ndarray, count: int, valid: Callable[[np.ndarray], "np.ndarray | None"] | None = None,
+def select_segments(segments: np.ndarray, count: int, valid: Callable[[np.ndarray], np.ndarray | None] | None = None,
                     pool: int = 8) -> np.ndarray:
     """Up to ``count`` long, well-spread segments, in the order they were chosen.
 

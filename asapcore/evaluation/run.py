@@ -277,9 +277,8 @@ def _repo_figures() -> Path:
 
 def main(args, out_stream, err_stream) -> int:
     """The ``rephoto evaluate`` command (arguments parsed by :mod:`asapcore.cli`)."""
-    from ..io.photos import atomic_write
-
     from ..io.outputs import check_output
+    from ..io.photos import atomic_write
 
     out_dir = Path(args.output_dir) if args.output_dir else _repo_figures()
     if not out_dir.is_dir():

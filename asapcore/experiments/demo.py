@@ -8,17 +8,16 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 
-from .fig6 import CELL_PX, CELLS, FIG6_CASES, SIDE, apply_homography, fig6_setup, run_fig6
-from ..mesh.grid import Grid
 from ..io.outputs import OutputError, check_output
 from ..io.photos import PhotoError, write_image
+from ..mesh.grid import Grid
 from ..rendering.render import render
 from ..transforms.grid_warp import Warp
+from .fig6 import CELL_PX, CELLS, FIG6_CASES, SIDE, apply_homography, fig6_setup, run_fig6
 
 PAD = 20
 CHECK = 80  # px per checkerboard square: 8 x 8 squares over the 640 px square

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..solve.constraints import LinePair
 from ..mesh.grid import Grid
+from ..solve.constraints import LinePair
 from ..solve.solver import Warper
 from ..transforms.grid_warp import Warp
 

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..solve.constraints import LinePair, PointPair, check_ids, compile_constraint
 from ..mesh.grid import Grid
+from ..solve.constraints import LinePair, PointPair, check_ids, compile_constraint
 from ..solve.solver import Warper
 
 __all__ = [

@@ -13,11 +13,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import Delaunay
 
-from ..mesh.assembly import assemble, assemble_grid, assemble_triangles, grid_energy, real_form
-from ..solve.constraints import LinePair
-from ..mesh.energy import mean_value_alpha, square_matrix
 from ..errors import RephotoError
+from ..mesh.assembly import assemble_grid, assemble_triangles, grid_energy, real_form
+from ..mesh.energy import mean_value_alpha, square_matrix
 from ..mesh.grid import Grid
+from ..solve.constraints import LinePair
 from ..solve.solver import Warper
 from ..transforms.grid_warp import Warp
 
@@ -320,7 +320,7 @@ def fig7(out: Path, quick=False):
         cfgs += [(n, {}) for n in REGISTRY_EXTRA if n in reg.names()]
     h, w = truth.shape[:2]
     panels = [_label(first.copy(), "first view (moving)"), _label(truth.copy(), "second view (truth)")]
-    for k, (p, q) in enumerate(edges):
+    for _k, (p, q) in enumerate(edges):
         cv2.line(panels[0], tuple(np.round(P1[p]).astype(int)), tuple(np.round(P1[q]).astype(int)), (220, 0, 0), 1)
     results = []
     M.clear_cache()

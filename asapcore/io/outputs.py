@@ -13,8 +13,8 @@ asapcore.io.outputs.OutputError: cannot write out.xyz: use a name ending in .png
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 from ..errors import RephotoError
 

@@ -48,9 +48,10 @@ import tempfile
 import threading
 import warnings
 import zlib
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO, Callable, Iterable
+from typing import BinaryIO
 
 import cv2
 import numpy as np

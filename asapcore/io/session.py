@@ -79,22 +79,23 @@ import copy
 import json
 import math
 import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
-from ..solve.constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
-from ..mesh.energy import PRESETS, preset
-from ..errors import ConstraintError, RephotoError
 from .. import limits
-from ..rendering.framing import FRAMINGS, Framing
+from ..errors import ConstraintError, RephotoError
+from ..mesh.energy import PRESETS, preset
 from ..mesh.grid import Grid
-from .photos import atomic_write, image_size, is_read_only
+from ..rendering.framing import FRAMINGS, Framing
+from ..solve.constraints import BORDER_CONDITIONS, DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
 from ..solve.solver import Warper, fixed_dofs
 from ..transforms.grid_warp import Warp
+from .photos import atomic_write, is_read_only
 
 __all__ = [
     "FORMAT",
@@ -334,7 +335,7 @@ class Method:
                      tuple(sorted(self.params.items(), key=lambda kv: kv[0]))))
 
     @classmethod
-    def from_preset(cls, name: str, **changes) -> "Method":
+    def from_preset(cls, name: str, **changes) -> Method:
         """The method of a named energy preset, with other fields changed as given."""
         try:
             energy = preset(name)
@@ -467,7 +468,7 @@ class Session:
         """A session without pairs: AAAP (beta 1e-3), 60 cells, free border."""
         return cls(reference_path, moving_path, method=method if method is not None else Method())
 
-    def with_line(self, line: LinePair) -> "Session":
+    def with_line(self, line: LinePair) -> Session:
         """This session with ``line`` added, or replacing the line of the same id (in place)."""
         if any(p.id == line.id for p in self.line_pairs):
             lines = tuple(line if p.id == line.id else p for p in self.line_pairs)
@@ -475,13 +476,13 @@ class Session:
             lines = (*self.line_pairs, line)
         return replace(self, line_pairs=lines)
 
-    def without_line(self, line_id) -> "Session":
+    def without_line(self, line_id) -> Session:
         """This session without the line ``line_id`` (KeyError if there is none)."""
         if not any(p.id == line_id for p in self.line_pairs):
             raise KeyError(f"no line with id {line_id!r}")
         return replace(self, line_pairs=tuple(p for p in self.line_pairs if p.id != line_id))
 
-    def with_point(self, point: PointPair) -> "Session":
+    def with_point(self, point: PointPair) -> Session:
         """This session with ``point`` added, or replacing the point of the same id (in place)."""
         if any(p.id == point.id for p in self.point_pairs):
             points = tuple(point if p.id == point.id else p for p in self.point_pairs)
@@ -489,17 +490,17 @@ class Session:
             points = (*self.point_pairs, point)
         return replace(self, point_pairs=points)
 
-    def without_point(self, point_id) -> "Session":
+    def without_point(self, point_id) -> Session:
         """This session without the point ``point_id`` (KeyError if there is none)."""
         if not any(p.id == point_id for p in self.point_pairs):
             raise KeyError(f"no point with id {point_id!r}")
         return replace(self, point_pairs=tuple(p for p in self.point_pairs if p.id != point_id))
 
-    def with_method(self, **changes) -> "Session":
+    def with_method(self, **changes) -> Session:
         """This session with some method fields changed, e.g. ``with_method(beta=1e-2)``."""
         return replace(self, method=replace(self.method, **changes))
 
-    def with_view(self, view: Mapping[str, Any]) -> "Session":
+    def with_view(self, view: Mapping[str, Any]) -> Session:
         return replace(self, view=view)
 
     def with_images(self, reference: os.PathLike | str | None = None, moving: os.PathLike | str | None = None):

@@ -15,7 +15,7 @@ the two-triangle map (tests/test_energy.py checks both by quadrature).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -164,7 +164,7 @@ def _mean_value_gradients(z: np.ndarray) -> np.ndarray:
     return 0.5 * (partial(0) + 1j * partial(1))
 
 
-@lru_cache(maxsize=None)
+@cache
 def mean_value_matrix(order: int = 48, splits: int = 8) -> np.ndarray:
     """``S_jk = 2 * integral conj(dB_j/dzbar) dB_k/dzbar`` for mean-value coordinates.
 

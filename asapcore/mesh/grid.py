@@ -47,7 +47,7 @@ class Grid:
         object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
 
     @classmethod
-    def for_image(cls, width: int, height: int, cells: int = 60, cell_size: float | None = None) -> "Grid":
+    def for_image(cls, width: int, height: int, cells: int = 60, cell_size: float | None = None) -> Grid:
         """A grid covering a ``width`` x ``height`` image.
 
         The image's pixels are the unit squares around integer centres, so its area is

@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from .transform import (
     GridTransform,
@@ -138,7 +139,7 @@ class MethodSpec:
         return {p.name: p.default for p in self.params}
 
 
-_REGISTRY: "OrderedDict[str, MethodSpec]" = OrderedDict()
+_REGISTRY: OrderedDict[str, MethodSpec] = OrderedDict()
 
 
 def register(spec_: MethodSpec) -> MethodSpec:
@@ -211,7 +212,7 @@ class _Prepared:
         return getattr(self.inner, name)
 
 
-_PREPARED: "OrderedDict[tuple, Any]" = OrderedDict()
+_PREPARED: OrderedDict[tuple, Any] = OrderedDict()
 _KEEP = 4
 
 

@@ -1,8 +1,8 @@
 """The methods shipped with Rephoto, registered in the order the GUI lists them."""
 from __future__ import annotations
 
-from ..solve.constraints import BORDER_CONDITIONS
 from ..limits import MAX_CELLS
+from ..solve.constraints import BORDER_CONDITIONS
 from . import MethodSpec, Param, register
 
 CELLS = Param("cells", "int", 60, "cells along the long side of the moving photo", 1, MAX_CELLS)

@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from ..solve.constraints import DIRECTION_KINDS
 from ..errors import ConstraintError
+from ..solve.constraints import DIRECTION_KINDS
 from .transform import HomographyTransform, apply_homography, constraint_residuals, split_constraints
 
 __all__ = ["fit_homography", "correspondences", "HomographyMethod"]

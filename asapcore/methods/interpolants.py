@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 
-from ..solve.constraints import DIRECTION_KINDS
 from ..errors import ConstraintError
+from ..solve.constraints import DIRECTION_KINDS
 from .homography import _hom, _normaliser, correspondences, fit_homography
 from .transform import LatticeTransform, apply_homography, constraint_residuals, split_constraints
 

@@ -22,16 +22,16 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh.assembly import assemble_grid, assemble_triangles, grid_triangles, real_form
-from ..solve.constraints import check_ids, compile_constraint
 from ..errors import ConstraintError
-from ..solve.factor import SPDFactor
+from ..mesh.assembly import assemble_grid, assemble_triangles, grid_triangles, real_form
 from ..mesh.grid import Grid
+from ..solve.constraints import check_ids, compile_constraint
+from ..solve.factor import SPDFactor
 from ..transforms.grid_warp import Warp
 from .transform import TriangleLocator
 
@@ -109,7 +109,7 @@ class MeshSolver:
         n = self.n
         c_rows, c_cols, c_vals, d_all, samples, t_blocks, owners, ids = [], [], [], [], [], [], [], []
         m = s_off = 0
-        for k, c in enumerate(items):
+        for _k, c in enumerate(items):
             cc = compile_constraint(c, self.box, self.cell_size, self.samples_per_cell)
             index, weight = self.interpolate(cc.samples)
             if np.any(index < 0) or not np.all(np.isfinite(weight)):

@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from ..solve.constraints import DIRECTION_KINDS
 from ..errors import ConstraintError
+from ..solve.constraints import DIRECTION_KINDS
 from .transform import LatticeTransform, constraint_residuals, split_constraints
 
 __all__ = ["segment_moments", "mls_map", "MLSMethod", "MLS_KINDS"]

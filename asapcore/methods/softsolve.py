@@ -22,16 +22,16 @@ Derivation: the stationarity conditions are ``M delta = C^T lam`` and
 """
 from __future__ import annotations
 
-import numpy as np
-import scipy.sparse as sp
 import warnings
 
+import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import LinAlgWarning, lu_factor, lu_solve
 
 from ..mesh.assembly import assemble_grid, real_form
+from ..mesh.grid import Grid
 from ..solve.constraints import compile_constraint
 from ..solve.factor import SPDFactor
-from ..mesh.grid import Grid
 from ..solve.solver import constraint_rows
 from ..transforms.grid_warp import Warp
 
@@ -127,7 +127,7 @@ class GridModel:
         owner = np.concatenate([np.full(len(cc.d), k) for k, cc in enumerate(compiled)]) if compiled else np.zeros(0, int)
         return C, d, owner
 
-    def prepare(self, C: sp.csr_matrix) -> "Prepared":
+    def prepare(self, C: sp.csr_matrix) -> Prepared:
         """Everything about rows ``C`` that a solve with any subset of them reuses."""
         G = self.factor.solve(np.asarray(C.T.todense()))  # K^-1 C^T, (2n, m)
         return Prepared(self, C, G, np.asarray(C @ G), np.asarray(C @ self.N))

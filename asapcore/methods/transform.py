@@ -12,15 +12,15 @@ and :mod:`asapcore.rendering.render` then takes its exact, banded grid path.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from functools import cached_property
 from types import MappingProxyType
-from typing import Callable, Mapping
 
 import numpy as np
 
-from ..solve.constraints import LinePair, PointPair, check_ids, compile_constraint
 from ..errors import ConstraintError
 from ..mesh.grid import Grid
+from ..solve.constraints import LinePair, PointPair, check_ids, compile_constraint
 from ..transforms.grid_warp import Warp
 
 __all__ = [
@@ -77,7 +77,7 @@ class Transform:
         self.solve_time_ms = float(solve_time_ms)
         self.info = MappingProxyType(dict(info or {}))
 
-    def _with_report(self, **changes) -> "Transform":
+    def _with_report(self, **changes) -> Transform:
         for key, value in changes.items():
             if key in ("params", "residuals", "conflicts", "info"):
                 value = MappingProxyType(dict(value))
@@ -310,7 +310,7 @@ class LatticeTransform(Transform):
         return self.grid_warp.inverse(pixel_centres(r0, r1, width, scale)).astype(np.float32)
 
 
-def _lattice_error(fn, warp: Warp, singular=np.zeros((0, 2)), radius: float = 0.0) -> tuple[float, float]:
+def _lattice_error(fn, warp: Warp, singular=np.zeros((0, 2)), radius: float = 0.0) -> tuple[float, float]:  # noqa: B008 (read only)
     """Largest distance between ``fn`` and the lattice's bilinear map at cell centres and edge
     midpoints (where bilinear interpolation is furthest from its nodes): away from the
     ``singular`` points (farther than ``radius``), and everywhere.

@@ -32,12 +32,11 @@ def add_new_parser(sub) -> None:
 
 
 def cmd_new(args, out_stream, err_stream) -> int:
-    from . import correct as P
-    from ..rendering.framing import Framing
+    from ..io.outputs import check_output
     from ..io.photos import image_size, read_image
     from ..io.session import Session, save
-
-    from ..io.outputs import check_output
+    from ..rendering.framing import Framing
+    from . import correct as P
 
     if args.perspective is None and len(args.photos) != 2:
         raise _CliError("give two photos (REFERENCE MOVING) or --perspective PHOTO")
@@ -75,8 +74,8 @@ def cmd_new(args, out_stream, err_stream) -> int:
 
 def cmd_warp_perspective(s, args, out_stream, err_stream, check_output, progress_bar=None) -> int:
     """``rephoto warp`` on a perspective session: solve, frame (crop by default), write."""
-    from . import correct as P
     from ..io.photos import write_image
+    from . import correct as P
 
     out = check_output(Path(args.output), args.overwrite, (s.moving_path, args.session))
     method = "homography" if args.method == "homography" else "grid"

@@ -18,18 +18,17 @@ shrink the photo to a point); the engine's no-collapse rule holds it at the phot
 """
 from __future__ import annotations
 
-import math
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 import numpy as np
 
-from ..solve.constraints import LinePair, PointPair
-from ..rendering.framing import Framing, PixelRect, largest_rectangle, output_rect
 from ..mesh.grid import Grid
-from .upright import HomographyTransform, upright_homography
+from ..rendering.framing import Framing, PixelRect, largest_rectangle, output_rect
+from ..solve.constraints import LinePair, PointPair
 from ..transforms.grid_warp import Warp
+from .upright import HomographyTransform, upright_homography
 
 __all__ = [
     "QUICK_ACTIONS",

@@ -34,13 +34,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import correct as P
-from ..rendering.framing import Framing
+from ..io.session import Method
 from ..mesh.grid import Grid
+from ..rendering.framing import Framing
+from ..solve.solver import Warper
+from . import correct as P
 from .keystone import facade, keystone
 from .linefind import _tilt, detect_segments, propose, vanishing_point
-from ..io.session import Method
-from ..solve.solver import Warper
 from .upright import apply_homography
 
 __all__ = ["Case", "cases", "evaluate", "main"]
@@ -290,7 +290,7 @@ def _summary(rows: list[dict]) -> str:
         by.setdefault(r["photo"], {})[r["method"]] = r
     wins = {"angle": {m: 0 for m in METHODS}, "truth": {m: 0 for m in METHODS}, "crop": {m: 0 for m in METHODS},
             "distortion": {m: 0 for m in METHODS}}
-    for photo, ms in by.items():
+    for _photo, ms in by.items():
         for key, col, better in (("angle", "angle_deg", min), ("truth", "truth_px", min), ("crop", "crop_kept", max),
                                  ("distortion", "distortion", min)):
             vals = {m: ms[m][col] for m in METHODS if m in ms and not math.isnan(ms[m][col])}

@@ -79,7 +79,7 @@ class CellSet:
     source_origin: np.ndarray
     cell_size: float
 
-    def prepare(self) -> "CellSet":
+    def prepare(self) -> CellSet:
         """Compute the per-cell tables now (before bands are rasterised on several threads)."""
         for _ in (self.folded, self.fast, self._constants, self._rows, self._edges):
             pass

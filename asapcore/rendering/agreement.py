@@ -17,8 +17,8 @@ Pure numpy/OpenCV; the app runs it on its worker thread after a solve.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Callable, Iterable
 
 import cv2
 import numpy as np

@@ -80,7 +80,7 @@ class PixelRect:
         """``(height, width)``, as numpy and the renderer want it."""
         return self.height, self.width
 
-    def scaled(self, factor: float) -> "PixelRect":
+    def scaled(self, factor: float) -> PixelRect:
         return PixelRect(*(int(round(v * factor)) for v in (self.x0, self.y0, self.x1, self.y1)))
 
 

@@ -35,16 +35,16 @@ import math
 import sys
 import time
 import types
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, Optional
 
 import cv2
 import numpy as np
 
-from ._raster import CellSet, rasterise_band
 from ..errors import RephotoError
 from ..transforms.grid_warp import Warp
+from ._raster import CellSet, rasterise_band
 
 __all__ = [
     "render",
@@ -227,7 +227,7 @@ def _bands(height: int, rows: int) -> list[tuple[int, int]]:
     return [(r, min(r + rows, height)) for r in range(0, height, rows)]
 
 
-def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: Optional[int]):
+def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: int | None):
     """Bands of rows and a function giving each band's exact map (float32 (rows, width, 2))
     and the number of its pixels covered more than once."""
     shift, factor = _output_frame(scale)
@@ -292,7 +292,7 @@ def _grid_warp(warp):
     return warp if isinstance(warp, Warp) else getattr(warp, "grid_warp", None)
 
 
-def _transform_source(transform, height: int, width: int, scale: float, tile: Optional[int], quality: str = "exact"):
+def _transform_source(transform, height: int, width: int, scale: float, tile: int | None, quality: str = "exact"):
     """As :func:`_exact_source` for any transform: its own sampling map of each band
     (``transform.sample_map(r0, r1, width, scale)``, NaN where nothing maps).  The preview
     inverts only a lattice every ``PREVIEW_STEP`` output pixels and upsamples it."""
@@ -337,7 +337,7 @@ def _mask_of(map_xy: np.ndarray, box) -> np.ndarray:
 
 
 def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0, image_shape=None,
-               tile: Optional[int] = None):
+               tile: int | None = None):
     """Where each output pixel samples the moving photo.
 
     Parameters
@@ -448,9 +448,9 @@ def render_with_info(
     quality: str = "exact",
     interpolation: str = "bilinear",
     scale: float = 1.0,
-    progress: Optional[Callable[[float], None]] = None,
-    cancel: Optional[Callable[[], bool]] = None,
-    tile: Optional[int] = None,
+    progress: Callable[[float], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+    tile: int | None = None,
 ) -> Rendering:
     """:func:`render`, also returning a :class:`RenderInfo`."""
     t0 = time.perf_counter()
@@ -495,9 +495,9 @@ def render(
     quality: str = "exact",
     interpolation: str = "bilinear",
     scale: float = 1.0,
-    progress: Optional[Callable[[float], None]] = None,
-    cancel: Optional[Callable[[], bool]] = None,
-    tile: Optional[int] = None,
+    progress: Callable[[float], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+    tile: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Warp ``moving_image`` into the reference frame.
 

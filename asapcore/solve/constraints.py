@@ -8,8 +8,8 @@ moving side alone, so a drag on the reference side changes only ``T`` and ``d`` 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields, replace
-from typing import Iterable, Union
 
 import numpy as np
 
@@ -147,7 +147,7 @@ class PointPair:
         return self._hash
 
 
-Constraint = Union[LinePair, PointPair]
+Constraint = LinePair | PointPair
 
 
 # --- compilation ---------------------------------------------------------------------------

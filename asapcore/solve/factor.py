@@ -24,7 +24,7 @@ except ImportError:  # pragma: no cover
     HAVE_CHOLMOD = False
 
 
-_LIVE: "weakref.WeakSet[SPDFactor]" = weakref.WeakSet()
+_LIVE: weakref.WeakSet[SPDFactor] = weakref.WeakSet()
 #: CHOLMOD calls are serialised across threads.  This was not what crashed the GUI suite (a
 #: QThread collected while it ran, and Qt widgets destroyed by a garbage collection that a worker's
 #: allocation triggered: see app.qt.worker and app.gcguard); separate factors solved from two threads

@@ -5,15 +5,15 @@ no factorisation is kept, no structure is exploited beyond scipy's ``spsolve``.
 """
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..mesh.assembly import assemble_grid, real_form
-from .constraints import Constraint, check_ids, compile_constraint
 from ..mesh.grid import Grid
+from .constraints import Constraint, check_ids, compile_constraint
 from .solver import constraint_rows, fixed_dofs
 
 __all__ = ["kkt_solve"]
@@ -45,7 +45,6 @@ def kkt_solve(
         F = sp.coo_matrix((np.ones(len(fixed)), (np.arange(len(fixed)), fixed)), shape=(len(fixed), 2 * n))
         C = sp.vstack([C, F], format="csr")
         d = np.concatenate([d, g[fixed]])
-    m = C.shape[0]
     kkt = sp.bmat([[M, C.T], [C, None]], format="csc")
     rhs = np.concatenate([np.zeros(2 * n), d])
     sol = spla.spsolve(kkt, rhs)

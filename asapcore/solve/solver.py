@@ -36,20 +36,20 @@ each) runs until every row holds to ``ROW_TOLERANCE``.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
 from .. import limits
+from ..errors import ConstraintConflict, UnstableSolve
 from ..mesh.assembly import assemble_grid, real_form
-from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
-from ..errors import ConstraintConflict, ConstraintError, UnstableSolve
-from .factor import SPDFactor
 from ..mesh.grid import Grid
 from ..transforms.grid_warp import Warp, corner_jacobians
+from .constraints import BORDER_CONDITIONS, CompiledConstraint, Constraint, check_ids, compile_constraint
+from .factor import SPDFactor
 
 __all__ = ["Warper", "fixed_dofs", "constraint_rows"]
 
@@ -408,7 +408,7 @@ class Warper:
             self._samples_cache[cc.moving_key] = smp
         return smp
 
-    def _rows(self, c: Constraint, cc: CompiledConstraint, smp: _Samples) -> "_Rows":
+    def _rows(self, c: Constraint, cc: CompiledConstraint, smp: _Samples) -> _Rows:
         rw = self._rows_cache.get(c)
         if rw is None:
             R = cc.T @ smp.Wd  # the rows on the coordinates of the vertices the samples touch
@@ -616,7 +616,7 @@ class Warper:
             # component along the scaling motion at the identity's: one more row, n_s^T delta = 0.
             n_s, y_s = self._scale_gauge()
             cg = np.concatenate([rows_of[k] @ y_s[smp.dofs] for k, smp in enumerate(smps)])
-            base_A, base_cols = full_A, A_cols
+            base_A, _base_cols = full_A, A_cols
             drag, self._drag, self._last_changed = None, None, None
 
             def full_A():

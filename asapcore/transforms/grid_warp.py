@@ -1,14 +1,14 @@
 """The result of a solve: an immutable piecewise-bilinear warp of the grid."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from types import MappingProxyType
-from typing import Mapping
 
 import numpy as np
 
-from ..mesh.grid import Grid, bilinear_weights
+from ..mesh.grid import Grid
 
 __all__ = ["Warp", "inverse_bilinear", "corner_jacobians"]
 
@@ -145,11 +145,11 @@ class Warp:
         object.__setattr__(self, "conflicts", MappingProxyType(dict(self.conflicts)))
 
     @classmethod
-    def from_vertices(cls, grid: Grid, vertices: np.ndarray, **kwargs) -> "Warp":
+    def from_vertices(cls, grid: Grid, vertices: np.ndarray, **kwargs) -> Warp:
         return cls(grid, vertices, **kwargs)
 
     @classmethod
-    def identity(cls, grid: Grid) -> "Warp":
+    def identity(cls, grid: Grid) -> Warp:
         return cls(grid, grid.vertices, energy=0.0)
 
     # --- geometry --------------------------------------------------------------------------

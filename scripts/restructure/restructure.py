@@ -159,7 +159,7 @@ def rewrite_import(node, mapping, modules, mod, is_pkg, new_mod, new_is_pkg, ind
                 out.append(f"import {fmt_alias(a.name, a.asname)}")
         return ("\n" + indent).join(out) if changed else None
     src = resolve(node, mod, is_pkg)
-    if not (src.split(".")[0] in ("asapcore", "app")):
+    if src.split(".")[0] not in ("asapcore", "app"):
         return None
     groups: dict[str, list[str]] = {}
     changed = False

@@ -6,11 +6,10 @@ import re
 import cv2
 import numpy as np
 import pytest
-
-from asapcore import LinePair
-
 from conftest import facade
 from gui_helpers import drag, line, open_new_session, wait_for_state
+
+from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 

@@ -3,11 +3,10 @@ shows the candidate it chose, a drag keeps that choice and the release chooses a
 from __future__ import annotations
 
 import pytest
-
-from asapcore import LinePair
-
 from conftest import moving_point
 from gui_helpers import drag, line, mouse, open_new_session, wait_for_state
+
+from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 

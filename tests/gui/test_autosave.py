@@ -13,16 +13,15 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import moving_point
+from gui_helpers import drag, key, line, mouse, wait_for_state
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
 
-from asapcore import LinePair
-
 from app.model import core
 from app.model.recovery import RecoveryStore, alive, app_data_folder, process_start
-from conftest import moving_point
-from gui_helpers import drag, key, line, mouse, wait_for_state
+from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import moving_point
+from gui_helpers import open_new_session, wait_for_state
 from PySide6.QtCore import QPointF
 from PySide6.QtGui import QImage
 
-from asapcore import LinePair
-
 from app.model.model import COMPARISON_MODES
-from conftest import moving_point
-from gui_helpers import open_new_session, wait_for_state
+from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 

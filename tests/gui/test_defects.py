@@ -5,12 +5,6 @@ import os
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QPointF, Qt
-from PySide6.QtTest import QTest
-
-from asapcore import LinePair
-from asapcore.io.photos import read_image
-
 from conftest import moving_point
 from gui_helpers import drag, line, mouse, open_new_session, wait_for_state, wheel
 from journey_helpers import (
@@ -20,6 +14,11 @@ from journey_helpers import (
     screen_pixels,
     toolbar_button,
 )
+from PySide6.QtCore import QPointF, Qt
+from PySide6.QtTest import QTest
+
+from asapcore import LinePair
+from asapcore.io.photos import read_image
 
 pytestmark = pytest.mark.gui
 

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PySide6.QtWidgets import QTableWidget
-from PySide6.QtCore import QPointF, Qt
-from PySide6.QtTest import QTest
-
-from asapcore import LinePair, PointPair
-
 from conftest import moving_point
 from gui_helpers import drag, key, line, mouse, open_new_session, to_viewport, wait_for_state, wheel
+from PySide6.QtCore import QPointF, Qt
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QTableWidget
+
+from asapcore import LinePair, PointPair
 
 pytestmark = pytest.mark.gui
 

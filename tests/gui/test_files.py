@@ -6,15 +6,14 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import moving_point
+from gui_helpers import drag, key, line, open_new_session, wait_for_state
 from PIL import Image, ImageCms
 from PySide6.QtCore import Qt
 
-from asapcore import LinePair
-
 from app.model import core
 from app.qt.dialogs import ExportChoice
-from conftest import moving_point
-from gui_helpers import drag, key, line, open_new_session, wait_for_state
+from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 
@@ -249,8 +248,8 @@ def test_export_dialog_choices(qtbot, tmp_path):
 def test_an_unexpected_error_saves_the_work_and_says_so(qtbot, window, photos, tmp_path, monkeypatch):
     import sys
 
-    from app.qt import gui
     from app.model.recovery import RecoveryStore
+    from app.qt import gui
 
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     shown = []

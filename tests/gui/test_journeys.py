@@ -9,13 +9,6 @@ import sys
 
 import numpy as np
 import pytest
-from PySide6.QtCore import QPointF, Qt, QTimer
-from PySide6.QtTest import QTest
-from PySide6.QtWidgets import QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QLineEdit, QPushButton
-
-from asapcore import cli
-from asapcore.io.photos import read_image
-
 from conftest import moving_point
 from gui_helpers import drag, line, mouse, wait_for_state, wheel
 from journey_helpers import (
@@ -28,6 +21,12 @@ from journey_helpers import (
     screen_pixels,
     toolbar_button,
 )
+from PySide6.QtCore import QPointF, Qt, QTimer
+from PySide6.QtTest import QTest
+from PySide6.QtWidgets import QApplication, QCheckBox, QComboBox, QDoubleSpinBox, QLineEdit, QPushButton
+
+from asapcore import cli
+from asapcore.io.photos import read_image
 
 pytestmark = pytest.mark.gui
 
@@ -221,9 +220,8 @@ def test_journey_pan_and_zoom_change_what_the_screen_shows(qtbot, window, photos
 def test_every_menu_and_toolbar_action_once(qtbot, window, photos, tmp_path, monkeypatch):
     """With a session open, every enabled action of every menu and toolbar is triggered once;
     any exception anywhere (slots included) fails the test.  Dialogs that open are dismissed."""
-    from PySide6.QtWidgets import QToolBar, QToolButton
-
     from gui_helpers import open_new_session
+    from PySide6.QtWidgets import QToolBar, QToolButton
 
     errors = []
     monkeypatch.setattr(sys, "excepthook", lambda *exc: errors.append(exc))
@@ -295,7 +293,7 @@ def test_journey_with_vertical_lines(qtbot, window, photos):
     from gui_helpers import open_new_session
 
     open_new_session(qtbot, window, *photos)
-    for k, (a, b) in enumerate(SEGMENTS[:1] + SEGMENTS[2:3]):  # roof and ground line, drawn as flexible pairs
+    for _k, (a, b) in enumerate(SEGMENTS[:1] + SEGMENTS[2:3]):  # roof and ground line, drawn as flexible pairs
         _draw_pair(qtbot, window, 0, a, b)
     combo = window.findChild(QComboBox, "new_kind_combo")
     combo.setCurrentIndex(combo.findText("vertical"))

@@ -7,13 +7,12 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from asapcore import LinePair
-
-from app.model import core
-from app import launcher
-from app.qt.main_window import demo_session_path
 from conftest import moving_point
+
+from app import launcher
+from app.model import core
+from app.qt.main_window import demo_session_path
+from asapcore import LinePair
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import moving_point
+from gui_helpers import open_new_session, wait_for_state
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
 
 from asapcore import LinePair, methods
 from asapcore.methods.transform import MeshTransform
-
-from conftest import moving_point
-from gui_helpers import open_new_session, wait_for_state
 
 pytestmark = pytest.mark.gui
 

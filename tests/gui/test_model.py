@@ -6,11 +6,10 @@ import sys
 import numpy as np
 import pytest
 
-from asapcore import LinePair, PointPair
-
 from app.model import core, edits
 from app.model.interaction import CanvasController, Pointer, nearest_on_segments, snap_point
 from app.model.model import LoadedPhoto, Selection, SessionModel, ViewOptions
+from asapcore import LinePair, PointPair
 
 
 def _session(lines=(), points=()):

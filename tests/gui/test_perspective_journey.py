@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-import time
 
 import cv2
 import numpy as np
@@ -13,8 +12,8 @@ from PySide6.QtCore import QPoint, Qt
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
-from asapcore.perspective.keystone import facade, facade_lines, keystone
 from asapcore.io.photos import read_image
+from asapcore.perspective.keystone import facade, facade_lines, keystone
 from asapcore.perspective.upright import apply_homography
 
 W, H = 640, 480
@@ -301,8 +300,8 @@ def test_angle_move_line_and_pin_tools(qtbot, window, photo_path):
 
 
 def test_a_moved_photo_is_asked_for_and_relinked(qtbot, window, photo_path, tmp_path):
-    from asapcore.perspective import correct as P
     from asapcore.io.session import save
+    from asapcore.perspective import correct as P
 
     s = P.new_session(photo_path).with_line(
         __import__("asapcore").LinePair(((100, 100), (104, 300)), kind="vertical", id=1))

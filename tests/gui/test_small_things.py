@@ -5,16 +5,15 @@ import io
 
 import numpy as np
 import pytest
+from conftest import moving_point
+from gui_helpers import drag, line, mouse, open_new_session, to_viewport
+from journey_helpers import dialog_ok, menu_action, on_next_modal, screen_pixels
 from PySide6.QtCore import QPoint, QPointF, Qt
 from PySide6.QtGui import QCursor
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QComboBox, QSpinBox
 
 from asapcore import LinePair
-
-from conftest import moving_point
-from gui_helpers import drag, line, mouse, open_new_session, to_viewport
-from journey_helpers import dialog_ok, menu_action, on_next_modal, screen_pixels
 
 pytestmark = pytest.mark.gui
 

@@ -10,13 +10,12 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from PySide6.QtCore import Qt
-
-from asapcore import LinePair
-
-from app.qt.worker import running_threads
 from conftest import moving_point
 from gui_helpers import open_new_session, wait_for_state
+from PySide6.QtCore import Qt
+
+from app.qt.worker import running_threads
+from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 ROOT = Path(__file__).resolve().parents[2]

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from asapcore import LinePair
+from conftest import moving_point
+from gui_helpers import open_new_session, wait_for_state
 
 from app.model import core, edits
 from app.model.photos import load_photo
-from app.model.solving import SolveRequest, Solver
-from conftest import moving_point
-from gui_helpers import open_new_session, wait_for_state
+from app.model.solving import Solver, SolveRequest
+from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 
