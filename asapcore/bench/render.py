@@ -163,7 +163,8 @@ def render_benchmarks(quick: bool = False) -> list[tuple[str, float, str, str]]:
         ("render.preview_1mp_rgb8_bilinear", rgb8, "preview", "bilinear"),
         ("render.preview_1mp_bgra8_bilinear", bgra8, "preview", "bilinear"),
     ]:
-        best, median = _best_of(lambda: render(img, warp, (h, w), quality=quality, interpolation=interp), repeat)
+        best, median = _best_of(lambda img=img, quality=quality, interp=interp: render(
+            img, warp, (h, w), quality=quality, interpolation=interp), repeat)
         target = {"exact": " (target <= 40 ms)", "preview": " (target <= 8 ms)"}[quality] if interp == "bilinear" and img is not rgba16 else ""
         rows.append((name + "_ms", best, "ms", f"best of {repeat}, median {median:.1f}; {shape}{target}"))
     p999, worst, mismatch = preview_error(warp, (h, w))

@@ -82,7 +82,7 @@ def run_size(cells: int, edits: int, baseline_edits: int) -> dict:
             k = (e // 10) % len(current)  # drag one line for ten events, then the next
             step = np.array([2.0, 1.0]) if (e // 10) % 2 == 0 else np.array([-1.0, 2.0])
             current[k] = _moved(current[k], side, step)
-            times.append(_timed(lambda: warper.solve(current)))
+            times.append(_timed(lambda current=current: warper.solve(current)))
             new_vertices.append(warper.last_stats["new_vertices"])
         out[f"{side}_ms"] = statistics.median(times)
         out[f"{side}_p95_ms"] = float(np.percentile(times, 95))
@@ -91,7 +91,7 @@ def run_size(cells: int, edits: int, baseline_edits: int) -> dict:
         for e in range(baseline_edits):
             k = e % len(current)
             current[k] = _moved(current[k], side, np.array([2.0, 1.0]))
-            base.append(_timed(lambda: kkt_solve(grid, current, 1.0, 1e-3)))
+            base.append(_timed(lambda current=current: kkt_solve(grid, current, 1.0, 1e-3)))
         out[f"{side}_baseline_ms"] = statistics.median(base)
     # a jump: the moving endpoint lands somewhere new (worst case: all its samples are new)
     current = list(lines)
