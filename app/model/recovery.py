@@ -91,10 +91,13 @@ class Orphan:
     session_path: str | None  # the session file it belongs to, None for untitled work
     saved_at: float  # when the recovery file was written (epoch seconds)
     edits: int  # edits since the session was last saved or opened
+    mode: str = "rephoto"  # the session's mode: "perspective" work reopens in a perspective window
 
     @property
     def name(self) -> str:
-        return os.path.basename(self.session_path) if self.session_path else "an untitled session"
+        if self.session_path:
+            return os.path.basename(self.session_path)
+        return "an untitled perspective correction" if self.mode == "perspective" else "an untitled session"
 
 
 def _read_json(path: Path):
@@ -177,6 +180,7 @@ class RecoveryStore:
             "saved_at": time.time(),
             "edits": int(edits),
             "session_path": self.session_path,
+            "mode": getattr(session, "mode", "rephoto"),
             "folder": folder,
             "session": sessions.to_dict(session, folder),
         })
@@ -228,8 +232,9 @@ class RecoveryStore:
                 except OSError:
                     pass
                 continue
+            mode = "perspective" if data.get("mode") == "perspective" else "rephoto"
             out.append(Orphan(lock, recovery, data.get("session_path"), float(data.get("saved_at", 0.0)),
-                              int(data.get("edits", 0))))
+                              int(data.get("edits", 0)), mode))
         return sorted(out, key=lambda o: -o.saved_at)
 
     def others_holding(self, session_path: str) -> list[int]:

@@ -146,16 +146,25 @@ class Autosaver(QObject):
         return "restore" if clicked is restore else "discard" if clicked is discard else "later"
 
     def offer_restore(self) -> bool:
-        """At start: offer the newest crashed work; True when a session was restored."""
+        """At start: offer crashed work, newest first; True when some was restored.
+
+        The main window takes one two-photo session; perspective work opens in windows of its
+        own, so each of those is offered as well.
+        """
+        restored = main_taken = False
         for orphan in self.store.orphans():
+            if main_taken and orphan.mode != "perspective":
+                continue  # the main window holds restored work already: this one waits for a later start
             answer = self.ask_restore(orphan)
             if answer == "later":
-                return False
+                break
             if answer == "discard":
                 self.store.discard(orphan)
                 continue
-            return self.restore(orphan)
-        return False
+            if self.restore(orphan):
+                restored = True
+                main_taken = main_taken or orphan.mode != "perspective"
+        return restored
 
     def restore(self, orphan: Orphan) -> bool:
         try:
@@ -164,6 +173,10 @@ class Autosaver(QObject):
             self.window.show_error("Cannot restore", f"The recovered work could not be read:\n\n{exc}")
             self.store.discard(orphan)
             return False
+        if getattr(session, "mode", "rephoto") == "perspective":
+            from .perspective_autosave import restore
+
+            return restore(self.window, orphan, session)
         self._opening = True
         try:
             self.window.start_session(session, orphan.session_path, saved=False)

@@ -16,6 +16,7 @@ from PySide6.QtWidgets import QPushButton
 from asapcore.perspective import correct as P
 
 from ..model import core
+from . import perspective_autosave
 
 __all__ = ["install", "route", "new_perspective", "open_any", "open_window", "perspective_demo_path"]
 
@@ -68,6 +69,7 @@ def open_window(main, session, path: str | None, as_template: bool = False):
     settings = getattr(main, "settings", None)
     win = PerspectiveWindow(session, None if as_template else path, settings=settings)
     win.parent_main = main
+    perspective_autosave.install(win)  # a recovery file shortly after edits, offered back after a crash
     if main is not None:
         main.perspective_windows.append(win)
         win.closed.connect(lambda w: main.perspective_windows.remove(w) if w in main.perspective_windows else None)

@@ -162,6 +162,7 @@ class PerspectiveWindow(QMainWindow):
     """
 
     closed = Signal(object)
+    saved = Signal(str)  #: the session was written to this path (autosave drops its recovery file)
 
     def __init__(self, session, path: str | None = None, detect: bool = True, settings: QSettings | None = None,
                  parent=None):
@@ -792,6 +793,7 @@ class PerspectiveWindow(QMainWindow):
         self.saved_state = self.state
         self._update_title()
         self.statusBar().showMessage(f"Saved {path}", 6000)
+        self.saved.emit(path)
         main = self.parent_main
         if main is not None and hasattr(main, "_add_recent"):
             main._add_recent(os.path.abspath(path))  # the welcome page lists it with the others
