@@ -84,6 +84,8 @@ def _install_excepthook(window) -> None:
     def hook(exc_type, exc, tb):
         logging.getLogger("rephoto").error("".join(traceback.format_exception(exc_type, exc, tb)))
         saved = ""
+        for other in getattr(window, "perspective_windows", ()):
+            other.autosave.write_now()  # each perspective window's own recovery file
         autosave = getattr(window, "autosave", None)
         if autosave is not None and window.model.dirty:
             # the window's own recovery file: offered back at the next start if this one dies
@@ -115,6 +117,8 @@ def _quit_on_sigint(app, window) -> None:
     from PySide6.QtCore import QTimer
 
     def quit_now() -> None:
+        for other in getattr(window, "perspective_windows", ()):  # their work is offered back too
+            other.autosave.write_now(keep=True)
         if window.model.dirty:
             # the window's recovery file, kept on this close and offered back at the next start
             if window.autosave.write_now(keep=True):
