@@ -47,6 +47,21 @@ def test_experiments_command_writes_figures_and_table(tmp_path):
     md = (tmp_path / "exp" / "results.md").read_text()
     for section in ("Fig. 4", "Fig. 5", "Fig. 6", "Fig. 7", "Appendix"):
         assert f"## {section}" in md
+    # Fig. 7: the paper ranks MLS the worst on the cube; the text says so plainly when it is not
+    fig7 = md.split("## Fig. 7")[1].split("## Appendix")[0]
+    rms = {}
+    for row in fig7.splitlines():
+        cells = [c.strip() for c in row.split("|")[1:-1]]
+        if len(cells) == 5 and cells[0] not in ("method", "---"):
+            try:
+                rms[cells[0]] = float(cells[1])
+            except ValueError:
+                pass
+    best_mls = min(v for k, v in rms.items() if k.startswith("mls"))
+    if best_mls < rms["asap"] or best_mls < rms["aaap"]:
+        assert "disagrees with the paper" in fig7
+    else:
+        assert "as the paper says" in fig7
     # flexible lines hold the moved line's samples on it; linear sampling cannot (Fig. 5)
     rows = {r[0]: r for r in exp.fig5(tmp_path, quick=True)}
     flex = rows["AAAP flexible"]

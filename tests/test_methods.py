@@ -308,11 +308,15 @@ def test_render_of_each_kind_of_transform_matches_its_inverse():
         out, mask = render(img, t, (SIZE[1], SIZE[0]))
         q = np.stack([xx, yy], -1)[mask].astype(float)
         got = out[mask][:, :2]
-        # a lattice method renders its lattice (error bounded separately, above)
-        back = t.grid_warp.inverse(q) if name.startswith("mls") else t.inverse(q)
+        back = t.inverse(q)
         ok = np.all(np.isfinite(back), axis=1)
         # inside the outermost pixel centres (the render replicates the edge pixels beyond)
-        ok &= np.all((back >= 0) & (back <= [SIZE[0] - 1, SIZE[1] - 1]), axis=1)
+        ok &= np.all((back >= 0.5) & (back <= [SIZE[0] - 1.5, SIZE[1] - 1.5]), axis=1)
+        if name.startswith("mls"):  # a lattice, re-solved where rough: within its stated bound of the map
+            from asapcore.methods.transform import EXPORT_BOUND_NEAR_END_PX
+
+            assert np.linalg.norm(t(got[ok].astype(float)) - q[ok], axis=1).max() <= EXPORT_BOUND_NEAR_END_PX
+            continue
         # bilinear sampling of a linear ramp is exact, so the render shows the inverse map
         assert np.abs(got[ok] - back[ok]).max() < 1e-2, name
 

@@ -469,7 +469,16 @@ def main(args, out_stream, err_stream) -> int:
         mls = {m: r for m, r in ok7.items() if m.startswith("mls")}
         if mls:
             worst = max(ok7, key=ok7.get)
-            L.append(f"MLS: {', '.join(f'{m} {r:.2f} px' for m, r in mls.items())}; the worst method here is {worst}.")
+            best_mls = min(mls, key=mls.get)
+            beaten = [m for m in ("asap", "aaap") if mls[best_mls] < ok7[m]]
+            if beaten:  # the paper ranks MLS last on this figure: say it in words when it is not
+                L.append(f"MLS: {', '.join(f'{m} {r:.2f} px' for m, r in mls.items())}. "
+                         f"**This disagrees with the paper**, which ranks MLS the worst on the cube: here "
+                         f"{best_mls} ({mls[best_mls]:.2f} px) beats {' and '.join(f'{m.upper()} ({ok7[m]:.2f} px)' for m in beaten)}"
+                         f"; the worst method here is {worst} ({ok7[worst]:.2f} px).")
+            else:
+                L.append(f"MLS: {', '.join(f'{m} {r:.2f} px' for m, r in mls.items())}; behind ASAP and AAAP, as the "
+                         f"paper says; the worst method here is {worst}.")
         else:
             L.append("MLS is not measured here: the method registry (asapcore.methods) is not installed.")
     L.append("")

@@ -180,7 +180,9 @@ class MLSMethod:
 
         name = f"mls-{self.kind}"
         ends = np.concatenate([args["a"], args["b"], _crossings(args["a"], args["b"])])
-        out = LatticeTransform(fn, self.image_size, self.tolerance, start_cells=64, singular_points=ends, method=name,
+        creases = np.concatenate([args["a"], args["b"]], axis=1)  # the map has a kink along each segment
+        out = LatticeTransform(fn, self.image_size, self.tolerance, start_cells=64, singular_points=ends,
+                               creases=creases, method=name,
                                params={"tolerance": self.tolerance},
                                info={"ignored": len(lines) - len(used)})
         res = constraint_residuals(out, [*used, *pts], self.image_size)

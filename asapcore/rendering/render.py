@@ -356,7 +356,8 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
     mask : bool ndarray of shape (height, width), as for :func:`render`.
     """
     height, width = _check_args(out_shape, quality, scale, tile)
-    warp = _grid_warp(warp) or warp
+    exact_own = quality == "exact" and getattr(warp, "exact_render", False)  # as render_with_info
+    warp = (None if exact_own else _grid_warp(warp)) or warp
     if image_shape is None and not isinstance(warp, Warp):
         raise ValueError("sample_map of a transform without a grid needs image_shape")
     box = _photo_box(warp, image_shape) if image_shape is not None else (warp.grid.extent[:2], warp.grid.extent[2:])
@@ -455,7 +456,10 @@ def render_with_info(
     """:func:`render`, also returning a :class:`RenderInfo`."""
     t0 = time.perf_counter()
     height, width = _check_args(out_shape, quality, scale, tile)
-    transform, warp = warp, (_grid_warp(warp) or warp)  # the grid fast path when there is a grid
+    # the grid fast path when there is a grid; a transform that renders "exact" through its own
+    # sampling map (a lattice re-solved against its map where the lattice is rough) is asked for it
+    exact_own = quality == "exact" and getattr(warp, "exact_render", False)
+    transform, warp = warp, ((None if exact_own else _grid_warp(warp)) or warp)
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation must be one of {tuple(INTERPOLATIONS)}, got {interpolation!r}")
     shape_in = np.shape(moving_image)
