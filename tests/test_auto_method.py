@@ -91,3 +91,21 @@ def test_the_evaluation_uses_the_registry_choice():
     t = methods.solve("auto", case.size, pairs)
     assert auto.candidate_label(choice) == t.info["auto"]["choice"]
     assert pytest.approx(list(scores.values())) == list(t.info["auto"]["loo_rms_px"].values())
+
+
+def test_auto_names_the_pairs_that_contradict_with_their_miss():
+    """Soft lines absorb a contradiction: auto still names the pairs (the exact AAAP's verdict)
+    with their miss in the warp it shows; consistent lines name none."""
+    pairs = _planar_pairs()
+    t = methods.solve("auto", SIZE, pairs)
+    assert dict(t.conflicts) == {}
+    # the first line again, asked to land 12 px lower: it and line 1 cannot both hold
+    first = pairs[0]
+    clash = LinePair(first.moving, tuple((x, y + 12.0) for x, y in first.reference), id=9)
+    t = methods.solve("auto", SIZE, pairs + [clash])
+    assert t.info["auto"]["choice"] != "aaap"  # a soft or least-squares candidate: nothing is refused
+    assert {1, 9} <= set(t.conflicts)
+    for k in (1, 9):  # the miss reported is the shown warp's own, a sizeable share of the 12 px
+        assert t.conflicts[k] == pytest.approx(t.residuals[k])
+        assert t.conflicts[k] > 2.0
+    assert t.info["auto"]["disagreeing"] == dict(t.conflicts)

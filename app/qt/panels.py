@@ -145,7 +145,11 @@ class PairTable(QTableWidget):
                 value = warp.residuals.get(pid) if warp is not None else None
                 text, tip, colour = agreement_text(self.model.agreement.get(pid), value)
                 if pid in bad:
-                    text, tip, colour = "conflict", "This pair contradicts others: the warp cannot hold it.", QColor("red")
+                    miss = dict(getattr(warp, "conflicts", {}) or {}).get(pid) if warp is not None else None
+                    text = "conflict" if miss is None else f"conflict {miss:.2g} px"
+                    tip = ("This pair contradicts others: the warp cannot hold it"
+                           + ("." if miss is None else f"; it misses by {miss:.2g} px."))
+                    colour = QColor("red")
                 item.setText(text)
                 item.setToolTip(tip)
                 item.setForeground(colour or self.palette().text().color())
@@ -309,6 +313,9 @@ class MethodPanel(QWidget):
 
     def _on_result(self, result) -> None:
         report = getattr(getattr(result, "warp", None), "info", {}).get("auto") if result is not None else None
+        if report and self._choosing and report.get("reason") == "kept from the last settled edit":
+            return  # a drag frame's result: the settled edit's choice is still being made
+        self._choosing = False
         if not report:
             self.auto_choice.setText("" if self._shown is None or self._shown.name != "auto" else "-")
             self.auto_choice.setToolTip("")
@@ -317,10 +324,19 @@ class MethodPanel(QWidget):
         scores = "; ".join(f"{k} {v:.2f} px" for k, v in report["loo_rms_px"].items())
         self.auto_choice.setToolTip(f"{report['reason']} ({report['lines']} lines)" + (f": {scores}" if scores else ""))
 
+    _choosing = False
+
     def _on_session(self, session, phase) -> None:
         self.setEnabled(session is not None)
         if session is not None:
             self.show_method(session.method)
+            if session.method.name == "auto" and phase == "changed":
+                # a settled edit: auto chooses again on the worker (leave-one-line-out over its
+                # candidates, up to a few seconds on a session's first solve): say so until it is done
+                self._choosing = True
+                self.auto_choice.setText("choosing\u2026")
+                self.auto_choice.setToolTip("Leave-one-line-out over the candidates: each line is left out in "
+                                            "turn and predicted by the others")
 
     def show_method(self, m) -> None:
         """Put the values of a Method into the widgets (no edit results)."""

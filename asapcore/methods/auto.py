@@ -13,6 +13,10 @@ to choose by, and AAAP-H with 4 px lines is taken.
 
 Choosing costs one saddle inversion per candidate (0.1-0.9 s at 16 lines), so the GUI chooses
 when an edit settles and keeps that choice during a drag (``solve(..., choice=index)``).
+
+Soft lines absorb contradictions: every solve also runs the exact AAAP of the same
+constraints, and the pairs it finds contradicting are the transform's ``conflicts`` (with their
+miss in the warp shown), so the GUI marks them as it does for an exact method.
 """
 from __future__ import annotations
 
@@ -116,11 +120,14 @@ class AutoMethod:
         self.candidates = tuple((name, {**params, **self._grid_params(name)}) for name, params in CANDIDATES)
         self._models: dict = {}
         self._prepared: dict = {}
+        self._exact = None
         # prepared once per photo size, here: a session's first choice must not pay for four
         # factorisations inside a solve
         self.model(self.beta)
         for index in range(len(self.candidates)):
             self.candidate(index)
+        self.exact()
+        import scipy.optimize  # noqa: F401  (the homography's refinement: 0.7 s to import on first use)
 
     def _grid_params(self, name):
         if name == "homography":
@@ -140,6 +147,31 @@ class AutoMethod:
             name, params = self.candidates[index]
             self._prepared[index] = prepare(name, self.image_size, **params)
         return self._prepared[index]
+
+    def exact(self):
+        """The paper's exact AAAP on the same grid: the judge of which constraints contradict."""
+        if self._exact is None:
+            from . import prepare
+
+            self._exact = prepare("aaap", self.image_size, cells=self.cells, beta=self.beta,
+                                  samples_per_cell=self.samples_per_cell)
+        return self._exact
+
+    def disagreements(self, pairs, points, shown) -> dict:
+        """``{pair id: miss in px}`` of the constraints that contradict one another.
+
+        Soft lines (and the homography's least squares) absorb a contradiction silently; the
+        exact AAAP solve of the same constraints names the pairs that cannot all hold (the
+        engine's criterion, ``Warp.conflicts``), and each is reported with its miss in the warp
+        that is shown (``shown.residuals``), so that the GUI marks them as for an exact method.
+        """
+        from ..errors import ConstraintError
+
+        try:
+            hard = self.exact().solve(list(pairs), list(points))
+        except (ConstraintError, np.linalg.LinAlgError, ValueError):
+            return {}
+        return {k: float(shown.residuals.get(k, v)) for k, v in hard.conflicts.items()}
 
     def choose(self, pairs, points=()) -> tuple[int, dict]:
         """``(candidate index, {index: LOO RMS px})`` for these constraints (see :func:`loo_choice`)."""
@@ -175,6 +207,8 @@ class AutoMethod:
             "loo_rms_px": {candidate_label(self.candidates[i]): s for i, s in sorted(scores.items())},
             "choose_ms": choose_ms,
         }
+        conflicts = self.disagreements(pairs, points, t)
+        report["disagreeing"] = dict(conflicts)
         return t._with_report(method="auto", params={**self.params, "choice": report["choice"]},
-                              solve_time_ms=(time.perf_counter() - t0) * 1e3,
+                              conflicts=conflicts, solve_time_ms=(time.perf_counter() - t0) * 1e3,
                               info={**t.info, "auto": report})

@@ -60,3 +60,46 @@ def test_new_session_is_auto_and_the_panel_shows_the_choice(qtbot, window, photo
     report = win.model.result.warp.info["auto"]
     assert report["reason"] == "leave-one-line-out" and len(report["loo_rms_px"]) == 4
     assert panel.auto_choice.text() == report["choice"]
+
+
+def test_auto_marks_pairs_that_contradict_and_says_it_is_choosing(qtbot, window, photos):
+    """Under auto (whose soft lines absorb a contradiction) two pairs that disagree are still
+    marked, with their miss in px, in the pair table and the status line; a drag that makes them
+    agree clears the marks, and while that settled edit's choice is made the panel says so."""
+    from PySide6.QtWidgets import QTableWidget
+
+    win = window
+    refs = [((40, 60), (440, 60)), ((60, 80), (60, 306)), ((20, 345), (460, 345)), ((440, 70), (430, 320)),
+            ((124, 80), (124, 300)), ((170, 240), (400, 250))]
+    pairs = [_pair(i, a, b) for i, (a, b) in enumerate(refs, 1)]
+    pairs.append(_pair(7, (250, 120), (250, 290)))
+    # the same moving line again, its reference end 30 px to the right: the two cannot both hold
+    eight = _pair(8, (250, 120), (250, 290))
+    pairs.append(LinePair(moving=eight.moving, reference=((250, 120), (280, 290)), id=8))
+    open_new_session(qtbot, win, *photos, line_pairs=pairs)
+    assert win.model.session.method.name == "auto"
+    result = win.model.result
+    assert result.warp.info["auto"]["choice"] != "aaap"  # soft lines or least squares: nothing refused
+    c = dict(result.warp.conflicts)
+    assert set(c) == {7, 8} and result.conflict_ids == {7, 8}
+    assert all(v > 1.0 for v in c.values())  # each a visible share of the 30 px
+    status = win.error_label.text()
+    assert "Pairs" in status and "contradict" in status and "px" in status
+    table = win.findChild(QTableWidget)
+
+    def marked():
+        return [table.item(r, 2).text() for r in range(table.rowCount()) if table.item(r, 2).text().startswith("conflict")]
+
+    assert len(marked()) == 2 and all(t.endswith(" px") for t in marked())
+    # drag pair 8's reference end onto pair 7's with the mouse: they agree again
+    view = win.reference_view
+    drag(view, line((280, 290), (250, 290), steps=8), release=False)
+    mouse(view, "release", (250, 290))
+    assert win.method_panel.auto_choice.text() == "choosing\u2026"  # set by the release, before any result
+    qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.request_id == win.last_request_id,
+                    timeout=20000)
+    result = win.model.result
+    assert win.model.session.find(8).reference[1] == pytest.approx((250, 290), abs=1.0)
+    assert result.warp.info["auto"]["reason"] == "leave-one-line-out"
+    assert win.method_panel.auto_choice.text() == result.warp.info["auto"]["choice"]
+    assert dict(result.warp.conflicts) == {} and marked() == [] and win.error_label.text() == ""

@@ -288,7 +288,7 @@ def test_status_bar_folds_and_conflicts(qtbot, aligned):
     table = win.findChild(QTableWidget)
     if table is not None:
         texts = [table.item(r, 2).text() for r in range(table.rowCount()) if table.item(r, 2) is not None]
-        assert texts.count("conflict") == 2
+        assert sum(t.startswith("conflict ") and t.endswith(" px") for t in texts) == 2  # with its miss
     assert good is not None
     win.undo()
     wait_for_state(qtbot, win)
