@@ -6,11 +6,20 @@ merge into one entry, as Plom's move tool does with ``id()`` / ``mergeWith``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
+
 from PySide6.QtGui import QUndoCommand, QUndoStack
+
+from asapcore.io.session import Session
 
 from ..model.model import SessionModel
 
-__all__ = ["SessionEdit", "push_edit", "MERGE_ID"]
+__all__ = ["SessionEdit", "push_edit", "MERGE_ID", "MergeKey", "Commit"]
+
+#: what makes consecutive edits one undo entry (None: never merged)
+MergeKey = Hashable | None
+#: ``commit(before, after, text, merge_key)``: push one edit (the window's, handed to the views)
+Commit = Callable[[Session, Session, str, MergeKey], None]
 
 #: QUndoCommand.id() of mergeable edits (the merge key then decides)
 MERGE_ID = 4711
@@ -19,7 +28,7 @@ MERGE_ID = 4711
 class SessionEdit(QUndoCommand):
     """Replace the session value ``before`` by ``after`` (and back on undo)."""
 
-    def __init__(self, model: SessionModel, before, after, text: str, merge_key=None):
+    def __init__(self, model: SessionModel, before: Session, after: Session, text: str, merge_key: MergeKey = None):
         super().__init__(text)
         self.model = model
         self.before = before
@@ -42,7 +51,8 @@ class SessionEdit(QUndoCommand):
         return True
 
 
-def push_edit(stack: QUndoStack, model: SessionModel, before, after, text: str, merge_key=None) -> None:
+def push_edit(stack: QUndoStack, model: SessionModel, before: Session, after: Session, text: str,
+              merge_key: MergeKey = None) -> None:
     """Push one edit (its redo runs at once and sets ``after`` with phase "changed")."""
     if after is before:
         return
