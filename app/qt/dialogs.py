@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QDragEnterEvent, QDropEvent
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -24,6 +26,7 @@ from PySide6.QtWidgets import (
 )
 
 from ..model.composites import COMPOSITES
+from .drops import accept_file_drag, dropped_paths
 from .filedialogs import get_path
 
 __all__ = ["PHOTO_FILTER", "SESSION_FILTER", "NewSessionDialog", "ExportDialog", "ExportChoice", "WelcomePage"]
@@ -38,7 +41,7 @@ class _PathField(QWidget):
 
     changed = Signal(str)
 
-    def __init__(self, caption: str, start_dir, parent=None):
+    def __init__(self, caption: str, start_dir: Callable[[], str], parent: QWidget | None = None):
         super().__init__(parent)
         self.caption = caption
         self.start_dir = start_dir
@@ -58,12 +61,11 @@ class _PathField(QWidget):
         if path:
             self.edit.setText(path)
 
-    def dragEnterEvent(self, event) -> None:
-        if event.mimeData().hasUrls():
-            event.acceptProposedAction()
+    def dragEnterEvent(self, event: QDragEnterEvent) -> None:
+        accept_file_drag(event)
 
-    def dropEvent(self, event) -> None:
-        urls = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+    def dropEvent(self, event: QDropEvent) -> None:
+        urls = dropped_paths(event)
         if urls:
             self.edit.setText(urls[0])
             event.acceptProposedAction()
@@ -75,7 +77,7 @@ class _PathField(QWidget):
 class NewSessionDialog(QDialog):
     """Pick the reference (vintage, kept fixed) and the moving (modern, warped) photo."""
 
-    def __init__(self, start_dir, reference: str = "", moving: str = "", parent=None):
+    def __init__(self, start_dir: Callable[[], str], reference: str = "", moving: str = "", parent: QWidget | None = None):
         super().__init__(parent)
         self.setWindowTitle("New session")
         form = QFormLayout(self)
@@ -113,13 +115,14 @@ class ExportChoice:
     interpolation: str = "bilinear"
 
 
+#: export format name -> the suffix its file gets
 FORMATS = {"PNG": ".png", "TIFF": ".tif", "JPEG": ".jpg"}
 
 
 class ExportDialog(QDialog):
     """Where and how to export: format, quality, composite kind."""
 
-    def __init__(self, default_path: str, composite: bool, opacity: float = 0.5, parent=None):
+    def __init__(self, default_path: str, composite: bool, opacity: float = 0.5, parent: QWidget | None = None):
         super().__init__(parent)
         self.setWindowTitle("Export composite" if composite else "Export warped photo")
         self._composite = composite
@@ -134,7 +137,7 @@ class ExportDialog(QDialog):
             self.opacity.setValue(opacity)
             form.addRow("Blend opacity", self.opacity)
         self.format = QComboBox()
-        self.format.addItems(FORMATS)
+        self.format.addItems(list(FORMATS))
         form.addRow("Format", self.format)
         self.quality = QSpinBox()
         self.quality.setRange(1, 100)
@@ -201,7 +204,7 @@ class WelcomePage(QWidget):
     recentRequested = Signal(str)
     photosDropped = Signal(list)
 
-    def __init__(self, parent=None):
+    def __init__(self, parent: QWidget | None = None):
         super().__init__(parent)
         self.setObjectName("welcome")
         self.setAcceptDrops(True)
@@ -250,12 +253,11 @@ class WelcomePage(QWidget):
         self.demo_button.setEnabled(available)
         self.demo_button.setToolTip("" if available else "the demo session is not installed (see rephoto --selftest)")
 
-    def dragEnterEvent(self, event) -> None:
-        if event.mimeData().hasUrls():
-            event.acceptProposedAction()
+    def dragEnterEvent(self, event: QDragEnterEvent) -> None:
+        accept_file_drag(event)
 
-    def dropEvent(self, event) -> None:
-        paths = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+    def dropEvent(self, event: QDropEvent) -> None:
+        paths = dropped_paths(event)
         if paths:
             self.photosDropped.emit(paths)
             event.acceptProposedAction()

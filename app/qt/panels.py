@@ -3,9 +3,11 @@ turn user input into undoable edits through ``commit(before, after, text, merge_
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import cast
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtGui import QColor, QIcon, QPixmap
+from PySide6.QtGui import QColor, QIcon, QKeyEvent, QPixmap
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QCheckBox,
@@ -22,16 +24,21 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from asapcore import LinePair
+from asapcore import LinePair, PointPair
 from asapcore import methods as registry
+from asapcore.io.session import Method, Session
 from asapcore.limits import MAX_CELLS
 from asapcore.mesh.energy import preset
+from asapcore.methods import Param
 from asapcore.methods.for_session import method_with
+from asapcore.rendering.agreement import Agreement
 from asapcore.solve.constraints import BORDER_CONDITIONS
 
 from ..model import edits
 from ..model.model import Selection, SessionModel
+from ..model.solving import SolveResult
 from .canvas import pair_colour
+from .commands import Commit
 
 __all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
 
@@ -39,6 +46,8 @@ METHOD_NAMES = (*registry.names(), "mean-value")
 #: Method fields shown by their own widgets; the other parameters of a method get a generated row
 _FIELD_ROWS = ("alpha", "beta", "cells", "samples_per_cell", "border")
 BETA_LOG_RANGE = (-5.0, 1.0)
+#: the widget a generated parameter row edits, by the parameter's kind
+ParamWidget = QComboBox | QCheckBox | QDoubleSpinBox
 
 
 def _swatch(colour: QColor) -> QIcon:
@@ -59,10 +68,11 @@ class PairTable(QTableWidget):
     COLUMNS = ("#", "kind", "edge offset", "on")
     deleteRequested = Signal()
 
-    def __init__(self, model: SessionModel, commit, parent=None):
+    def __init__(self, model: SessionModel, commit: Commit, parent: QWidget | None = None):
         super().__init__(0, len(self.COLUMNS), parent)
         self.setObjectName("pair_table")
-        self.model = model
+        # not ``self.model``: that would hide QAbstractItemView.model()
+        self.session_model = model
         self.commit = commit
         self.setHorizontalHeaderLabels(self.COLUMNS)
         self.verticalHeader().hide()
@@ -74,8 +84,8 @@ class PairTable(QTableWidget):
         hh.setSectionResizeMode(1, QHeaderView.ResizeMode.Stretch)
         hh.setSectionResizeMode(2, QHeaderView.ResizeMode.ResizeToContents)
         hh.setSectionResizeMode(3, QHeaderView.ResizeMode.ResizeToContents)
-        self._structure = None
-        self._ids: list = []
+        self._structure: tuple | None = None
+        self._ids: list[object] = []
         self._syncing = False
         self.itemSelectionChanged.connect(self._on_row_selected)
         self.itemChanged.connect(self._on_item_changed)
@@ -85,15 +95,15 @@ class PairTable(QTableWidget):
         model.events.agreement.connect(self._on_result)
 
     def disconnect_model(self) -> None:
-        self.model.events.agreement.disconnect(self._on_result)
-        self.model.events.session.disconnect(self._on_session)
-        self.model.events.result.disconnect(self._on_result)
-        self.model.events.selection.disconnect(self._on_selection)
+        self.session_model.events.agreement.disconnect(self._on_result)
+        self.session_model.events.session.disconnect(self._on_session)
+        self.session_model.events.result.disconnect(self._on_result)
+        self.session_model.events.selection.disconnect(self._on_selection)
 
-    def row_of(self, pair_id) -> int:
+    def row_of(self, pair_id: object) -> int:
         return self._ids.index(pair_id) if pair_id in self._ids else -1
 
-    def _on_session(self, session, phase) -> None:
+    def _on_session(self, session: Session | None, phase: str) -> None:
         pairs = edits.all_pairs(session) if session is not None else ()
         structure = tuple((p.id, getattr(p, "kind", "point"), p.enabled) for p in pairs)
         if structure != self._structure:
@@ -101,7 +111,7 @@ class PairTable(QTableWidget):
             self._structure = structure
             self._update_residuals()
 
-    def _rebuild(self, pairs) -> None:
+    def _rebuild(self, pairs: Sequence[LinePair | PointPair]) -> None:
         self._syncing = True
         try:
             self.setRowCount(len(pairs))
@@ -125,16 +135,16 @@ class PairTable(QTableWidget):
                 on.setFlags(Qt.ItemFlag.ItemIsUserCheckable | Qt.ItemFlag.ItemIsEnabled | Qt.ItemFlag.ItemIsSelectable)
                 on.setCheckState(Qt.CheckState.Checked if pair.enabled else Qt.CheckState.Unchecked)
                 self.setItem(row, 3, on)
-            self._on_selection(self.model.selection)
+            self._on_selection(self.session_model.selection)
         finally:
             self._syncing = False
 
-    def _on_result(self, result) -> None:
+    def _on_result(self, result: SolveResult | dict | None) -> None:  # also the agreement event's dict
         self._update_residuals()
 
     def _update_residuals(self) -> None:
-        warp = self.model.warp
-        result = self.model.result
+        warp = self.session_model.warp
+        result = self.session_model.result
         bad = result.conflict_ids if result is not None else set()
         self._syncing = True
         try:
@@ -143,7 +153,7 @@ class PairTable(QTableWidget):
                 if item is None:
                     continue
                 value = warp.residuals.get(pid) if warp is not None else None
-                text, tip, colour = agreement_text(self.model.agreement.get(pid), value)
+                text, tip, colour = agreement_text(self.session_model.agreement.get(pid), value)
                 if pid in bad:
                     text, tip, colour = "conflict", "This pair contradicts others: the warp cannot hold it.", QColor("red")
                 item.setText(text)
@@ -152,7 +162,7 @@ class PairTable(QTableWidget):
         finally:
             self._syncing = False
 
-    def _on_selection(self, selection) -> None:
+    def _on_selection(self, selection: Selection | None) -> None:
         self._syncing = True
         try:
             row = self.row_of(selection.pair_id) if selection is not None else -1
@@ -170,27 +180,27 @@ class PairTable(QTableWidget):
         if not rows:
             return
         pid = self._ids[min(rows)]
-        sel = self.model.selection
+        sel = self.session_model.selection
         if sel is None or sel.pair_id != pid:
-            self.model.select(Selection(pid, sel.side if sel is not None else "moving", None))
+            self.session_model.select(Selection(pid, sel.side if sel is not None else "moving", None))
 
-    def _on_item_changed(self, item) -> None:
+    def _on_item_changed(self, item: QTableWidgetItem) -> None:
         if self._syncing or item.column() != 3:
             return
         pid = self._ids[item.row()]
-        before = self.model.session
+        before = self.session_model.session
         on = item.checkState() == Qt.CheckState.Checked
         after = edits.set_enabled(before, pid, on)
         self.commit(before, after, f"{'Enable' if on else 'Disable'} pair {pid}", None)
 
-    def _set_kind(self, pid, kind) -> None:
+    def _set_kind(self, pid: object, kind: str) -> None:
         if self._syncing:
             return
-        before = self.model.session
-        after = edits.set_kind(before, pid, kind, self.model.warp)
+        before = self.session_model.session
+        after = edits.set_kind(before, pid, kind, self.session_model.warp)
         self.commit(before, after, f"Make pair {pid} {kind}", None)
 
-    def keyPressEvent(self, event) -> None:
+    def keyPressEvent(self, event: QKeyEvent) -> None:
         if event.key() in (Qt.Key.Key_Delete, Qt.Key.Key_Backspace):
             self.deleteRequested.emit()
             event.accept()
@@ -198,7 +208,7 @@ class PairTable(QTableWidget):
         super().keyPressEvent(event)
 
 
-def agreement_text(agreement, residual: float | None):
+def agreement_text(agreement: Agreement | None, residual: float | None) -> tuple[str, str, QColor | None]:
     """(cell text, tooltip, colour or None) of a pair's edge-offset cell."""
     miss = f"; the constraint misses by {residual:.2f} px" if residual is not None and residual >= 0.05 else ""
     if agreement is None:
@@ -218,7 +228,7 @@ def agreement_text(agreement, residual: float | None):
 class BetaSlider(QSlider):
     """A horizontal slider over log10(beta) in :data:`BETA_LOG_RANGE`, 100 steps per decade."""
 
-    def __init__(self, parent=None):
+    def __init__(self, parent: QWidget | None = None):
         super().__init__(Qt.Orientation.Horizontal, parent)
         lo, hi = BETA_LOG_RANGE
         self.setRange(int(lo * 100), int(hi * 100))
@@ -235,14 +245,14 @@ class BetaSlider(QSlider):
 class MethodPanel(QWidget):
     """Method (energy preset), beta (log slider), grid cells, samples per cell, border."""
 
-    def __init__(self, model: SessionModel, commit, parent=None):
+    def __init__(self, model: SessionModel, commit: Commit, parent: QWidget | None = None):
         super().__init__(parent)
         self.setObjectName("method_panel")
         self.model = model
         self.commit = commit
         self._syncing = False
-        self._drag_before = None
-        self._shown = None
+        self._drag_before: Session | None = None
+        self._shown: Method | None = None
         form = QFormLayout(self)
         self.method = QComboBox()
         self.method.setObjectName("method_combo")
@@ -261,9 +271,9 @@ class MethodPanel(QWidget):
         form.addRow("Chosen", self.auto_choice)
         model.events.result.connect(self._on_result)
         self._form = form
-        self._param_widgets: dict = {}
-        self._param_rows: list = []
-        self._param_method = None
+        self._param_widgets: dict[str, tuple[Param, ParamWidget]] = {}
+        self._param_rows: list[ParamWidget] = []
+        self._param_method: str | None = None
         row = QHBoxLayout()
         self.beta = BetaSlider()
         self.beta.setObjectName("beta_slider")
@@ -298,8 +308,6 @@ class MethodPanel(QWidget):
         self.samples.valueChanged.connect(lambda v: self._set("samples_per_cell", float(v), f"Samples per cell {v}"))
         self.border.currentTextChanged.connect(lambda v: self._set("border", v, f"Border {v}"))
         model.events.session.connect(self._on_session)
-        from ..model.core import Method
-
         self.show_method(Method())
         self.setEnabled(False)
 
@@ -307,7 +315,7 @@ class MethodPanel(QWidget):
         self.model.events.session.disconnect(self._on_session)
         self.model.events.result.disconnect(self._on_result)
 
-    def _on_result(self, result) -> None:
+    def _on_result(self, result: SolveResult | None) -> None:
         report = getattr(getattr(result, "warp", None), "info", {}).get("auto") if result is not None else None
         if not report:
             self.auto_choice.setText("" if self._shown is None or self._shown.name != "auto" else "-")
@@ -317,12 +325,12 @@ class MethodPanel(QWidget):
         scores = "; ".join(f"{k} {v:.2f} px" for k, v in report["loo_rms_px"].items())
         self.auto_choice.setToolTip(f"{report['reason']} ({report['lines']} lines)" + (f": {scores}" if scores else ""))
 
-    def _on_session(self, session, phase) -> None:
+    def _on_session(self, session: Session | None, phase: str) -> None:
         self.setEnabled(session is not None)
         if session is not None:
             self.show_method(session.method)
 
-    def show_method(self, m) -> None:
+    def show_method(self, m: Method) -> None:
         """Put the values of a Method into the widgets (no edit results)."""
         if m == self._shown:
             return
@@ -343,7 +351,7 @@ class MethodPanel(QWidget):
         finally:
             self._syncing = False
 
-    def _set(self, field: str, value, text: str) -> None:
+    def _set(self, field: str, value: object, text: str) -> None:
         if self._syncing or self.model.session is None:
             return
         before = self.model.session
@@ -365,7 +373,7 @@ class MethodPanel(QWidget):
         self.commit(before, after, f"Method {name}", None)
 
     # --- the method's own parameters ---------------------------------------------------------
-    def _show_params(self, m) -> None:
+    def _show_params(self, m: Method) -> None:
         """Rows for the method's parameters other than the fixed ones, and the fixed rows only
         where the method has them."""
         name = m.name if m.name in registry.names() else None
@@ -390,49 +398,52 @@ class MethodPanel(QWidget):
                 self._form.addRow(label, w)
                 self._param_rows.append(w)
                 self._param_widgets[p.name] = (p, w)
-        values = registry.check_params(name, {k: v for k, v in m.params.items() if k in has}) if spec else {}
+        values = registry.check_params(name, {k: v for k, v in m.params.items() if k in has}) if spec and name else {}
         for pname, (p, w) in self._param_widgets.items():
             self._put(p, w, values.get(pname, p.default))
 
-    def _param_widget(self, p):
+    def _param_widget(self, p: Param) -> ParamWidget:
         if p.kind == "choice":
-            w = QComboBox()
+            choice = QComboBox()
             for c in p.choices:
-                w.addItem(str(c), c)
-            w.currentIndexChanged.connect(lambda i, p=p, w=w: self._set_param(p, w.itemData(i)))
-        elif p.kind == "bool":
-            w = QCheckBox()
-            w.toggled.connect(lambda on, p=p: self._set_param(p, bool(on)))
-        elif p.kind == "precision":
-            w = QComboBox()
-            w.setEditable(True)
-            w.addItems(["exact", "0.5", "1", "2", "4"])
-            w.setToolTip("exact: the lines hold exactly (the paper); a number: how precisely (px) they were drawn")
-            w.activated.connect(lambda i, p=p, w=w: self._set_param(p, w.itemText(i)))
-            w.lineEdit().editingFinished.connect(lambda p=p, w=w: self._set_param(p, w.currentText()))
-        else:
-            w = QDoubleSpinBox()
-            w.setDecimals(0 if p.kind == "int" else 4)
-            w.setRange(p.minimum if p.minimum is not None else -1e9, p.maximum if p.maximum is not None else 1e9)
-            w.setKeyboardTracking(False)
-            w.valueChanged.connect(lambda v, p=p: self._set_param(p, int(v) if p.kind == "int" else float(v)))
-        return w
+                choice.addItem(str(c), c)
+            choice.currentIndexChanged.connect(lambda i, p=p, w=choice: self._set_param(p, w.itemData(i)))
+            return choice
+        if p.kind == "bool":
+            check = QCheckBox()
+            check.toggled.connect(lambda on, p=p: self._set_param(p, bool(on)))
+            return check
+        if p.kind == "precision":
+            precision = QComboBox()
+            precision.setEditable(True)
+            precision.addItems(["exact", "0.5", "1", "2", "4"])
+            precision.setToolTip("exact: the lines hold exactly (the paper); a number: how precisely (px) they were drawn")
+            precision.activated.connect(lambda i, p=p, w=precision: self._set_param(p, w.itemText(i)))
+            precision.lineEdit().editingFinished.connect(lambda p=p, w=precision: self._set_param(p, w.currentText()))
+            return precision
+        number = QDoubleSpinBox()
+        number.setDecimals(0 if p.kind == "int" else 4)
+        number.setRange(p.minimum if p.minimum is not None else -1e9, p.maximum if p.maximum is not None else 1e9)
+        number.setKeyboardTracking(False)
+        number.valueChanged.connect(lambda v, p=p: self._set_param(p, int(v) if p.kind == "int" else float(v)))
+        return number
 
-    def _put(self, p, w, value) -> None:
+    def _put(self, p: Param, w: ParamWidget, value: object) -> None:
+        """Show a checked parameter value in its widget (made by :meth:`_param_widget` for ``p``)."""
         was, self._syncing = self._syncing, True
         try:
-            if p.kind == "choice":
-                w.setCurrentIndex(max(0, w.findData(value)))
-            elif p.kind == "bool":
+            if isinstance(w, QCheckBox):
                 w.setChecked(bool(value))
+            elif isinstance(w, QDoubleSpinBox):
+                w.setValue(float(cast(float, value)))
             elif p.kind == "precision":
                 w.setCurrentText("exact" if value is None else f"{value:g}")
             else:
-                w.setValue(float(value))
+                w.setCurrentIndex(max(0, w.findData(value)))
         finally:
             self._syncing = was
 
-    def _set_param(self, p, value) -> None:
+    def _set_param(self, p: Param, value: object) -> None:
         if self._syncing or self.model.session is None:
             return
         before = self.model.session

@@ -1,11 +1,16 @@
 """The grid drawn over a photo: undeformed over the moving photo, deformed over the reference."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from PySide6.QtCore import QPointF, Qt
 from PySide6.QtGui import QColor, QPainter, QPainterPath, QPen, QPolygonF
 from PySide6.QtWidgets import QStyleOptionGraphicsItem, QWidget
 
 from .model_item import ModelItem
+
+if TYPE_CHECKING:
+    from .photo_view import PhotoView
 
 __all__ = ["MeshItem"]
 
@@ -13,7 +18,7 @@ __all__ = ["MeshItem"]
 class MeshItem(ModelItem):
     """The warp's quad grid (when it has one), with folded cells filled red on the reference."""
 
-    def __init__(self, view):
+    def __init__(self, view: PhotoView):
         super().__init__(view)
         self._cache_key: tuple[int, str] | None = None
         self._path = QPainterPath()

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from PySide6.QtCore import QRectF
@@ -12,6 +13,9 @@ from ...model.solving import SolveResult
 from .drawing import array_to_qimage
 from .model_item import ModelItem
 
+if TYPE_CHECKING:
+    from .photo_view import PhotoView
+
 __all__ = ["OverlayItem"]
 
 
@@ -19,7 +23,7 @@ class OverlayItem(ModelItem):
     """The latest good preview of the warped moving photo (blend, difference, flicker, swipe,
     normalised difference, edges, checkerboard)."""
 
-    def __init__(self, view):
+    def __init__(self, view: PhotoView):
         super().__init__(view)
         self._flicker_on = True
         #: the request id of the result last painted (the view reports it after each paint)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from PySide6.QtCore import QPointF, Qt
@@ -19,6 +20,9 @@ from .drawing import KIND_MARK, pair_colour
 from .handles import handle_pixmap, label_pixmap, text_path
 from .model_item import ModelItem
 
+if TYPE_CHECKING:
+    from .photo_view import PhotoView
+
 __all__ = ["PairsItem"]
 
 Pair = LinePair | PointPair
@@ -34,7 +38,7 @@ class PairsItem(ModelItem):
     thread's Python work (and its hold on the GIL, which the solver needs) small.
     """
 
-    def __init__(self, view):
+    def __init__(self, view: PhotoView):
         super().__init__(view)
         self._layer: QPixmap | None = None
         self._layer_key: tuple | None = None

@@ -35,6 +35,7 @@ from ...model.interaction import CanvasController, Pointer
 from ...model.model import SessionModel, ViewOptions
 from ...model.solving import SolveResult
 from ..commands import Commit
+from ..drops import accept_file_drag, dropped_paths
 from .drawing import array_to_qimage, photo_rect
 from .loupe import Loupe
 from .mesh import MeshItem
@@ -449,19 +450,15 @@ class PhotoView(ZoomPanView):
 
     # --- dropping photos -------------------------------------------------------------------
     def dragEnterEvent(self, event: QDragEnterEvent) -> None:
-        if event.mimeData().hasUrls():
-            event.acceptProposedAction()
-        else:
+        if not accept_file_drag(event):
             super().dragEnterEvent(event)
 
     def dragMoveEvent(self, event: QDragMoveEvent) -> None:
-        if event.mimeData().hasUrls():
-            event.acceptProposedAction()
-        else:
+        if not accept_file_drag(event):
             super().dragMoveEvent(event)
 
     def dropEvent(self, event: QDropEvent) -> None:
-        paths = [u.toLocalFile() for u in event.mimeData().urls() if u.isLocalFile()]
+        paths = dropped_paths(event)
         if paths:
             self.filesDropped.emit(paths)
             event.acceptProposedAction()
