@@ -11,16 +11,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from .agreement import to_grey
+
 __all__ = ["luminance_difference", "edge_overlay"]
-
-
-def _luma(image: np.ndarray) -> np.ndarray:
-    a = np.asarray(image)
-    scale = 1.0 / np.iinfo(a.dtype).max if np.issubdtype(a.dtype, np.integer) else 1.0
-    if a.ndim == 3:
-        a = a[..., :3].astype(np.float32)
-        a = 0.299 * a[..., 0] + 0.587 * a[..., 1] + 0.114 * a[..., 2]
-    return a.astype(np.float32) * np.float32(scale)
 
 
 def _standardise(luma: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -41,8 +34,8 @@ def luminance_difference(reference: np.ndarray, warped: np.ndarray, mask: np.nda
     gain : grey levels per standard deviation of difference.
     """
     mask = np.asarray(mask, bool)
-    a = _standardise(_luma(reference), mask)
-    b = _standardise(_luma(warped), mask)
+    a = _standardise(to_grey(reference), mask)
+    b = _standardise(to_grey(warped), mask)
     out = np.clip(np.abs(a - b) * gain, 0, 255).astype(np.uint8)
     out[~mask] = 0
     return out
@@ -64,7 +57,7 @@ def edge_overlay(reference: np.ndarray, warped: np.ndarray, mask: np.ndarray) ->
     """(h, w, 3) uint8 RGB: the dimmed reference, its edges magenta, the warped photo's edges green,
     white where both have an edge (within a pixel)."""
     mask = np.asarray(mask, bool)
-    ref_l, mov_l = _luma(reference), _luma(warped)
+    ref_l, mov_l = to_grey(reference), to_grey(warped)
     everywhere = np.ones_like(mask)
     e_ref = _edges(ref_l, everywhere)
     e_mov = _edges(mov_l, mask) & cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
