@@ -11,6 +11,7 @@ import os
 import resource
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -127,15 +128,22 @@ def load_text(folder, data) -> Session:
     return load(path)
 
 
-def test_sample_limit_refused_before_the_factorisation(folder):
+def test_sample_limit_refused_before_the_factorisation(folder, monkeypatch):
     data = changed("method", {"cells": 300, "samples_per_cell": 20})
     data["lines"] = [{"id": k, "kind": "linear", "moving": [[0, k], [239, 179 - k]], "reference": [[0, k], [199, 149 - k]]}
                      for k in range(5)]
     s = load_text(folder, data)
-    t0 = time.perf_counter()
+    # refused before any factorisation: one would fail the test here (a timed bound on the
+    # refusal was once the check, and a loaded machine can take seconds for anything)
+    from asapcore.solve import factor, solver
+
+    def factorised(*args, **kwargs):
+        raise AssertionError("the solver was built before the limit was checked")
+
+    monkeypatch.setattr(solver.Warper, "__init__", factorised)
+    monkeypatch.setattr(factor.SPDFactor, "__init__", factorised)
     with pytest.raises(SessionError) as info:
         s.solve()
-    assert time.perf_counter() - t0 < 2.0  # a 300-cell factorisation would take seconds
     assert info.value.json_path == "lines[0]"
     assert f"more than the {limits.MAX_SAMPLES}" in str(info.value)
 
@@ -196,11 +204,23 @@ def test_fifo_folder_device_refused_promptly(folder):
     os.mkdir(folder / "dir.png")
     os.symlink("/dev/zero", folder / "zero.png")
     for name, words in (("pipe.png", "is a pipe"), ("dir.png", "is a folder"), ("zero.png", "is a device")):
-        t0 = time.perf_counter()
         for call in (image_size, read_image):
-            with pytest.raises(PhotoError, match=words):
-                call(folder / name)
-        assert time.perf_counter() - t0 < 1.0
+            # in a thread: reading a pipe with no writer (or /dev/zero) would block the test for
+            # ever; refused from the file's type it returns at once, however loaded the machine
+            raised = []
+
+            def attempt(call=call, name=name):
+                try:
+                    call(folder / name)
+                except BaseException as exc:
+                    raised.append(exc)
+
+            t = threading.Thread(target=attempt, daemon=True)
+            t.start()
+            t.join(120)
+            assert not t.is_alive(), f"{call.__name__} blocked on {name}"
+            assert len(raised) == 1 and isinstance(raised[0], PhotoError), raised
+            assert words in str(raised[0])
 
 
 @pytest.mark.parametrize("name, words", [("pipe.png", "is a pipe"), ("dir.png", "is a folder"),

@@ -6,7 +6,6 @@ import io
 import json
 import os
 import stat
-import time
 from pathlib import Path
 
 import cv2
@@ -422,11 +421,9 @@ def _forbid_decoding(monkeypatch):
 def test_huge_png_is_refused_before_decoding(tmp_path, monkeypatch):
     path = tmp_path / "huge.png"
     path.write_bytes(gen.png_header_only(20000, 20000))
-    _forbid_decoding(monkeypatch)
-    t0 = time.perf_counter()
+    _forbid_decoding(monkeypatch)  # refused from the header: a decoder called fails the test (no timed bound)
     with pytest.raises(PhotoError, match=r"'huge\.png' is 20000 x 20000 pixels \(400 megapixels\)"):
         read_image(path)
-    assert time.perf_counter() - t0 < 0.5
     assert image_size(path) == (20000, 20000)
 
 

@@ -1,7 +1,9 @@
 """Helpers of the GUI tests: real mouse and key events on a view's viewport, waiting for solves."""
 from __future__ import annotations
 
+import time
 from dataclasses import replace
+from pathlib import Path
 
 from PySide6.QtCore import QEvent, QPoint, QPointF, Qt
 from PySide6.QtGui import QMouseEvent, QWheelEvent
@@ -71,17 +73,57 @@ def open_new_session(qtbot, win, reference, moving, line_pairs=(), point_pairs=(
     return win.model.session
 
 
-def wait_for_state(qtbot, win, timeout=15000):
+#: the longest any GUI wait may take (ms): a generous bound for a CI machine 2-3x slower than
+#: a developer's, shared with other jobs; a wait on a condition returns as soon as it holds, so a
+#: long bound costs nothing when things work
+SLOW_MS = 60000
+
+
+def wait_for_state(qtbot, win, timeout=SLOW_MS):
     """Wait until the overlay on screen was solved from the model's current session.
 
     The result must answer the window's latest request: a release hands the drag's last session
-    value on again, settled, so a result of the same session value can still be the drag frame's."""
+    value on again, settled, so a result of the same session value can still be the drag frame's.
+    No photo may still be loading: a replaced photo is solved again once it arrives."""
 
     def done():
         r = win.model.result
         assert win.model.ready
+        assert not win._loading, f"photos still loading: {win._loading}"
         assert r is not None and r.session is win.model.session
         assert r.request_id == win.last_request_id
         assert not r.ok or win.reference_view.overlay_item.drawn_request_id == win.model.good_result.request_id
 
     qtbot.waitUntil(done, timeout=timeout)
+
+
+def repainted(qtbot, view, action, timeout=SLOW_MS) -> None:
+    """Run ``action()``, then wait until ``view``'s viewport has painted after it.
+
+    A paint always draws the current state, so the first paint after ``action`` returned shows
+    its effect; a fixed ``qtbot.wait`` may end before the event loop got to it on a loaded
+    machine, and the screen would still hold the old picture.  An action that asks for no
+    repaint fails here (after ``timeout``)."""
+    paints = []
+
+    def seen(request_id):
+        paints.append(request_id)
+
+    view.painted.connect(seen)
+    try:
+        action()
+        qtbot.waitUntil(lambda: bool(paints), timeout=timeout)
+    finally:
+        view.painted.disconnect(seen)
+
+
+def wait_for_window(proc, data_dir: Path, timeout_s: float = 240.0) -> None:
+    """Wait until the app started by ``proc`` has its window open on a session: its autosave lock
+    (``locks/<pid>-*.lock``), written when the session opens, after Ctrl+C is handled.
+
+    A fixed sleep could end before Python and Qt have even started on a loaded machine."""
+    deadline = time.monotonic() + timeout_s
+    while not list((data_dir / "locks").glob(f"{proc.pid}-*.lock")):
+        assert proc.poll() is None, f"the app quit by itself: {proc.communicate()[1]}"
+        assert time.monotonic() < deadline, f"no window after {timeout_s:g} s"
+        time.sleep(0.05)

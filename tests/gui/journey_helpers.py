@@ -60,7 +60,7 @@ def toolbar_button(window, action):
     raise AssertionError(f"{_plain(action.text())!r} is on no toolbar")
 
 
-def on_next_modal(handler, timeout_s: float = 10.0, besides=None):
+def on_next_modal(handler, timeout_s: float = 60.0, besides=None):
     """Run ``handler(dialog)`` once a modal dialog is up (call before what opens it); ``besides``:
     a dialog already up that is not the one to wait for (the parent of a nested dialog).
 

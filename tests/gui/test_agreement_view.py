@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 from conftest import facade
-from gui_helpers import drag, line, open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, drag, line, open_new_session, wait_for_state
 
 from asapcore import LinePair
 
@@ -39,7 +39,7 @@ def test_edge_offset_column_shows_a_known_offset(qtbot, window, shifted):
     pairs = [LinePair(moving=((40.0, 100.0), (40.0, 300.0)), reference=((40.0, 100.0), (40.0, 300.0)), id=1),
              LinePair(moving=((100.0, 60.0), (400.0, 60.0)), reference=((100.0, 60.0), (400.0, 60.0)), id=2)]
     open_new_session(qtbot, window, *shifted, line_pairs=pairs)
-    qtbot.waitUntil(lambda: set(window.model.agreement) == {1, 2}, timeout=15000)
+    qtbot.waitUntil(lambda: set(window.model.agreement) == {1, 2}, timeout=SLOW_MS)
     assert window.model.good_result.max_residual < 0.05  # what the old column showed: nothing
     a1, a2 = window.model.agreement[1], window.model.agreement[2]
     # segment 1 runs downwards: its normal (-dy, dx) points left, so "3 px right" is -3
@@ -55,7 +55,7 @@ def test_no_measuring_during_a_drag(qtbot, window, shifted):
     pairs = [LinePair(moving=((40.0, 100.0), (40.0, 300.0)), reference=((40.0, 100.0), (40.0, 300.0)), id=1),
              LinePair(moving=((100.0, 60.0), (400.0, 60.0)), reference=((100.0, 60.0), (400.0, 60.0)), id=2)]
     open_new_session(qtbot, window, *shifted, line_pairs=pairs)
-    qtbot.waitUntil(lambda: bool(window.model.agreement), timeout=15000)
+    qtbot.waitUntil(lambda: bool(window.model.agreement), timeout=SLOW_MS)
     seen = []
     window.model.events.agreement.connect(lambda values: seen.append(dict(values)))
     view = window.moving_view
@@ -69,7 +69,7 @@ def test_no_measuring_during_a_drag(qtbot, window, shifted):
 
     mouse(view, "release", path[-1])
     wait_for_state(qtbot, window)
-    qtbot.waitUntil(lambda: len(seen) >= 1, timeout=15000)
+    qtbot.waitUntil(lambda: len(seen) >= 1, timeout=SLOW_MS)
     # the modern endpoint now sits on the modern edge (x = 43): the warped wall edge meets the
     # vintage one at the lower end, so the offset shrinks
     assert abs(seen[-1][1].offset) < abs(-SHIFT) - 0.5

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 from conftest import moving_point
-from gui_helpers import drag, line, mouse, open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, drag, line, mouse, open_new_session, wait_for_state
 
 from asapcore import LinePair
 
@@ -32,7 +32,7 @@ def test_new_session_is_auto_and_the_panel_shows_the_choice(qtbot, window, photo
         drag(win.moving_view, line(moving_point(a), moving_point(b)))
         wait_for_state(qtbot, win)
     assert len(win.model.session.line_pairs) == 6
-    qtbot.waitUntil(lambda: panel.auto_choice.text() == "homography", timeout=10000)
+    qtbot.waitUntil(lambda: panel.auto_choice.text() == "homography", timeout=SLOW_MS)
     assert "leave-one-line-out (6 lines)" in panel.auto_choice.toolTip()
     assert win.model.result.warp.info["auto"]["reason"] == "leave-one-line-out"
 
@@ -47,7 +47,7 @@ def test_new_session_is_auto_and_the_panel_shows_the_choice(qtbot, window, photo
         r = win.model.result
         assert r is not None and r.session is win.model.session and r.ok
 
-    qtbot.waitUntil(solved_while_dragging, timeout=10000)
+    qtbot.waitUntil(solved_while_dragging, timeout=SLOW_MS)
     report = win.model.result.warp.info["auto"]
     assert report["reason"] == "kept from the last settled edit" and report["choice"] == "homography"
     assert report["loo_rms_px"] == {}
@@ -55,7 +55,7 @@ def test_new_session_is_auto_and_the_panel_shows_the_choice(qtbot, window, photo
     mouse(view, "release", path[-1])
     # the release hands the same session value on, settled: wait for that request's own result
     qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.request_id == win.last_request_id,
-                    timeout=10000)
+                    timeout=SLOW_MS)
     assert win.model.phase == "changed"
     report = win.model.result.warp.info["auto"]
     assert report["reason"] == "leave-one-line-out" and len(report["loo_rms_px"]) == 4

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from conftest import moving_point
-from gui_helpers import drag, key, line, mouse, wait_for_state
+from gui_helpers import SLOW_MS, drag, key, line, mouse, wait_for_state
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
@@ -67,7 +67,7 @@ def test_a_drag_writes_a_recovery_file_beside_the_session_never_over_it(qtbot, w
     store = window.autosave.store
     recovery = store.recovery_path
     assert recovery.parent == saved_session.parent and recovery != saved_session
-    qtbot.waitUntil(recovery.exists, timeout=5000)
+    qtbot.waitUntil(recovery.exists, timeout=SLOW_MS)
     assert sha(saved_session) == before  # the session itself is untouched until the user saves
     data = json.loads(recovery.read_text())
     assert data["format"] == "rephoto-recovery" and data["edits"] == 1
@@ -98,7 +98,7 @@ def test_untitled_work_goes_to_the_app_data_folder(qtbot, window, photos, app_da
         s = RecoveryStore.read(type("O", (), {"recovery": recovery}))
         assert s.find(1).reference[1] == pytest.approx(moved_to)
 
-    qtbot.waitUntil(holds_the_drag, timeout=5000)
+    qtbot.waitUntil(holds_the_drag, timeout=SLOW_MS)
     assert [p.name for p in Path(photos[0]).parent.iterdir() if "recovery" in p.name] == []  # nothing beside the photos
 
 
@@ -106,7 +106,7 @@ def test_a_clean_close_removes_recovery_and_lock(qtbot, window, saved_session):
     open_and_wait(qtbot, window, saved_session)
     drag_endpoint(qtbot, window)
     store = window.autosave.store
-    qtbot.waitUntil(store.recovery_path.exists, timeout=5000)
+    qtbot.waitUntil(store.recovery_path.exists, timeout=SLOW_MS)
     assert store.lock_path.exists()
     window.ask_unsaved = lambda: "discard"
     window.close()
@@ -116,19 +116,24 @@ def test_a_clean_close_removes_recovery_and_lock(qtbot, window, saved_session):
 def test_continuous_edits_are_written_within_max_wait(qtbot, window, saved_session):
     """Edits that never pause still reach the recovery file: the idle timer alone would starve."""
     open_and_wait(qtbot, window, saved_session)
-    window.autosave.idle_s = 0.4
+    # the idle timer can never fire here (an hour), so only the max-wait rule can write: no
+    # measured time decides the test, however slow the machine (a timed bound once did)
+    window.autosave.idle_s = 3600.0
     window.autosave.max_wait_s = 0.6
     recovery = window.autosave.store.recovery_path
     start = time.monotonic()
     view = window.reference_view
-    while not recovery.exists() and time.monotonic() - start < 5:
+    edits = 0
+    while not recovery.exists() and time.monotonic() - start < SLOW_MS / 1000:
         end = window.model.session.find(2).reference[1]
         mouse(view, "press", end)
         mouse(view, "move", (end[0] + 1, end[1]))
         mouse(view, "release", (end[0] + 1, end[1]))
-        qtbot.wait(100)  # an edit every 0.1 s: never idle for 0.4 s
-    assert recovery.exists()
-    assert time.monotonic() - start < 1.5
+        edits += 1
+        qtbot.wait(100)  # an edit every 0.1 s: each restarts the timer, none may push the write back
+    assert recovery.exists(), f"no recovery file after {edits} edits"
+    assert window.autosave.writes >= 1
+    assert json.loads(recovery.read_text())["edits"] >= 1
 
 
 CHILD = textwrap.dedent("""
@@ -145,7 +150,7 @@ CHILD = textwrap.dedent("""
     win.autosave.idle_s = 0.1
     win.model.select(Selection(2, "moving"))
     win.act_delete.trigger()            # the menu action Edit > Delete Pair
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 150
     while not (win.autosave.writes and os.path.exists(win.autosave.store.recovery_path)):
         app.processEvents()
         time.sleep(0.01)
@@ -158,18 +163,20 @@ CHILD = textwrap.dedent("""
 def crash_child(session_path, tmp_path, app_data):
     env = dict(os.environ, REPHOTO_DATA_DIR=str(app_data), PYTHONPATH=str(ROOT), QT_QPA_PLATFORM="offscreen")
     done = subprocess.run([sys.executable, "-c", CHILD, str(session_path), str(tmp_path / "child.ini")],
-                          capture_output=True, text=True, timeout=120, env=env, cwd=str(ROOT))
+                          capture_output=True, text=True, timeout=180, env=env, cwd=str(ROOT))
     assert done.returncode == -signal.SIGKILL, done.stderr[-2000:]
     assert "written" in done.stdout
 
 
 def answer_dialog(qtbot, button_name: str, seen: list):
     """Click ``button_name`` of the restore dialog as soon as it shows (it runs its own loop)."""
+    deadline = time.monotonic() + SLOW_MS / 1000  # never left polling into a later test
 
     def click():
         box = QApplication.activeModalWidget()
         if not isinstance(box, QMessageBox):
-            QTimer.singleShot(50, click)
+            if time.monotonic() < deadline:
+                QTimer.singleShot(50, click)
             return
         seen.append(box.text())
         button = box.findChild(QPushButton, button_name)
@@ -273,7 +280,7 @@ def test_the_app_start_offers_the_crashed_work(qtbot, qapp, saved_session, tmp_p
 
     def step():
         # the next look is booked first: a click below may open a dialog with its own loop
-        if time.monotonic() < state.setdefault("deadline", time.monotonic() + 30):
+        if time.monotonic() < state.setdefault("deadline", time.monotonic() + 150):
             QTimer.singleShot(100, step)
         else:
             qapp.quit()

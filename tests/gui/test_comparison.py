@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, open_new_session, wait_for_state
 from PySide6.QtCore import QPointF
 from PySide6.QtGui import QImage
 
@@ -77,7 +77,7 @@ def test_flicker_toggles_at_its_rate(qtbot, shown):
     win.options.mode = "flicker"
     item = win.reference_view.overlay_item
     seen = set()
-    qtbot.waitUntil(lambda: seen.add(item.flicker_on) or len(seen) == 2, timeout=2000)
+    qtbot.waitUntil(lambda: seen.add(item.flicker_on) or len(seen) == 2, timeout=SLOW_MS)
     win.options.mode = "blend"
     assert not win.reference_view._flicker.isActive() and item.flicker_on
 
@@ -108,7 +108,7 @@ def test_the_overlay_covers_the_whole_frame_in_every_paint(qtbot, window, photos
     win.model.select(None)
     win.options.mode = "blend"
     win.options.opacity = 1.0
-    qtbot.waitUntil(lambda: win.model.good_result is not None and win.model.good_result.image is not None, timeout=20000)
+    qtbot.waitUntil(lambda: win.model.good_result is not None and win.model.good_result.image is not None, timeout=SLOW_MS)
     win.options.show_overlay = False
     plain = _grab(view)
     win.options.show_overlay = True

@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import drag, line, mouse, open_new_session, wait_for_state, wheel
+from gui_helpers import SLOW_MS, drag, line, mouse, open_new_session, repainted, wait_for_state, wheel
 from journey_helpers import (
     menu_action,
     on_next_modal,
@@ -37,7 +37,7 @@ def _pairs():
 def aligned(qtbot, window, photos):
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     window.activateWindow()
-    qtbot.waitUntil(lambda: window.isActiveWindow(), timeout=3000)
+    qtbot.waitUntil(lambda: window.isActiveWindow(), timeout=SLOW_MS)
     return window
 
 
@@ -53,11 +53,11 @@ def _export_through_dialog(qtbot, win, trigger, out):
 
     state = on_next_modal(fill)
     trigger()
-    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=5000)
+    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=SLOW_MS)
     if state["error"]:
         raise state["error"]
     qtbot.waitUntil(lambda: getattr(win, "export_relay", None) is not None
-                    and win.export_relay.outcome is not None, timeout=30000)
+                    and win.export_relay.outcome is not None, timeout=SLOW_MS)
     return win.export_relay.outcome
 
 
@@ -94,7 +94,7 @@ def test_export_over_an_existing_file_asks_first(qtbot, aligned, tmp_path):
 
     state = on_next_modal(fill)
     menu_action(win, "File", "Export Composite").trigger()
-    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=5000)
+    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=SLOW_MS)
     assert asked == [str(out)]
     assert out.read_bytes() == b"keep me"
 
@@ -104,11 +104,9 @@ def test_export_over_an_existing_file_asks_first(qtbot, aligned, tmp_path):
 def test_panning_changes_what_the_screen_shows(qtbot, aligned, how):
     win = aligned
     view = win.reference_view
-    wheel(view, (240, 180), 480)  # zoom in, so that there is somewhere to pan to
-    qtbot.wait(100)
+    # zoom in, so that there is somewhere to pan to; the screen shows the zoomed view once painted
+    repainted(qtbot, view, lambda: wheel(view, (240, 180), 480))
     before = screen_pixels(view.viewport())
-    paints = []
-    view.painted.connect(paints.append)
     vp = view.viewport()
     start = QPointF(vp.width() / 2, vp.height() / 2)
     points = [start + QPointF(-15 * k, -8 * k) for k in range(11)]
@@ -118,15 +116,18 @@ def test_panning_changes_what_the_screen_shows(qtbot, aligned, how):
         button = Qt.MouseButton.LeftButton
     else:
         button = MIDDLE
-    mouse(view, "press", None, button, at=points[0])
-    for p in points[1:]:
-        mouse(view, "move", None, button, at=p)
-    mouse(view, "release", None, button, at=points[-1])
-    if how == "space":
-        QTest.keyRelease(view, Qt.Key.Key_Space)
-    qtbot.wait(150)  # the event loop runs: whatever repaint was asked for happens now
+
+    def pan():
+        mouse(view, "press", None, button, at=points[0])
+        for p in points[1:]:
+            mouse(view, "move", None, button, at=p)
+        mouse(view, "release", None, button, at=points[-1])
+        if how == "space":
+            QTest.keyRelease(view, Qt.Key.Key_Space)
+
+    # the event loop runs until the view repaints (a pan that never repaints times out here)
+    repainted(qtbot, view, pan)
     after = screen_pixels(view.viewport())
-    assert paints, "the pan never repainted the view"
     changed = np.mean(np.any(before != after, axis=2))
     assert changed > 0.2, f"only {changed:.1%} of the viewport changed after a 150 px pan"
     assert len(win.model.session.line_pairs) == 4  # nothing drawn by the pan

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import drag, key, line, mouse, open_new_session, to_viewport, wait_for_state, wheel
+from gui_helpers import SLOW_MS, drag, key, line, mouse, open_new_session, to_viewport, wait_for_state, wheel
 from PySide6.QtCore import QPointF, Qt
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QTableWidget
@@ -126,7 +126,7 @@ def test_snap_to_a_nearby_endpoint_makes_a_common_vertex(qtbot, aligned):
 
 def test_ctrl_snaps_to_a_detected_line_segment(qtbot, aligned):
     win = aligned
-    qtbot.waitUntil(lambda: win._detected["moving"] is not None, timeout=10000)
+    qtbot.waitUntil(lambda: win._detected["moving"] is not None, timeout=SLOW_MS)
     segs = win._detected["moving"]
     assert len(segs) > 5
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
@@ -278,7 +278,7 @@ def test_status_bar_folds_and_conflicts(qtbot, aligned):
     p = moving_point((250, 200))
     conflict = replace(before, point_pairs=(PointPair(p, (250, 200), id=8), PointPair(p, (270, 210), id=9)))
     win.commit(before, conflict, "conflict")
-    qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.session is conflict, timeout=10000)
+    qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.session is conflict, timeout=SLOW_MS)
     # a contradiction no longer blanks the warp: it is solved in least squares, the pairs marked
     result = win.model.result
     assert result.ok and result.warp is not None

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import drag, key, line, open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, drag, key, line, open_new_session, wait_for_state
 from PIL import Image, ImageCms
 from PySide6.QtCore import Qt
 
@@ -104,7 +104,7 @@ def test_an_unreadable_photo_is_explained(qtbot, window, photos, tmp_path):
     junk = tmp_path / "junk.png"
     junk.write_bytes(b"not a photo at all")
     window.start_session(core.Session.new(photos[0], str(junk)), None)
-    qtbot.waitUntil(lambda: bool(window.errors), timeout=10000)
+    qtbot.waitUntil(lambda: bool(window.errors), timeout=SLOW_MS)
     title, text = window.errors[-1]
     assert "moving" in text and "Relink" in text
     assert window.model.session is not None
@@ -118,7 +118,7 @@ def _run_export(qtbot, window, method, choice):
     job = method(choice)
     assert job is not None
     qtbot.waitUntil(lambda: window.export_relay.outcome is not None, timeout=60000)
-    qtbot.waitUntil(job.isFinished, timeout=10000)
+    qtbot.waitUntil(job.isFinished, timeout=SLOW_MS)
     return window.export_relay.outcome
 
 
@@ -180,11 +180,11 @@ def test_export_can_be_cancelled(qtbot, window, photos, tmp_path):
     out = str(tmp_path / "never.png")
     job = window.export_warped(ExportChoice(out, "warped"))
     job.cancel()  # what the progress dialog's Cancel button does
-    qtbot.waitUntil(lambda: window.export_relay.outcome is not None, timeout=30000)
+    qtbot.waitUntil(lambda: window.export_relay.outcome is not None, timeout=SLOW_MS)
     assert window.export_relay.outcome[0] in ("cancelled", "ok")
     if window.export_relay.outcome[0] == "cancelled":
         assert not os.path.exists(out)
-    qtbot.waitUntil(job.isFinished, timeout=10000)
+    qtbot.waitUntil(job.isFinished, timeout=SLOW_MS)
 
 
 def test_welcome_page_new_session_from_dropped_photos(qtbot, window, photos):
@@ -226,7 +226,7 @@ def test_a_photo_dropped_on_a_view_replaces_that_photo_undoably(qtbot, window, p
     window.undo()
     assert str(window.model.session.moving_path) == os.path.abspath(photos[1])
     qtbot.waitUntil(lambda: window.model.photos["moving"] is not None
-                    and window.model.photos["moving"].path == os.path.abspath(photos[1]), timeout=10000)
+                    and window.model.photos["moving"].path == os.path.abspath(photos[1]), timeout=SLOW_MS)
 
 
 def test_export_dialog_choices(qtbot, tmp_path):

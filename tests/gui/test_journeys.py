@@ -6,11 +6,12 @@ from __future__ import annotations
 import io
 import os
 import sys
+import time
 
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import drag, line, mouse, wait_for_state, wheel
+from gui_helpers import SLOW_MS, drag, line, mouse, repainted, wait_for_state, wheel
 from journey_helpers import (
     all_menu_actions,
     dialog_ok,
@@ -40,11 +41,11 @@ SEGMENTS = [((60.0, 62.0), (420.0, 62.0)), ((40.0, 100.0), (40.0, 300.0)), ((60.
 def _shortcut(qtbot, win, key, mods=Qt.KeyboardModifier.NoModifier):
     """A shortcut typed on the window (which has to be the active one, as on a desktop)."""
     win.activateWindow()
-    qtbot.waitUntil(win.isActiveWindow, timeout=3000)
+    qtbot.waitUntil(win.isActiveWindow, timeout=SLOW_MS)
     QTest.keyClick(win, key, mods)
 
 
-def _wait_modal(qtbot, state, timeout=10000):
+def _wait_modal(qtbot, state, timeout=SLOW_MS):
     qtbot.waitUntil(lambda: state["seen"] is not None, timeout=timeout)
     if state["error"]:
         raise state["error"]
@@ -57,12 +58,11 @@ def _new_session_from_the_menu(qtbot, win, photos):
         browse = [b for b in dlg.reference.findChildren(QPushButton) if "Browse" in b.text()][0]
         inner = on_next_modal(lambda fd: fill_file_dialog(fd, photos[0]), besides=dlg)
         QTimer.singleShot(0, browse.click)  # opens the (nested, modal) file dialog
-        deadline = [0]
+        deadline = time.monotonic() + SLOW_MS / 1000
 
         def after():
-            deadline[0] += 1
             if inner["seen"] is None or dlg.reference.path() != photos[0]:
-                if deadline[0] < 400:
+                if time.monotonic() < deadline:
                     QTimer.singleShot(25, after)
                 return
             dlg.moving.edit.setText(photos[1])
@@ -73,7 +73,7 @@ def _new_session_from_the_menu(qtbot, win, photos):
     state = on_next_modal(fill)
     menu_action(win, "File", "New Session").trigger()
     _wait_modal(qtbot, state)
-    qtbot.waitUntil(lambda: win.model.ready, timeout=15000)
+    qtbot.waitUntil(lambda: win.model.ready, timeout=SLOW_MS)
     wait_for_state(qtbot, win)
 
 
@@ -133,14 +133,14 @@ def test_journey_new_draw_save_reopen_export(qtbot, window, photos, tmp_path):
     state = on_next_modal(lambda dlg: fill_file_dialog(dlg, target))
     _shortcut(qtbot, win, Qt.Key.Key_S, CTRL)
     _wait_modal(qtbot, state)
-    qtbot.waitUntil(lambda: os.path.exists(target) and not win.model.dirty, timeout=5000)
+    qtbot.waitUntil(lambda: os.path.exists(target) and not win.model.dirty, timeout=SLOW_MS)
     saved = win.model.session
 
     # close, then reopen from File > Open Recent
     menu_action(win, "File", "Close Session").trigger()
     assert win.model.session is None and win.stack.currentWidget() is win.welcome
     menu_action(win, "File", "Open Recent", "journey.rephoto.json").trigger()
-    qtbot.waitUntil(lambda: win.model.ready, timeout=15000)
+    qtbot.waitUntil(lambda: win.model.ready, timeout=SLOW_MS)
     wait_for_state(qtbot, win)
     assert win.model.session.line_pairs == saved.line_pairs
     assert win.model.session.method == saved.method
@@ -188,21 +188,22 @@ def test_journey_pan_and_zoom_change_what_the_screen_shows(qtbot, window, photos
     view = window.reference_view
     vp = view.viewport()
     shots = [screen_pixels(vp)]
-    menu_action(window, "View", "Zoom In").trigger()
-    qtbot.wait(100)
+    # each step waits for the view's next paint: what the screen holds after it is that step's picture
+    repainted(qtbot, view, menu_action(window, "View", "Zoom In").trigger)
     shots.append(screen_pixels(vp))
-    wheel(view, (240, 180), 360)
-    qtbot.wait(100)
+    repainted(qtbot, view, lambda: wheel(view, (240, 180), 360))
     shots.append(screen_pixels(vp))
     start = QPointF(vp.width() / 2, vp.height() / 2)
-    mouse(view, "press", None, Qt.MouseButton.MiddleButton, at=start)
-    for k in range(1, 9):
-        mouse(view, "move", None, Qt.MouseButton.MiddleButton, at=start + QPointF(12 * k, 6 * k))
-    mouse(view, "release", None, Qt.MouseButton.MiddleButton, at=start + QPointF(96, 48))
-    qtbot.wait(100)
+
+    def pan():
+        mouse(view, "press", None, Qt.MouseButton.MiddleButton, at=start)
+        for k in range(1, 9):
+            mouse(view, "move", None, Qt.MouseButton.MiddleButton, at=start + QPointF(12 * k, 6 * k))
+        mouse(view, "release", None, Qt.MouseButton.MiddleButton, at=start + QPointF(96, 48))
+
+    repainted(qtbot, view, pan)
     shots.append(screen_pixels(vp))
-    toolbar_button(window, window.act_fit).click()
-    qtbot.wait(100)
+    repainted(qtbot, view, toolbar_button(window, window.act_fit).click)
     shots.append(screen_pixels(vp))
     def change(a, b):  # mean grey-level difference
         return float(np.abs(a.astype(int) - b.astype(int)).mean())
@@ -238,7 +239,7 @@ def test_every_menu_and_toolbar_action_once(qtbot, window, photos, tmp_path, mon
             drag(window.moving_view, line(moving_point((60.0, 100.0)), moving_point((60.0, 300.0))))
         # solved (the overlay itself may be switched off by now)
         qtbot.waitUntil(lambda: window.model.ready and window.model.result is not None
-                        and window.model.result.session is window.model.session, timeout=30000)
+                        and window.model.result.session is window.model.session, timeout=SLOW_MS)
         if window.model.selection is None:
             end = window.model.session.line_pairs[0].moving[0]
             mouse(window.moving_view, "press", end)
@@ -277,7 +278,7 @@ def test_every_menu_and_toolbar_action_once(qtbot, window, photos, tmp_path, mon
         triggered.append(name)
         qtbot.wait(50)
     window.export_relay = getattr(window, "export_relay", None)
-    qtbot.waitUntil(lambda: not [j for j in window._jobs if j.isRunning()], timeout=30000)
+    qtbot.waitUntil(lambda: not [j for j in window._jobs if j.isRunning()], timeout=SLOW_MS)
     assert not errors, [str(e[1]) for e in errors]
     assert not window.errors, window.errors
     assert len(triggered) >= 35, triggered

@@ -30,7 +30,7 @@ def test_core_sub_commands_go_to_the_cli_without_qt(monkeypatch):
             "cli.main = lambda argv: print('cli', argv) or 0; "
             "rc = launcher.main(['info', 'x']); "
             "print('qt' if any(m.startswith('PySide6') for m in sys.modules) else 'no-qt'); sys.exit(rc)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "cli ['info', 'x']" in out.stdout and "no-qt" in out.stdout
 
@@ -50,7 +50,7 @@ def test_screenshot_mode_waits_for_the_first_render_and_quits(photos, tmp_path):
     env = dict(os.environ, QT_QPA_PLATFORM="offscreen", XDG_CONFIG_HOME=str(tmp_path / "config"),
                XDG_DATA_HOME=str(tmp_path / "data"))
     run = subprocess.run([sys.executable, "-m", "app.launcher", "gui", str(session), "--screenshot", str(out),
-                          "--size", "1000x640"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+                          "--size", "1000x640"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
     assert run.returncode == 0, run.stderr
     from PIL import Image
 
@@ -66,13 +66,17 @@ def test_opening_a_session_keeps_the_window_open(tmp_path):
     """`rephoto SESSION` (the README's main command) opens and stays open until closed."""
     import time
 
+    from gui_helpers import wait_for_window
+
+    data_dir = tmp_path / "appdata-child"
     env = dict(os.environ, QT_QPA_PLATFORM="offscreen", XDG_CONFIG_HOME=str(tmp_path / "config"),
-               XDG_DATA_HOME=str(tmp_path / "data"))
+               XDG_DATA_HOME=str(tmp_path / "data"), REPHOTO_DATA_DIR=str(data_dir))
     demo = ROOT / "resources" / "demo" / "demo.rephoto.json"
     proc = subprocess.Popen([sys.executable, "-m", "app.launcher", str(demo)], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(6)
+        wait_for_window(proc, data_dir)  # the session is open in its window (a fixed sleep may end before)
+        time.sleep(3)  # and it stays open: a window that quits by itself would be gone by now
         assert proc.poll() is None, f"the app quit by itself: {proc.communicate()[1]}"
     finally:
         proc.terminate()
@@ -90,7 +94,7 @@ def test_screenshot_mode_with_a_broken_session_says_why_and_exits_2(tmp_path):
     env = dict(os.environ, QT_QPA_PLATFORM="offscreen", XDG_CONFIG_HOME=str(tmp_path / "config"),
                XDG_DATA_HOME=str(tmp_path / "data"))
     run = subprocess.run([sys.executable, "-m", "app.launcher", "gui", str(broken), "--screenshot",
-                          str(tmp_path / "o.png")], capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
+                          str(tmp_path / "o.png")], capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
     assert run.returncode == 2
     assert "not valid JSON" in run.stderr
     assert not (tmp_path / "o.png").exists()
@@ -112,9 +116,9 @@ def test_the_demo_session_opens(qtbot, window):
     if not demo_session_path().exists():
         pytest.skip(f"the demo session is not at {demo_session_path()}")
     window.welcome.demo_button.click()
-    from gui_helpers import wait_for_state
+    from gui_helpers import SLOW_MS, wait_for_state
 
-    wait_for_state(qtbot, window, timeout=30000)
+    wait_for_state(qtbot, window, timeout=SLOW_MS)
     assert len(window.model.session.line_pairs) > 3
     assert window.model.good_result.max_residual < 1.0
     assert window.model.path is None and not window.model.dirty  # Save will ask where: the demo stays as shipped

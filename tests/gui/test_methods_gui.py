@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, open_new_session, wait_for_state
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
 
@@ -37,7 +37,7 @@ def test_method_list_offers_every_method_and_its_parameters(qtbot, window, photo
     assert window.model.session.method.name == "tri-asap"
     mesh = panel.findChild(type(panel.method), "param_mesh")
     assert mesh is not None
-    qtbot.waitUntil(mesh.isVisible, timeout=2000)
+    qtbot.waitUntil(mesh.isVisible, timeout=SLOW_MS)
     assert not panel.beta.isEnabled()  # triangle ASAP has no beta
     mesh.setCurrentIndex(mesh.findData("equilateral"))
     assert dict(window.model.session.method.params) == {"mesh": "equilateral"}
@@ -153,7 +153,7 @@ def test_a_registry_method_names_contradicting_pairs_like_the_engine(qtbot, wind
     p = moving_point((250, 200))
     conflict = replace(before, point_pairs=(PointPair(p, (250, 200), id=8), PointPair(p, (270, 210), id=9)))
     window.commit(before, conflict, "conflict")
-    qtbot.waitUntil(lambda: window.model.result is not None and window.model.result.session is conflict, timeout=20000)
+    qtbot.waitUntil(lambda: window.model.result is not None and window.model.result.session is conflict, timeout=SLOW_MS)
     result = window.model.result
     # as the engine's path (issue 8): the least-squares warp is shown, the pairs named
     assert result.ok and set(result.warp.conflicts) == {8, 9} and result.conflict_ids >= {8, 9}

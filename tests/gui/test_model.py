@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,7 +41,8 @@ def test_model_does_not_import_qt():
 
     code = ("import sys; import app.model.model, app.model.edits, app.model.interaction, app.model.solving, app.model.events, app.launcher; "
             "print(any(m.startswith('PySide6') for m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    root = Path(__file__).resolve().parents[2]  # `app` is the checkout's folder: import it from there, wherever pytest runs
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root, timeout=300)
     assert out.stdout.strip() == "False"
 
 

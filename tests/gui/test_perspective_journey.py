@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from gui_helpers import SLOW_MS
 from PySide6.QtCore import QPoint, Qt
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
@@ -47,15 +48,26 @@ def lean_deg(transform, seg):
     return np.degrees(np.arctan2(d[:, 0], d[:, 1]))
 
 
-def wait_solved(qtbot, win, timeout=20000):
-    qtbot.waitUntil(lambda: win.result is not None and win.shown_id == win.last_request_id, timeout=timeout)
+def wait_solved(qtbot, win, timeout=SLOW_MS):
+    """The result on screen answers the window's latest request (an error result leaves the old
+    ``win.result`` in place while it moves ``shown_id`` on, so both are checked)."""
+    qtbot.waitUntil(lambda: win.result is not None and win.result.request_id == win.shown_id == win.last_request_id,
+                    timeout=timeout)
+
+
+def reject_all(qtbot, win):
+    """Reject the suggestions once they are there: detection runs in the background, and a
+    result arriving after "Reject all" would offer them again."""
+    qtbot.waitUntil(lambda: len(win.state.suggestions) > 3, timeout=SLOW_MS)
+    QTest.mouseClick(win.reject_all_button, LEFT, pos=win.reject_all_button.rect().center())
+    assert win.state.suggestions == ()
 
 
 def open_from_welcome(qtbot, window, photo_path):
     window.ask_path = lambda *a, **k: photo_path
     button = window.welcome.new_perspective_button
     QTest.mouseClick(button, LEFT, pos=button.rect().center())
-    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=5000)
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=SLOW_MS)
     win = window.perspective_windows[0]
     win.errors = []
     win.show_error = lambda title, text: win.errors.append((title, text))
@@ -66,9 +78,9 @@ def open_from_welcome(qtbot, window, photo_path):
 
 
 def activate(qtbot, win):
-    qtbot.waitUntil(lambda: QApplication.activePopupWidget() is None, timeout=3000)
+    qtbot.waitUntil(lambda: QApplication.activePopupWidget() is None, timeout=SLOW_MS)
     win.windowHandle().requestActivate()
-    qtbot.waitUntil(lambda: QApplication.activeWindow() is win, timeout=3000)
+    qtbot.waitUntil(lambda: QApplication.activeWindow() is win, timeout=SLOW_MS)
 
 
 def drag_on_canvas(win, a, b, steps=8):
@@ -88,16 +100,16 @@ def export_through_menu(qtbot, win, out_path):
     file_action = next(a for a in bar.actions() if a.text().replace("&", "") == "File")
     QTest.mouseClick(bar, LEFT, pos=bar.actionGeometry(file_action).center())
     menu = file_action.menu()
-    qtbot.waitUntil(menu.isVisible, timeout=3000)
+    qtbot.waitUntil(menu.isVisible, timeout=SLOW_MS)
     QTest.mouseClick(menu, LEFT, pos=menu.actionGeometry(win.act_export).center())
-    qtbot.waitUntil(lambda: out_path.exists() and not win.jobs_running(), timeout=30000)
-    qtbot.waitUntil(lambda: not menu.isVisible(), timeout=3000)
+    qtbot.waitUntil(lambda: out_path.exists() and not win.jobs_running(), timeout=SLOW_MS)
+    qtbot.waitUntil(lambda: not menu.isVisible(), timeout=SLOW_MS)
     activate(qtbot, win)  # no window manager here: after a popup the keyboard goes nowhere until then
 
 
 def test_quick_action_crop_export_undo(qtbot, window, photo_path, leaning_photo, tmp_path):
     win = open_from_welcome(qtbot, window, photo_path)
-    qtbot.waitUntil(lambda: len(win.state.suggestions) > 5, timeout=10000)
+    qtbot.waitUntil(lambda: len(win.state.suggestions) > 5, timeout=SLOW_MS)
     assert win.state.session.line_pairs == ()
     QTest.mouseClick(win.verticals_button, LEFT, pos=win.verticals_button.rect().center())
     wait_solved(qtbot, win)
@@ -129,8 +141,7 @@ def test_quick_action_crop_export_undo(qtbot, window, photo_path, leaning_photo,
 
 def test_draw_three_verticals_then_save_and_reopen(qtbot, window, photo_path, leaning_photo, tmp_path):
     win = open_from_welcome(qtbot, window, photo_path)
-    QTest.mouseClick(win.reject_all_button, LEFT, pos=win.reject_all_button.rect().center())
-    qtbot.waitUntil(lambda: win.state.suggestions == (), timeout=5000)
+    reject_all(qtbot, win)
     activate(qtbot, win)
     win.canvas.setFocus()
     QTest.keyClick(win.canvas, Qt.Key.Key_V)  # the vertical-line tool
@@ -171,7 +182,7 @@ def test_draw_three_verticals_then_save_and_reopen(qtbot, window, photo_path, le
     assert data["mode"] == "perspective" and data["framing"]["keep_aspect"] is True and len(data["lines"]) == 3
     assert not win.dirty
     win.close()
-    qtbot.waitUntil(lambda: window.perspective_windows == [], timeout=3000)
+    qtbot.waitUntil(lambda: window.perspective_windows == [], timeout=SLOW_MS)
     assert window.open_session(str(session_path))
     again = window.perspective_windows[0]
     again.ask_unsaved = lambda: "discard"
@@ -181,7 +192,7 @@ def test_draw_three_verticals_then_save_and_reopen(qtbot, window, photo_path, le
 
 def test_accept_and_reject_one_by_one(qtbot, window, photo_path):
     win = open_from_welcome(qtbot, window, photo_path)
-    qtbot.waitUntil(lambda: len(win.state.suggestions) > 3, timeout=10000)
+    qtbot.waitUntil(lambda: len(win.state.suggestions) > 3, timeout=SLOW_MS)
     n = len(win.state.suggestions)
     first = win.state.suggestions[0]
     # click the first suggestion on the canvas, then accept it with Return
@@ -229,7 +240,7 @@ def test_perspective_demo_from_the_welcome_page(qtbot, window):
     button = window.welcome.perspective_demo_button
     assert button.isEnabled()
     QTest.mouseClick(button, LEFT, pos=button.rect().center())
-    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=5000)
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=SLOW_MS)
     win = window.perspective_windows[0]
     win.ask_unsaved = lambda: "discard"
     assert win.path is None  # opened as a template: Save asks where, the shipped file stays as it is
@@ -251,7 +262,7 @@ def test_perspective_demo_from_the_welcome_page(qtbot, window):
 
 def test_angle_move_line_and_pin_tools(qtbot, window, photo_path):
     win = open_from_welcome(qtbot, window, photo_path)
-    QTest.mouseClick(win.reject_all_button, LEFT, pos=win.reject_all_button.rect().center())
+    reject_all(qtbot, win)
     activate(qtbot, win)
     win.canvas.setFocus()
     # a line at an angle: drawn at about 30 degrees, rounded to a whole degree, then typed
@@ -342,7 +353,7 @@ def test_screenshot_of_a_perspective_session_from_the_command_line(tmp_path):
     shot = tmp_path / "shot.png"
     env = {**os.environ, "QT_QPA_PLATFORM": "offscreen", "HOME": str(tmp_path)}
     r = subprocess.run([sys.executable, "-m", "app.launcher", "gui", str(repo / "resources/demo/dogman-perspective.rephoto.json"),
-                        "--screenshot", str(shot)], cwd=repo, env=env, capture_output=True, text=True, timeout=120)
+                        "--screenshot", str(shot)], cwd=repo, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     img = cv2.imread(str(shot))
     assert img is not None and img.shape[1] >= 1000

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from gui_helpers import wait_for_window
 
 pytestmark = pytest.mark.gui
 
@@ -37,7 +38,7 @@ def _env(tmp_path, display=True):
     return env
 
 
-def rephoto(tmp_path, *args, timeout=90, display=True):
+def rephoto(tmp_path, *args, timeout=300, display=True):
     t0 = time.monotonic()
     run = subprocess.run([sys.executable, "-m", "app.launcher", *map(str, args)], capture_output=True, text=True,
                          cwd=ROOT, env=_env(tmp_path, display), timeout=timeout)
@@ -50,22 +51,24 @@ def _settings_files(tmp_path):
 
 def test_missing_photos_give_a_message_not_a_dialog(demo, tmp_path):
     (tmp_path / "dogman_angle.png").rename(tmp_path / "moved_away.png")
-    run, took = rephoto(tmp_path, "gui", demo, "--screenshot", tmp_path / "o.png", "--timeout", "30", timeout=60)
+    # the message comes at once, not after the screenshot's wait: a run that waited for its
+    # --timeout would outlast subprocess's timeout and fail (no measured time decides it)
+    run, _ = rephoto(tmp_path, "gui", demo, "--screenshot", tmp_path / "o.png", "--timeout", "900", timeout=300)
     assert run.returncode == 2, run.stderr
     assert "cannot find" in run.stderr and "dogman_angle.png" in run.stderr
-    assert took < 25
     assert not (tmp_path / "o.png").exists()
 
 
 def test_the_welcome_panel_can_be_shot_and_settings_stay_untouched(tmp_path):
     out = tmp_path / "welcome.png"
-    run, took = rephoto(tmp_path, "gui", "--screenshot", out, "--size", "900x600", "--timeout", "30")
+    # shot without waiting for a solve: a run that waited for its --timeout would outlast
+    # subprocess's timeout (and exit 1 on giving up)
+    run, _ = rephoto(tmp_path, "gui", "--screenshot", out, "--size", "900x600", "--timeout", "900", timeout=300)
     assert run.returncode == 0, run.stderr
     from PIL import Image
 
     img = np.asarray(Image.open(out).convert("L"))
     assert img.shape == (600, 900) and np.unique(img).size > 20
-    assert took < 25
     assert _settings_files(tmp_path) == []
 
 
@@ -119,13 +122,14 @@ def test_a_missing_session_is_named_even_without_a_display(tmp_path):
 
 
 def test_ctrl_c_in_the_terminal_quits_the_app(demo, tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "app.launcher", str(demo)], cwd=ROOT, env=_env(tmp_path),
+    data_dir = tmp_path / "appdata-child"
+    proc = subprocess.Popen([sys.executable, "-m", "app.launcher", str(demo)], cwd=ROOT,
+                            env={**_env(tmp_path), "REPHOTO_DATA_DIR": str(data_dir)},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(5)
-        assert proc.poll() is None, proc.communicate()[1]
+        wait_for_window(proc, data_dir)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=15)
+        out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -18,7 +18,7 @@ def _selftest(tmp_path, **env_extra):
     env = {**os.environ, "QT_QPA_PLATFORM": "offscreen", "XDG_CONFIG_HOME": str(tmp_path / "config"),
            "XDG_DATA_HOME": str(tmp_path / "data"), **env_extra}
     return subprocess.run([sys.executable, "-m", "app.launcher", "--selftest"], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=180)
+                          cwd=ROOT, env=env, timeout=300)
 
 
 def _resources_without(tmp_path, *relative):
@@ -108,7 +108,7 @@ def test_selftest_fails_clearly_without_the_qt_platform_plugin(tmp_path):
 def test_gui_selftest_is_the_same_selftest(tmp_path):
     env = {**os.environ, "QT_QPA_PLATFORM": "nosuchplatform", "XDG_CONFIG_HOME": str(tmp_path / "config")}
     run = subprocess.run([sys.executable, "-m", "app.launcher", "gui", "--selftest"], capture_output=True, text=True,
-                         cwd=ROOT, env=env, timeout=60)
+                         cwd=ROOT, env=env, timeout=300)
     assert run.returncode == 1
     assert "self-test" in run.stdout and "Qt platform plugin 'nosuchplatform' is missing" in run.stdout
 
@@ -116,6 +116,6 @@ def test_gui_selftest_is_the_same_selftest(tmp_path):
 def test_selftest_after_a_session_argument_is_the_same_selftest(tmp_path):
     env = {**os.environ, "QT_QPA_PLATFORM": "nosuchplatform", "XDG_CONFIG_HOME": str(tmp_path / "config")}
     run = subprocess.run([sys.executable, "-m", "app.launcher", str(assets.demo_session()), "--selftest"],
-                         capture_output=True, text=True, cwd=ROOT, env=env, timeout=60)
+                         capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
     assert run.returncode == 1
     assert "Qt platform plugin 'nosuchplatform' is missing" in run.stdout

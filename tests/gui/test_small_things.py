@@ -6,7 +6,7 @@ import io
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import drag, line, mouse, open_new_session, to_viewport
+from gui_helpers import SLOW_MS, drag, line, mouse, open_new_session, repainted, to_viewport
 from journey_helpers import dialog_ok, menu_action, on_next_modal, screen_pixels
 from PySide6.QtCore import QPoint, QPointF, Qt
 from PySide6.QtGui import QCursor
@@ -31,7 +31,7 @@ def _new_session_through_the_dialog(qtbot, win, photos):
 
     state = on_next_modal(fill)
     menu_action(win, "File", "New Session").trigger()
-    qtbot.waitUntil(lambda: state["seen"] is not None and win.model.ready, timeout=15000)
+    qtbot.waitUntil(lambda: state["seen"] is not None and win.model.ready, timeout=SLOW_MS)
     if state["error"]:
         raise state["error"]
 
@@ -59,7 +59,7 @@ def test_the_line_kind_does_not_carry_into_the_next_session(qtbot, window, photo
 def aligned(qtbot, window, photos):
     open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     window.activateWindow()
-    qtbot.waitUntil(lambda: window.isActiveWindow(), timeout=3000)
+    qtbot.waitUntil(lambda: window.isActiveWindow(), timeout=SLOW_MS)
     return window
 
 
@@ -112,19 +112,22 @@ def test_the_loupe_sits_beside_the_dragged_endpoint_and_shows_for_nudges(qtbot, 
     view.setFocus()
     QTest.keyClick(view, Qt.Key.Key_Right)
     assert view.loupe.isVisible()
-    qtbot.waitUntil(lambda: not view.loupe.isVisible(), timeout=3000)
+    qtbot.waitUntil(lambda: not view.loupe.isVisible(), timeout=SLOW_MS)
 
 
 def test_checker_size_is_set_in_the_toolbar(qtbot, aligned):
     win = aligned
-    win.findChild(QComboBox, "mode_combo").setCurrentText("checkerboard")
     spin = win.findChild(QSpinBox, "checker_spin")
-    spin.setValue(100)
-    qtbot.wait(100)
-    coarse = screen_pixels(win.reference_view.viewport())
-    spin.setValue(12)
-    qtbot.wait(100)
-    fine = screen_pixels(win.reference_view.viewport())
+    view = win.reference_view
+
+    def coarse_checkers():
+        win.findChild(QComboBox, "mode_combo").setCurrentText("checkerboard")  # a new mode: repaints
+        spin.setValue(100)
+
+    repainted(qtbot, view, coarse_checkers)
+    coarse = screen_pixels(view.viewport())
+    repainted(qtbot, view, lambda: spin.setValue(12))
+    fine = screen_pixels(view.viewport())
     assert win.options.checker_px == 12 and win.reference_view.checker_side() == 12
     assert np.mean(np.any(coarse != fine, axis=2)) > 0.02  # the photos agree: only square borders differ
 
@@ -148,8 +151,12 @@ def test_normalised_difference_and_edge_modes_are_offered_and_drawn(qtbot, align
     shots = {}
     for mode in ("blend", "normalised", "edges"):
         assert combo.findText(mode) >= 0, f"no {mode} mode in the Compare box"
-        combo.setCurrentIndex(combo.findText(mode))
-        qtbot.wait(100)
+        def show(m=mode):
+            if combo.currentIndex() == combo.findText(m):  # already chosen: no change to repaint for
+                vp.update()
+            combo.setCurrentIndex(combo.findText(m))
+
+        repainted(qtbot, win.reference_view, show)
         shots[mode] = screen_pixels(vp).astype(int)
     # the pair is aligned: the normalised difference is dark over the photo, the blend is not
     photo = win.reference_view.mapFromScene(win.reference_view.photo_rect()).boundingRect()

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 from conftest import moving_point
-from gui_helpers import open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, open_new_session, wait_for_state
 from PySide6.QtCore import Qt
 
 from app.qt.worker import running_threads
@@ -40,7 +40,7 @@ def test_a_job_whose_owner_drops_it_while_it_runs_finishes_without_aborting():
         app = QApplication([])
         from app.qt.worker import Job, running_threads
         go, done = threading.Event(), []
-        job = Job(lambda progress, cancelled: (go.wait(10), done.append(1)), name="dropped")
+        job = Job(lambda progress, cancelled: (go.wait(120), done.append(1)), name="dropped")
         job.start()
         seen = weakref.ref(job)
         del job  # the owner's only reference, as the compare view dropped it on its result
@@ -48,7 +48,7 @@ def test_a_job_whose_owner_drops_it_while_it_runs_finishes_without_aborting():
         assert seen() is not None, "the running thread was collected"
         go.set()
         t0 = time.time()
-        while running_threads() and time.time() - t0 < 10:
+        while running_threads() and time.time() - t0 < 120:
             app.processEvents()
             time.sleep(0.01)
         assert done == [1] and not running_threads()
@@ -56,7 +56,7 @@ def test_a_job_whose_owner_drops_it_while_it_runs_finishes_without_aborting():
     """)
     env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
     out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True,
-                         timeout=60)
+                         timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "finished cleanly" in out.stdout
 
@@ -110,7 +110,7 @@ def test_no_garbage_collection_runs_on_a_worker_thread_while_the_window_solves(q
             qtbot.wait(5)
         model.set_session(model.session, "changed")
         wait_for_state(qtbot, window)
-        qtbot.waitUntil(lambda: gc.get_count()[0] < 2 * gc.get_threshold()[0], timeout=5000)  # collected
+        qtbot.waitUntil(lambda: gc.get_count()[0] < 2 * gc.get_threshold()[0], timeout=SLOW_MS)  # collected
     finally:
         gc.callbacks.remove(watch)
     assert off_thread == []
@@ -123,9 +123,9 @@ def test_a_perspective_window_s_worker_is_seen_and_stopped_with_it(qtbot, window
     window.ask_path = lambda *a, **k: photos[1]
     button = window.welcome.new_perspective_button
     QTest.mouseClick(button, Qt.MouseButton.LeftButton, pos=button.rect().center())
-    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=5000)
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=SLOW_MS)
     win = window.perspective_windows[0]
     assert "rephoto-perspective-solver" in _names()
     win.saved_state = win.state  # nothing to ask about on closing
     win.close()
-    qtbot.waitUntil(lambda: "rephoto-perspective-solver" not in _names(), timeout=5000)
+    qtbot.waitUntil(lambda: "rephoto-perspective-solver" not in _names(), timeout=SLOW_MS)

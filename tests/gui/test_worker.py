@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, open_new_session, wait_for_state
 
 from app.model import core, edits
 from app.model.photos import load_photo
@@ -35,7 +35,7 @@ def test_a_burst_of_200_edits_ends_with_the_overlay_of_the_last_state(qtbot, win
     model.set_session(state, "changed")
     last_id = window.last_request_id
     assert last_id - first_id == 201
-    qtbot.waitUntil(lambda: bool(shown) and shown[-1].request_id == last_id, timeout=30000)
+    qtbot.waitUntil(lambda: bool(shown) and shown[-1].request_id == last_id, timeout=SLOW_MS)
     wait_for_state(qtbot, window)
     final = shown[-1]
     assert final.session is state
