@@ -16,12 +16,16 @@ import pytest
 DEMO = Path(__file__).resolve().parents[1] / "resources" / "demo"
 
 try:
-    from hypothesis import settings
+    from hypothesis import HealthCheck, settings
 except ImportError:  # the fuzz and property tests skip or fail on their own import
     settings = None
 
 if settings is not None:
-    settings.register_profile("default", derandomize=True, database=None)
+    # nor may the machine's speed decide: no per-example deadline and no "too slow" health check
+    # (both time the test; a loaded CI machine is 2-3x slower), for every property test, also
+    # those whose own @settings do not say so
+    settings.register_profile("default", derandomize=True, database=None, deadline=None,
+                              suppress_health_check=[HealthCheck.too_slow])
     settings.register_profile("explore", derandomize=False)
     settings.load_profile("default")
 

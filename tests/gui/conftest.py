@@ -5,12 +5,25 @@ import os
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
+import atexit  # noqa: E402
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
 import threading  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from PySide6.QtCore import QSettings  # noqa: E402
+
+# Every QSettings of this test process (a MainWindow built without one, as `gui.main` does; Qt's
+# own file dialog history) lives in a scratch folder, never in the user's ~/.config: the tests
+# neither read what a person or an earlier run left there nor change it.  Set before any
+# QSettings exists (it does not move existing ones).
+_SETTINGS_DIR = tempfile.mkdtemp(prefix="rephoto-test-settings-")
+atexit.register(shutil.rmtree, _SETTINGS_DIR, True)
+for _format in (QSettings.Format.NativeFormat, QSettings.Format.IniFormat):
+    QSettings.setPath(_format, QSettings.Scope.UserScope, _SETTINGS_DIR)
 
 DOGMAN = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "hpatches_v_dogman"
 
@@ -65,8 +78,6 @@ def dogman():
 
 @pytest.fixture
 def settings(tmp_path):
-    from PySide6.QtCore import QSettings
-
     return QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
 
 
