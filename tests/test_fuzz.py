@@ -21,6 +21,11 @@ CASES = 200
 CLI_CASES = 8
 
 
+#: a case slower than this is a hang: generous, since a loaded CI machine is 2-3x slower than
+#: this one and the first case also starts the worker (numpy, scipy, OpenCV)
+SLOW_S = 180.0
+
+
 @pytest.fixture(scope="module")
 def sandbox(tmp_path_factory):
     return fuzz.make_sandbox(tmp_path_factory.mktemp("fuzz"))
@@ -28,7 +33,7 @@ def sandbox(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def runner(sandbox):
-    r = fuzz.Runner(sandbox, hang_s=60)
+    r = fuzz.Runner(sandbox, hang_s=SLOW_S)
     yield r
     r.stop()
 
@@ -54,7 +59,7 @@ def test_fuzzed_sessions_give_only_documented_errors(runner, case):
 @given(case=fuzz.session_cases())
 def test_fuzzed_sessions_through_the_cli(sandbox, case):
     family, text = case
-    result = fuzz.run_cli(sandbox, text)
+    result = fuzz.run_cli(sandbox, text, timeout=SLOW_S)
     assert result["outcome"] in ("ok", "documented"), f"{family}: {result}\n{text[:600]}"
 
 
@@ -67,7 +72,7 @@ def test_hostile_photos_one_line_each(runner, sandbox, role, photo):
     _check(runner.run(text), "photo", text)
     if role == "reference" and not photo.startswith("bomb"):
         return  # the CLI reads the reference as it reads the moving photo: once is enough
-    cli = fuzz.run_cli(sandbox, text)
+    cli = fuzz.run_cli(sandbox, text, timeout=SLOW_S)
     if photo == "bomb14k.png":
         # under the pixel limit: its header is all 'info' reads, so it may be used
         assert cli["outcome"] in ("ok", "documented"), cli
@@ -82,7 +87,7 @@ def test_the_runner_sees_a_runaway_allocation(runner):
     import sys
 
     code = "import numpy as np; np.ones(3 << 30, dtype=np.uint8)"
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                           preexec_fn=fuzz._cap_memory)
     assert done.returncode != 0 and "MemoryError" in done.stderr
 

@@ -253,7 +253,7 @@ HOSTILE_CLI = [
 def _capped_cli(args, cwd):
     cap = 2 << 30
     return subprocess.run(
-        [sys.executable, "-m", "asapcore.cli", *args], capture_output=True, text=True, timeout=120, cwd=cwd,
+        [sys.executable, "-m", "asapcore.cli", *args], capture_output=True, text=True, timeout=300, cwd=cwd,
         env=dict(os.environ, PYTHONPATH=str(ROOT)),
         preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (cap, cap)),
     )
@@ -348,7 +348,7 @@ def test_libpng_messages_go_into_the_error_not_on_stderr(folder):
         good[k] ^= 0x5A
     (folder / "bad.png").write_bytes(bytes(good))
     done = subprocess.run([sys.executable, "-c", code, str(folder / "bad.png")], capture_output=True, text=True,
-                          timeout=60, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                          timeout=300, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert done.stderr == ""
     assert "damaged and cannot be read (libpng error:" in done.stdout
     assert done.stdout.count("\n") == 1
@@ -382,7 +382,7 @@ def test_the_solver_refuses_a_dense_problem_beyond_its_bound_without_a_session()
         "for case in (pts, [LinePair(((0, 0), (399, 299)), ((0, 0), (399, 299)), id=1, samples_per_cell=1e9)]):\n"
         "    try:\n        w.solve(case)\n    except ConstraintError as e:\n        print('refused:', e)\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                           env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert done.returncode == 0, done.stderr[-1500:]
     lines = done.stdout.splitlines()

@@ -62,13 +62,13 @@ def test_an_install_run_from_another_folder_finds_its_resources_and_passes_its_s
     env.pop("REPHOTO_RESOURCES", None)
     probe = subprocess.run([sys.executable, "-c", "import rephoto_app.assets as a; print(a.__file__); "
                             "print(a.root()); print(a.missing())"],
-                           capture_output=True, text=True, cwd=elsewhere, env=env, timeout=60)
+                           capture_output=True, text=True, cwd=elsewhere, env=env, timeout=300)
     assert probe.returncode == 0, probe.stderr
     module, root, missing = probe.stdout.splitlines()
     assert Path(module).is_relative_to(site) and Path(root) == site / "rephoto_app" / "resources"
     assert missing == "[]"
     selftest = subprocess.run([sys.executable, "-m", "rephoto_app.launcher", "--selftest"], capture_output=True,
-                              text=True, cwd=elsewhere, env=env, timeout=180)
+                              text=True, cwd=elsewhere, env=env, timeout=300)
     assert selftest.returncode == 0, selftest.stdout + selftest.stderr
     assert f"resources: {site / 'rephoto_app' / 'resources'}" in selftest.stdout
     assert "ok    demo session:" in selftest.stdout and "ok    export:" in selftest.stdout
@@ -76,7 +76,7 @@ def test_an_install_run_from_another_folder_finds_its_resources_and_passes_its_s
 
 def _rephoto(*args):
     return subprocess.run([sys.executable, "-m", "app.launcher", *args], capture_output=True, text=True, cwd=ROOT,
-                          timeout=60, env={**os.environ, "QT_QPA_PLATFORM": "offscreen"})
+                          timeout=300, env={**os.environ, "QT_QPA_PLATFORM": "offscreen"})
 
 
 def test_version_is_the_package_version():

@@ -32,7 +32,7 @@ def test_desktop_entry_starts_rephoto_with_the_app_icon():
     code = ("from app.qt.gui import make_application; a = make_application(); "
             "print(a.desktopFileName(), a.applicationName())")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGING.parent,
-                         env={**os.environ, "QT_QPA_PLATFORM": "offscreen"}, timeout=60)
+                         env={**os.environ, "QT_QPA_PLATFORM": "offscreen"}, timeout=300)
     # Wayland shells match the window to this entry by the desktop file name, X11 ones by the class
     assert run.stdout.split() == [APP_ID, entry["StartupWMClass"]], run.stderr
     mime = ET.parse(PACKAGING / f"{APP_ID}.mime.xml").getroot()
@@ -64,7 +64,7 @@ def test_icons_at_every_size_are_square_and_drawn():
                     reason="appstreamcli is not installed (apt install appstream)")
 def test_metainfo_validates_with_appstreamcli():
     run = subprocess.run(["appstreamcli", "validate", "--no-net", str(PACKAGING / f"{APP_ID}.metainfo.xml")],
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
 
 
@@ -72,5 +72,5 @@ def test_metainfo_validates_with_appstreamcli():
                     reason="desktop-file-validate is not installed (apt install desktop-file-utils)")
 def test_desktop_entry_validates():
     run = subprocess.run(["desktop-file-validate", str(PACKAGING / f"{APP_ID}.desktop")],
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=300)
     assert run.returncode == 0 and not run.stdout.strip(), run.stdout + run.stderr

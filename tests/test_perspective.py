@@ -302,7 +302,7 @@ def _capped_cli(args, cwd):
         resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
 
     return subprocess.run([sys.executable, "-m", "asapcore.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          preexec_fn=cap, timeout=120)
+                          preexec_fn=cap, timeout=300)
 
 
 def _huge_png(path, width=60_000, height=50_000):

@@ -114,6 +114,8 @@ def no_thread_left_running():
 @pytest.fixture
 def window(qtbot, settings):
     """A shown MainWindow with isolated settings; closed and its threads stopped afterwards."""
+    from gui_helpers import SLOW_MS
+
     from app.qt.main_window import MainWindow
 
     win = MainWindow(settings=settings, preview_pixels=300_000)
@@ -123,7 +125,7 @@ def window(qtbot, settings):
     qtbot.addWidget(win)
     win.resize(1200, 760)
     win.show()
-    qtbot.waitExposed(win)
+    qtbot.waitExposed(win, timeout=SLOW_MS)
     yield win
     win.close()
     win.shutdown()

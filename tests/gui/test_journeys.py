@@ -218,7 +218,7 @@ def test_journey_pan_and_zoom_change_what_the_screen_shows(qtbot, window, photos
     assert change(shots[0], shots[-1]) < 2  # Fit shows the whole photo again (up to resampling)
 
 
-def test_every_menu_and_toolbar_action_once(qtbot, window, photos, tmp_path, monkeypatch):
+def test_every_menu_and_toolbar_action_once(qtbot, window, photos, tmp_path, monkeypatch, request):
     """With a session open, every enabled action of every menu and toolbar is triggered once;
     any exception anywhere (slots included) fails the test.  Dialogs that open are dismissed."""
     from gui_helpers import open_new_session
@@ -247,8 +247,13 @@ def test_every_menu_and_toolbar_action_once(qtbot, window, photos, tmp_path, mon
 
     ours()
     dismissed = []
+    # the dismisser ends with this test: left polling, it would close a later test's dialogs
+    dismissing = [True]
+    request.addfinalizer(lambda: dismissing.clear())
 
     def dismiss():
+        if not dismissing:
+            return
         dlg = QApplication.activeModalWidget()
         if dlg is not None and dlg.isVisible():
             dismissed.append(dlg.windowTitle())

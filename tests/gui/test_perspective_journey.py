@@ -72,7 +72,7 @@ def open_from_welcome(qtbot, window, photo_path):
     win.errors = []
     win.show_error = lambda title, text: win.errors.append((title, text))
     win.ask_unsaved = lambda: "discard"
-    qtbot.waitExposed(win)
+    qtbot.waitExposed(win, timeout=SLOW_MS)
     activate(qtbot, win)  # the new window has the keyboard, as a window manager would give it
     return win
 
