@@ -14,7 +14,7 @@ import pytest
 from asapcore import methods
 from asapcore.io import session as sessions
 from asapcore.io.photos import image_size
-from asapcore.methods.transform import EXPORT_BOUND_NEAR_END_PX, EXPORT_BOUND_PX, NEAR_END_SPACINGS
+from asapcore.methods.lattice import EXPORT_BOUND_NEAR_END_PX, EXPORT_BOUND_PX, NEAR_END_SPACINGS
 from asapcore.rendering.render import render
 
 LATTICE_METHODS = ("mls-affine", "mls-rigid", "apap")  # similarity lies between the two MLS kinds

@@ -313,7 +313,7 @@ def test_render_of_each_kind_of_transform_matches_its_inverse():
         # inside the outermost pixel centres (the render replicates the edge pixels beyond)
         ok &= np.all((back >= 0.5) & (back <= [SIZE[0] - 1.5, SIZE[1] - 1.5]), axis=1)
         if name.startswith("mls"):  # a lattice, re-solved where rough: within its stated bound of the map
-            from asapcore.methods.transform import EXPORT_BOUND_NEAR_END_PX
+            from asapcore.methods.lattice import EXPORT_BOUND_NEAR_END_PX
 
             assert np.linalg.norm(t(got[ok].astype(float)) - q[ok], axis=1).max() <= EXPORT_BOUND_NEAR_END_PX
             continue
