@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from asapcore import Grid, Warper
+from asapcore.io.session import warper_key
 from asapcore.perspective import correct as P
 from asapcore.rendering.framing import Framing, PixelRect, border_outline, fit_rect, output_rect
 from asapcore.rendering.render import render
@@ -97,9 +98,10 @@ class PerspectiveSolver:
         self._key = None
 
     def warper(self, req: PerspectiveRequest) -> Warper:
-        key = (tuple(req.size), req.alpha, req.beta, req.cells, req.border, req.samples_per_cell)
+        grid = Grid.for_image(req.size[0], req.size[1], cells=req.cells)
+        key = warper_key(grid, req)  # the one reuse rule (asapcore.io.session)
         if self._warper is None or self._key != key:
-            grid = Grid.for_image(req.size[0], req.size[1], cells=req.cells)
+            self._warper = None
             self._warper = Warper(grid, req.alpha, req.beta, border=req.border, samples_per_cell=req.samples_per_cell)
             self._key = key
         return self._warper

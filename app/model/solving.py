@@ -19,6 +19,7 @@ import numpy as np
 
 from asapcore import Grid, Warp, Warper, methods
 from asapcore.errors import RephotoError
+from asapcore.io.session import warper_key
 from asapcore.methods.for_session import registry_call
 from asapcore.methods.transform import ScaledTransform
 
@@ -124,11 +125,6 @@ class SolveResult:
         return int(len(self.warp.folded_cells)) if self.warp is not None else 0
 
 
-def warper_key(session, moving_size) -> tuple:
-    m = session.method
-    return (tuple(moving_size), int(m.cells), float(m.alpha), float(m.beta), str(m.border), float(m.samples_per_cell))
-
-
 def uses_engine(method) -> bool:
     """True for the engine's own quad-grid presets with no method parameters: solved by the kept
     Warper (its incremental drag path); every other method goes through the registry."""
@@ -163,41 +159,80 @@ def to_premultiplied_bgra(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return bgra
 
 
+def prepared_key(session, moving_size) -> tuple:
+    """When the solver's prepared method can be reused: the core's :func:`warper_key` for the
+    engine's own presets (one rule, shared with :meth:`Session.warper`), the registry name and
+    parameters for the other methods."""
+    m = session.method
+    if uses_engine(m):
+        return ("engine", warper_key(Grid.for_image(*moving_size, cells=m.cells), m))
+    name, params = registry_call(m)
+    return ("registry", tuple(moving_size), name, tuple(sorted(params.items())))
+
+
+@dataclass(frozen=True, eq=False)
+class _Shown:
+    """The last request solved and rendered, kept to answer a release that settles the same state."""
+
+    request: SolveRequest
+    warp: Any
+    overlay: np.ndarray | None
+    overlay_scale: float
+
+
+def _same_state(a: SolveRequest, b: SolveRequest) -> bool:
+    """True when ``b`` asks for the very solve and picture ``a`` got (only ``settled`` may differ)."""
+    return (a.session == b.session and a.moving_size == b.moving_size and a.reference_size == b.reference_size
+            and a.moving_display is b.moving_display and a.moving_factor == b.moving_factor
+            and a.preview_pixels == b.preview_pixels)
+
+
 class Solver:
-    """Solves requests with a kept Warper and renders the preview overlay.  Not thread-safe."""
+    """Solves requests with a kept Warper and renders the preview overlay.  Not thread-safe.
+
+    Attributes
+    ----------
+    rebuilds : how often the method was prepared anew (a factorisation, for the engine).
+    solves, renders : how many solves and preview renders were run; a release that settles the
+        state of the last solved drag frame adds none (issue 9), except ``auto``'s settled choice.
+    """
 
     def __init__(self):
-        self._warper: Warper | None = None
+        self._warper: Any = None
         self._key: tuple | None = None
         self.rebuilds = 0
+        self.solves = 0
+        self.renders = 0
+        self._shown: _Shown | None = None
         #: ``auto``'s candidate chosen at the last settled edit, kept during a drag (choosing
         #: costs 0.1-0.9 s, a drag frame must not)
         self.auto_choice: int | None = None
 
     def solve(self, session, moving_size, settled: bool = True) -> tuple[Any, bool]:
         """The session's warp (a Warp, or a transform of asapcore.methods) and whether the
-        method had to be prepared anew.  ``settled``: not in a drag (``auto`` chooses anew)."""
+        method had to be prepared anew.  ``settled``: not in a drag (``auto`` chooses anew).
+
+        The grid comes from ``moving_size`` (the snapshot's): no photo header is read here.
+        """
         pairs = [*session.line_pairs, *session.point_pairs]
-        if uses_engine(session.method):
-            warper, rebuilt = self.warper_for(session, moving_size)
-            session.check_limits(warper.grid, photos=False)  # memory of the solve, before it
-            # not strict (issue 8): contradicting pairs are met in least squares and that warp is
-            # shown, never a blank one; warp.conflicts marks them in red and the status bar says so
-            return warper.solve(pairs), rebuilt
-        name, params = registry_call(session.method)
-        key = ("registry", tuple(moving_size), name, tuple(sorted(params.items())))
+        key = prepared_key(session, moving_size)
         rebuilt = key != self._key
         if rebuilt:
             self._warper, self._key = None, None
-            self._warper = methods.prepare(name, moving_size, **params)
+            if key[0] == "engine":
+                self._warper = session.warper(grid=key[1][0])
+            else:
+                self._warper = methods.prepare(key[2], moving_size, **dict(key[3]))
             self._key = key
             self.rebuilds += 1
             self.auto_choice = None
+        self.solves += 1
         grid = getattr(self._warper, "grid", None)
         if grid is not None:
-            session.check_limits(grid, photos=False)
-        # as the engine's path: a least-squares warp with warp.conflicts naming the pairs
-        if name != "auto":
+            session.check_limits(grid, photos=False)  # memory of the solve, before it
+        # not strict (issue 8): contradicting pairs are met in least squares and that warp is
+        # shown, never a blank one; warp.conflicts marks them in red and the status bar says so
+        if key[0] == "engine" or key[2] != "auto":
             return self._warper.solve(pairs), rebuilt
         keep = not settled and self.auto_choice is not None
         warp = self._warper.solve(pairs, choice=self.auto_choice if keep else None)
@@ -205,19 +240,44 @@ class Solver:
         return warp, rebuilt
 
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
-        key = warper_key(session, moving_size)
+        """The kept engine Warper for ``session`` (prepared anew when its key changed)."""
+        key = prepared_key(session, moving_size)
         if key != self._key:
-            self._warper = None
-            self._key = None
-            self._warper = session.warper()  # the session knows its grid (from the photo's header)
+            self._warper, self._key = None, None
+            self._warper = session.warper(grid=key[1][0])
             self._key = key
             self.rebuilds += 1
             return self._warper, True
         return self._warper, False
 
+    def _settle(self, request: SolveRequest, base: dict) -> SolveResult | None:
+        """A settled request for the state the last drag frame already solved and drew: the same
+        warp and picture (``auto`` makes its settled choice; only a different choice is drawn)."""
+        shown = self._shown
+        if not request.settled or shown is None or not _same_state(shown.request, request):
+            return None
+        warp = shown.warp
+        solve_ms = 0.0
+        t0 = time.perf_counter()
+        if request.session.method.name == "auto" and not shown.request.settled:
+            try:
+                warp, _ = self.solve(request.session, request.moving_size, settled=True)
+            except Exception:
+                return None  # the full path reports it
+            solve_ms = (time.perf_counter() - t0) * 1e3
+            if getattr(warp, "info", {}).get("auto", {}).get("index") != \
+                    getattr(shown.warp, "info", {}).get("auto", {}).get("index"):
+                return None  # another candidate: solve and draw it in full
+        return SolveResult(**base, warp=warp, overlay=shown.overlay, overlay_scale=shown.overlay_scale,
+                           solve_ms=solve_ms, finished_at=time.perf_counter())
+
     def run(self, request: SolveRequest, skipped: int = 0, cancel: Callable[[], bool] | None = None) -> SolveResult:
         base = dict(request_id=request.request_id, generation=request.generation, session=request.session,
                     skipped=skipped, submitted_at=request.submitted_at)
+        settled = self._settle(request, base)
+        if settled is not None:
+            self._shown = _Shown(request, settled.warp, settled.overlay, settled.overlay_scale)
+            return settled
         session = request.session
         t0, c0 = time.perf_counter(), time.thread_time()
         try:
@@ -240,6 +300,7 @@ class Solver:
             rw, rh = request.reference_size
             scale = preview_scale(rw, rh, request.preview_pixels)
             out_shape = (max(1, round(rh * scale)), max(1, round(rw * scale)))
+            self.renders += 1
             try:
                 image, mask = core.render(request.moving_display, scaled_warp(warp, request.moving_factor),
                                           out_shape, quality="preview", scale=scale, cancel=cancel)
@@ -259,6 +320,7 @@ class Solver:
                 else:
                     overlay = to_premultiplied_bgra(image, mask)
         t2, c2 = time.perf_counter(), time.thread_time()
+        self._shown = _Shown(request, warp, overlay, scale) if overlay is not None else None
         return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=scale, solve_ms=(t1 - t0) * 1e3,
                            render_ms=(t2 - t1) * 1e3 if request.moving_display is not None else math.nan,
                            cpu_ms=((c1 - c0) * 1e3, (c2 - c1) * 1e3),

@@ -109,6 +109,7 @@ __all__ = [
     "save",
     "to_dict",
     "from_dict",
+    "warper_key",
 ]
 
 FORMAT = "rephoto-session"
@@ -384,6 +385,16 @@ def _absolute(path: os.PathLike | str, where: str) -> Path:
     return Path(os.path.abspath(text))
 
 
+def warper_key(grid: Grid, params: Any) -> tuple:
+    """What a factored Warper depends on, and so when one can be reused: the one rule for it.
+
+    ``params`` is a :class:`Method` (what a session asks for) or a :class:`Warper` (what one was
+    built with): both carry ``alpha``, ``beta``, ``border`` and ``samples_per_cell``.  The pairs
+    are not in it: they change on every edit and the Warper solves each set anew.
+    """
+    return (grid, float(params.alpha), float(params.beta), str(params.border), float(params.samples_per_cell))
+
+
 @dataclass(frozen=True)
 class Session:
     """One re-photography job, as a value: change it by making modified copies.
@@ -572,21 +583,16 @@ class Session:
             limits.check_coordinates(self._where(False), sizes)
         limits.check_load(self._where(), grid, self.method.samples_per_cell)
 
-    def warper(self, reuse: Warper | None = None) -> Warper:
+    def warper(self, reuse: Warper | None = None, grid: Grid | None = None) -> Warper:
         """A Warper for this session's grid and method: ``reuse`` if it fits, else a new one.
 
         Building a Warper factors the energy (the slow part); keep the one returned and pass it
-        back as ``reuse`` while only pairs change.
+        back as ``reuse`` while only pairs change.  ``grid``: the grid over the moving photo when
+        the caller knows its size (no header read), else :meth:`grid`.
         """
-        grid = self.grid()
+        grid = self.grid() if grid is None else grid
         m = self.method
-        if reuse is not None and (
-            reuse.grid == grid
-            and reuse.alpha == m.alpha
-            and reuse.beta == m.beta
-            and reuse.border == m.border
-            and reuse.samples_per_cell == m.samples_per_cell
-        ):
+        if reuse is not None and warper_key(reuse.grid, reuse) == warper_key(grid, m):
             return reuse
         if len(np.unique(fixed_dofs(grid, m.border))) >= 2 * grid.n_vertices:
             raise _problem("method.cells", f"with {grid.nx} x {grid.ny} cells and the {m.border} border no grid "
