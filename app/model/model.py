@@ -18,7 +18,7 @@ __all__ = ["Selection", "LoadedPhoto", "SessionModel", "ViewOptions", "COMPARISO
 
 # "normalised" (luminance-normalised difference) and "edges" stay readable between a black-and-white
 # vintage print and a colour modern photo, where a plain difference shows mostly the tone gap
-COMPARISON_MODES = ("blend", "swipe", "difference", "flicker", "checkerboard", "normalised", "edges")
+COMPARISON_MODES = ("blend", "swipe", "difference", "flicker", "checker", "normalised", "edges")
 
 
 @dataclass(frozen=True)
@@ -207,7 +207,7 @@ class ViewOptions:
         "opacity": 0.5,  # overlay opacity in blend mode
         "swipe": 0.5,  # divider position, fraction of the reference width
         "flicker_hz": 2.0,
-        "checker_px": 64,  # checkerboard square side, reference pixels
+        "checker_px": 64,  # checker square side, reference pixels
         "show_mesh": False,
         "show_residuals": False,
         "show_overlay": True,

@@ -106,7 +106,9 @@ class PerspectiveSolver:
             self._key = key
         return self._warper
 
-    def run(self, req: PerspectiveRequest) -> PerspectiveResult:
+    def run(self, req: PerspectiveRequest, skipped: int = 0, cancel=None) -> PerspectiveResult:
+        """Solve and render ``req`` (``skipped`` and ``cancel`` as :class:`app.model.solving.Solver`
+        takes them, for the shared worker; unused here)."""
         result = self._run(req, req.method)
         if req.compare and req.method != "homography" and not result.error:
             result = replace(result, compare=self._run(req, "homography"))

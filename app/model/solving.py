@@ -12,7 +12,7 @@ import math
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -103,6 +103,7 @@ class SolveResult:
     submitted_at: float = 0.0
     finished_at: float = 0.0
     image: Any = None  # a QImage over ``overlay``, attached by the worker
+    reused: bool = False  # the settled answer to the state the last drag frame solved and drew
 
     @property
     def ok(self) -> bool:
@@ -178,6 +179,8 @@ class _Shown:
     warp: Any
     overlay: np.ndarray | None
     overlay_scale: float
+    solve_ms: float
+    render_ms: float
 
 
 def _same_state(a: SolveRequest, b: SolveRequest) -> bool:
@@ -257,7 +260,7 @@ class Solver:
         if not request.settled or shown is None or not _same_state(shown.request, request):
             return None
         warp = shown.warp
-        solve_ms = 0.0
+        solve_ms = shown.solve_ms  # the figures of the picture on screen
         t0 = time.perf_counter()
         if request.session.method.name == "auto" and not shown.request.settled:
             try:
@@ -269,14 +272,15 @@ class Solver:
                     getattr(shown.warp, "info", {}).get("auto", {}).get("index"):
                 return None  # another candidate: solve and draw it in full
         return SolveResult(**base, warp=warp, overlay=shown.overlay, overlay_scale=shown.overlay_scale,
-                           solve_ms=solve_ms, finished_at=time.perf_counter())
+                           solve_ms=solve_ms, render_ms=shown.render_ms, reused=True, finished_at=time.perf_counter())
 
     def run(self, request: SolveRequest, skipped: int = 0, cancel: Callable[[], bool] | None = None) -> SolveResult:
         base = dict(request_id=request.request_id, generation=request.generation, session=request.session,
                     skipped=skipped, submitted_at=request.submitted_at)
         settled = self._settle(request, base)
         if settled is not None:
-            self._shown = _Shown(request, settled.warp, settled.overlay, settled.overlay_scale)
+            assert self._shown is not None
+            self._shown = replace(self._shown, request=request, warp=settled.warp)
             return settled
         session = request.session
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -320,7 +324,8 @@ class Solver:
                 else:
                     overlay = to_premultiplied_bgra(image, mask)
         t2, c2 = time.perf_counter(), time.thread_time()
-        self._shown = _Shown(request, warp, overlay, scale) if overlay is not None else None
+        self._shown = None if overlay is None else _Shown(
+            request, warp, overlay, scale, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
         return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=scale, solve_ms=(t1 - t0) * 1e3,
                            render_ms=(t2 - t1) * 1e3 if request.moving_display is not None else math.nan,
                            cpu_ms=((c1 - c0) * 1e3, (c2 - c1) * 1e3),

@@ -148,7 +148,7 @@ class OverlayItem(_ModelItem):
             picture = self._derived(result, mode)
             if picture is not None:
                 painter.drawImage(target, picture, source)
-        elif mode == "checkerboard":
+        elif mode == "checker":
             side = self.view.checker_side()
             exposed = option.exposedRect if option is not None else target
             area = exposed.intersected(target)

@@ -101,8 +101,8 @@ def new_perspective(main, parent=None, photo: str | None = None):
     except Exception as exc:
         asker.show_error("Cannot open the photo", f"{photo} could not be read:\n\n{exc}")
         return None
-    if main is not None and hasattr(main, "_remember_folder"):
-        main._remember_folder(photo)
+    if main is not None and hasattr(main, "remember_folder"):
+        main.remember_folder(photo)
     return open_window(main, P.new_session(os.path.abspath(photo)), None)
 
 

@@ -73,14 +73,16 @@ class SolverWorker(QThread):
     #: (request_id, generation, {pair id: asapcore.rendering.agreement.Agreement}), after a settled solve
     agreement_ready = Signal(object)
 
-    def __init__(self, parent=None):
+    def __init__(self, parent=None, solver=None, name: str = "rephoto-solver"):
         super().__init__(parent)
-        self.setObjectName("rephoto-solver")
+        self.setObjectName(name)
         self._cond = threading.Condition()
         self._pending: SolveRequest | None = None
         self._superseded = 0
         self.superseded_total = 0
-        self.solver = Solver()  # touched only by run() once the thread started
+        #: touched only by run() once the thread started; anything with ``run(request, skipped,
+        #: cancel)`` (the perspective window gives its PerspectiveSolver)
+        self.solver = solver if solver is not None else Solver()
         self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
 
     def start(self, *args) -> None:
@@ -118,7 +120,7 @@ class SolverWorker(QThread):
                 self._pending, self._superseded = None, 0
             try:
                 result = self.solver.run(request, skipped, cancel=self.isInterruptionRequested)
-                if result.overlay is not None:
+                if getattr(result, "overlay", None) is not None:
                     ov = result.overlay
                     img = QImage(ov.data, ov.shape[1], ov.shape[0], ov.strides[0], QImage.Format.Format_ARGB32_Premultiplied)
                     object.__setattr__(result, "image", img)  # the result keeps ``ov`` alive with it
@@ -147,7 +149,8 @@ class SolverWorker(QThread):
     def _measure_agreement(self, request: SolveRequest, result) -> None:
         """After a settled solve, when nothing newer waits: the per-pair edge offsets (a drag never
         waits for them: they are skipped while a drag goes on and abandoned when a request comes)."""
-        if (result.warp is None or not request.settled or request.reference_display is None
+        if (getattr(result, "warp", None) is None or not getattr(request, "settled", False)
+                or request.reference_display is None
                 or request.moving_full is None or self._newer_waiting()):
             return
         from asapcore.rendering.agreement import pair_agreements

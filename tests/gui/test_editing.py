@@ -126,8 +126,8 @@ def test_snap_to_a_nearby_endpoint_makes_a_common_vertex(qtbot, aligned):
 
 def test_ctrl_snaps_to_a_detected_line_segment(qtbot, aligned):
     win = aligned
-    qtbot.waitUntil(lambda: win._detected["moving"] is not None, timeout=10000)
-    segs = win._detected["moving"]
+    qtbot.waitUntil(lambda: win.document.detected("moving") is not None, timeout=10000)
+    segs = win.document.detected("moving")
     assert len(segs) > 5
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     x0, y0, x1, y1 = segs[int(np.argmax(lengths))]

@@ -1,6 +1,7 @@
 """Files: new / save / reopen, unsaved-changes prompt, missing photos, broken sessions, export."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import moving_point
 from gui_helpers import drag, key, line, open_new_session, wait_for_state
+from journey_helpers import menu_action
 from PIL import Image, ImageCms
 from PySide6.QtCore import Qt
 
@@ -196,23 +198,42 @@ def test_welcome_page_new_session_from_dropped_photos(qtbot, window, photos):
 
 
 def test_settings_remember_layout_folders_and_preferences(qtbot, window, photos, tmp_path, settings):
+    """Each view option has one owner (app/model/view_state.py): the comparison goes with the
+    session file, the person's habits (mesh display, ...) with the application's settings."""
     from app.qt.main_window import MainWindow
 
     open_new_session(qtbot, window, *photos)
-    window.options.mode = "difference"
-    window.act_mesh.setChecked(True)
+    menu_action(window, "View", "Comparison", "Difference").trigger()
+    menu_action(window, "View", "Deformed Mesh").trigger()
+    assert window.options.mode == "difference" and window.options.show_mesh is True
     window.ask_path = lambda *a, **k: str(tmp_path / "s.rephoto.json")
     assert window.save()
+    saved = json.loads((tmp_path / "s.rephoto.json").read_text())
+    assert saved["view"]["mode"] == "difference" and "show_mesh" not in saved["view"]
     window.close()
+    assert settings.value("prefs/mode") is None  # not a preference: it is the session's
     again = MainWindow(settings=settings)
     try:
-        assert again.options.mode == "difference"
-        assert again.options.show_mesh is True
+        assert again.options.show_mesh is True  # a preference comes back in a new window
+        assert again.options.mode == "blend"  # the comparison comes back with its session ...
         assert again.last_folder() == str(tmp_path)
         assert again.recent_sessions() == [str(tmp_path / "s.rephoto.json")]
+        menu_action(again, "File", "Open Recent", "s.rephoto.json").trigger()
+        assert again.options.mode == "difference"  # ... here
+        assert again.mode_combo.currentText() == "difference"
     finally:
         again.shutdown()
         again.deleteLater()
+
+
+def test_an_old_session_in_checkerboard_mode_opens_in_checker_mode(qtbot, window, photos, tmp_path):
+    """"checker" is the one name of that comparison (CLI, composite, GUI); old files still load."""
+    path = tmp_path / "old.rephoto.json"
+    core.save_session(core.Session.new(*photos).with_view({"mode": "checkerboard", "checker_px": 24}), path)
+    assert window.open_session(str(path))
+    assert window.options.mode == "checker" and window.options.checker_px == 24
+    assert window.mode_actions["checker"].isChecked()
+    assert window.checker_spin.value() == 24
 
 
 def test_a_photo_dropped_on_a_view_replaces_that_photo_undoably(qtbot, window, photos, tmp_path):

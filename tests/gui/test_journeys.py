@@ -270,14 +270,13 @@ def test_every_menu_and_toolbar_action_once(qtbot, window, photos, tmp_path, mon
             action.trigger()
         triggered.append(path[-1] if path != (" toolbar",) else action.text())
         qtbot.wait(20)
-        qtbot.waitUntil(lambda: not [j for j in window._jobs if j.isRunning() and j.objectName() == "rephoto-export"],
-                        timeout=60000)
+        qtbot.waitUntil(lambda: not window.jobs.running("export"), timeout=60000)
     for name in ("Close Session", "Quit"):
         menu_action(window, "File", name).trigger()
         triggered.append(name)
         qtbot.wait(50)
     window.export_relay = getattr(window, "export_relay", None)
-    qtbot.waitUntil(lambda: not [j for j in window._jobs if j.isRunning()], timeout=30000)
+    qtbot.waitUntil(lambda: not window.jobs.running(), timeout=30000)
     assert not errors, [str(e[1]) for e in errors]
     assert not window.errors, window.errors
     assert len(triggered) >= 35, triggered

@@ -117,7 +117,7 @@ def test_the_loupe_sits_beside_the_dragged_endpoint_and_shows_for_nudges(qtbot, 
 
 def test_checker_size_is_set_in_the_toolbar(qtbot, aligned):
     win = aligned
-    win.findChild(QComboBox, "mode_combo").setCurrentText("checkerboard")
+    win.findChild(QComboBox, "mode_combo").setCurrentText("checker")
     spin = win.findChild(QSpinBox, "checker_spin")
     spin.setValue(100)
     qtbot.wait(100)

@@ -59,12 +59,21 @@ def test_stale_results_are_dropped(qtbot, window, photos):
     good = window.model.good_result
     from dataclasses import replace
 
+    from PySide6.QtCore import QCoreApplication
+
+    # through the worker's own signal (queued to the GUI thread, as the worker's results come)
     older = replace(good, request_id=good.request_id - 1)
-    window._on_worker_result(older)
+    window.worker.result_ready.emit(older)
+    QCoreApplication.processEvents()  # delivers the queued call posted just now
     assert window.model.good_result is good
     other_session = replace(good, request_id=good.request_id + 50, generation=good.generation - 1)
-    window._on_worker_result(other_session)
+    window.worker.result_ready.emit(other_session)
+    QCoreApplication.processEvents()
     assert window.model.good_result is good
+    newer = replace(good, request_id=good.request_id + 50)  # the rule lets a newer one through
+    window.worker.result_ready.emit(newer)
+    QCoreApplication.processEvents()
+    assert window.model.good_result is newer
 
 
 def test_the_warper_is_rebuilt_only_when_grid_or_energy_change(photos):
