@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from app.model import edits
 from asapcore import Grid, LinePair, Warper
 from asapcore.io.session import FORMAT_VERSION, SessionError, load, save
 from asapcore.perspective import correct as P
@@ -228,8 +229,8 @@ def test_perspective_session_round_trip(tmp_path, leaning):
     photo = tmp_path / "leaning.png"
     cv2.imwrite(str(photo), leaning.photo[:, :, ::-1])
     s = P.new_session(photo)
-    s = s.with_line(LinePair(((10, 10), (12, 300)), kind="vertical", id=1))
-    s = s.with_point(P.pinned_point((5, 5), 2))
+    s = edits.put_pair(s, LinePair(((10, 10), (12, 300)), kind="vertical", id=1))
+    s = edits.put_pair(s, P.pinned_point((5, 5), 2))
     from dataclasses import replace
 
     s = replace(s, framing=Framing("crop", keep_aspect=True))
@@ -243,7 +244,7 @@ def test_perspective_session_round_trip(tmp_path, leaning):
     # relinking the one photo moves both roles
     other = tmp_path / "moved.png"
     other.write_bytes(photo.read_bytes())
-    assert s.with_images(moving=other).reference_path == other
+    assert edits.relink(s, "moving", other).reference_path == other
 
 
 def test_version_1_files_are_rephoto_sessions(tmp_path):

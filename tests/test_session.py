@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.model import edits
 from asapcore import Grid, LinePair, PointPair, Warper, preset
 from asapcore.errors import RephotoError
 from asapcore.io import photos as pio
@@ -126,7 +127,7 @@ def test_unicode_paths_round_trip_and_are_stored_as_utf8(tmp_path):
 
 def test_floats_survive_exactly(tmp_path, photos):
     x = 0.1 + 0.2  # 0.30000000000000004
-    s = Session.new(*photos).with_point(PointPair((x, 1 / 3), (2 / 3, 1e-300), id=1))
+    s = edits.put_pair(Session.new(*photos), PointPair((x, 1 / 3), (2 / 3, 1e-300), id=1))
     save(s, tmp_path / "f.rephoto")
     assert load(tmp_path / "f.rephoto").point_pairs[0].moving == (x, 1 / 3)
 
@@ -201,7 +202,7 @@ def test_missing_photos_are_reported_and_the_session_still_loads(tmp_path, photo
     s = load(tmp_path / "job.rephoto")
     assert s.missing == {"moving": photos[1]}
     assert len(s.line_pairs) == 5  # all the work is there
-    relinked = s.with_images(moving=tmp_path / "now-moved.png")
+    relinked = edits.relink(s, "moving", tmp_path / "now-moved.png")
     assert relinked.missing == {} and relinked.line_pairs == s.line_pairs
     photos[0].unlink()
     assert set(load(tmp_path / "job.rephoto").missing) == {"reference", "moving"}
@@ -237,13 +238,13 @@ def test_unknown_line_fields_follow_their_line_through_edits(tmp_path, photos):
     data = minimal_dict()
     data["lines"][0]["colour"] = "#ff0000"
     s = load(write_json(tmp_path / "a.rephoto", data))
-    moved = s.with_line(replace(s.line_pairs[0], reference=((0, 0), (20, 1))))
+    moved = edits.put_pair(s, replace(s.line_pairs[0], reference=((0, 0), (20, 1))))
     save(moved, tmp_path / "b.rephoto")
     line = json.loads((tmp_path / "b.rephoto").read_text())["lines"][0]
     assert line["colour"] == "#ff0000" and line["reference"] == [[0.0, 0.0], [20.0, 1.0]]
-    removed = s.without_line(1)
+    removed = edits.remove_pair(s, 1)
     assert 1 not in removed.extra.lines
-    readded = removed.with_line(s.line_pairs[0])  # a new line that happens to reuse the id
+    readded = edits.put_pair(removed, s.line_pairs[0])  # a new line that happens to reuse the id
     save(readded, tmp_path / "c.rephoto")
     assert "colour" not in json.loads((tmp_path / "c.rephoto").read_text())["lines"][-1]
 
@@ -483,27 +484,27 @@ def test_pairs_must_be_pairs(photos):
 
 
 def test_edit_helpers(photos):
+    """The app's one edit API (app.model.edits) on core sessions; Session has no shorthands."""
     a = LinePair(((0, 0), (5, 5)), ((0, 0), (5, 5)), id="a")
     b = LinePair(((1, 0), (5, 9)), ((1, 0), (5, 9)), id="b")
-    s = Session.new(*photos).with_line(a).with_line(b)
+    s = edits.put_pair(edits.put_pair(Session.new(*photos), a), b)
     a2 = replace(a, reference=((1, 1), (6, 6)))
-    assert s.with_line(a2).line_pairs == (a2, b)  # replaced in place
-    assert s.without_line("a").line_pairs == (b,)
-    with pytest.raises(KeyError):
-        s.without_line("zz")
+    assert edits.put_pair(s, a2).line_pairs == (a2, b)  # replaced in place
+    assert edits.remove_pair(s, "a").line_pairs == (b,)
+    assert edits.remove_pair(s, "zz") == s  # nothing of that id: nothing changes
     p = PointPair((2, 2), (3, 3), id=5)
-    s = s.with_point(p)
+    s = edits.put_pair(s, p)
     assert s.find(5) == p and s.find("b") == b and s.find("nothing") is None
-    assert s.with_point(replace(p, enabled=False)).enabled_pairs() == (a, b)
-    assert s.without_point(5).point_pairs == ()
-    assert s.with_method(beta=1e-2, cells=30).method == Method(beta=1e-2, cells=30)
-    assert dict(s.with_view({"zoom": 2}).view) == {"zoom": 2}
+    assert edits.put_pair(s, replace(p, enabled=False)).enabled_pairs() == (a, b)
+    assert edits.remove_pair(s, 5).point_pairs == ()
+    assert edits.set_method(s, beta=1e-2, cells=30).method == Method(beta=1e-2, cells=30)
+    assert dict(edits.set_view(s, {"zoom": 2}).view) == {"zoom": 2}
     assert s.pairs == (a, b, p)
 
 
 def test_sessions_are_values(photos):
     view = {"zoom": 1, "inner": {"x": 1}}
-    s = Session.new(*photos).with_view(view)
+    s = edits.set_view(Session.new(*photos), view)
     view["zoom"] = 99
     view["inner"]["x"] = 99
     assert dict(s.view) == {"zoom": 1, "inner": {"x": 1}}  # copied, not shared
@@ -601,12 +602,12 @@ def test_values_json_cannot_store_are_refused_before_writing(tmp_path, photos, s
     path, before = saved
     for view in ({"when": {1, 2}}, {"zoom": float("nan")}):
         with pytest.raises(SessionError, match="JSON cannot store"):
-            save(Session.new(*photos).with_view(view), path)
+            save(edits.set_view(Session.new(*photos), view), path)
     assert path.read_bytes() == before and leftovers(tmp_path) == []
 
 
 def test_ids_json_cannot_store_are_refused(tmp_path, photos):
-    s = Session.new(*photos).with_line(LinePair(((0, 0), (5, 5)), ((0, 0), (5, 5)), id=(1, 2)))
+    s = edits.put_pair(Session.new(*photos), LinePair(((0, 0), (5, 5)), ((0, 0), (5, 5)), id=(1, 2)))
     with pytest.raises(SessionError) as info:
         save(s, tmp_path / "t.rephoto")
     assert info.value.json_path == "lines[0].id"
@@ -645,7 +646,7 @@ def test_grid_uses_the_header_only(tmp_path, photos, monkeypatch):
         raise AssertionError("decoded a photo")
 
     monkeypatch.setattr(pio.cv2, "imdecode", boom)
-    s = Session.new(*photos).with_method(cells=20)
+    s = edits.set_method(Session.new(*photos), cells=20)
     assert s.grid() == Grid.for_image(80, 60, cells=20)
 
 
@@ -661,8 +662,8 @@ def test_warper_is_reused_only_when_it_fits(photos):
     w = s.warper()
     assert (w.alpha, w.beta, w.border, w.samples_per_cell) == (1.0, 1e-3, "free", 1.0)
     assert s.warper(reuse=w) is w
-    for changed in (s.with_method(beta=1e-2), s.with_method(cells=30), s.with_method(border="fixed"),
-                    s.with_method(samples_per_cell=2.0), s.with_images(moving=photos[0])):
+    for changed in (edits.set_method(s, beta=1e-2), edits.set_method(s, cells=30), edits.set_method(s, border="fixed"),
+                    edits.set_method(s, samples_per_cell=2.0), edits.relink(s, "moving", photos[0])):
         other = changed.warper(reuse=w)
         assert other is not w
         assert other.grid == changed.grid() and other.beta == changed.method.beta
@@ -681,11 +682,11 @@ def test_solve_on_a_real_pair_meets_every_pair(tmp_path):
     s = Session.new(DOGMAN / "1.ppm", DOGMAN / "2.ppm")
     segments = [((100, 80), (600, 90)), ((120, 450), (650, 430)), ((80, 100), (90, 480)), ((700, 60), (710, 500))]
     for k, (a, b) in enumerate(segments):
-        s = s.with_line(LinePair((a, b), (ref(a), ref(b)), "flexible", id=k + 1))
-    s = s.with_line(LinePair(((300, 200), (500, 260)), (ref((300, 200)), ref((500, 260))), "linear", id="lin"))
-    s = s.with_line(LinePair(((400, 100), (402, 400)), None, "vertical", id="off", enabled=False))
+        s = edits.put_pair(s, LinePair((a, b), (ref(a), ref(b)), "flexible", id=k + 1))
+    s = edits.put_pair(s, LinePair(((300, 200), (500, 260)), (ref((300, 200)), ref((500, 260))), "linear", id="lin"))
+    s = edits.put_pair(s, LinePair(((400, 100), (402, 400)), None, "vertical", id="off", enabled=False))
     for k, p in enumerate([(200, 200), (600, 350), (400, 300)]):
-        s = s.with_point(PointPair(p, ref(p), id=f"p{k}"))
+        s = edits.put_pair(s, PointPair(p, ref(p), id=f"p{k}"))
     save(s, tmp_path / "dogman.rephoto")
     s = load(tmp_path / "dogman.rephoto")
 
@@ -714,7 +715,7 @@ def test_on_line_kind_round_trips(tmp_path):
     src = Path(__file__).resolve().parents[1] / "resources" / "demo" / "demo.rephoto.json"
     s = load(src)
     first = s.line_pairs[0]
-    s = s.with_line(LinePair(first.moving, first.reference, kind="on-line", id=first.id))
+    s = edits.put_pair(s, LinePair(first.moving, first.reference, kind="on-line", id=first.id))
     out = tmp_path / "s.rephoto.json"
     save(s, out)
     again = load(out)

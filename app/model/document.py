@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from . import core
+from . import core, edits
 from .events import EmitterGroup
 from .model import SessionModel
 from .photos import detect_segments, load_photo
@@ -95,8 +95,7 @@ class Document:
 
     def relinked(self, side: str, path: str):
         """The session with photo ``side`` at ``path`` (the caller commits it as an edit)."""
-        field = "reference_path" if side == "reference" else "moving_path"
-        return replace(self.model.session, **{field: os.path.abspath(path)})
+        return edits.relink(self.model.session, side, path)
 
     # --- photos ----------------------------------------------------------------------------
     def detected(self, side: str) -> np.ndarray | None:

@@ -1,5 +1,8 @@
 """Pure edits of a session value: each function takes a Session and returns a new one (no Qt).
 
+This is the one edit API of the app (issue 9): the core's ``Session`` is a plain frozen value
+changed with ``dataclasses.replace``, and has no shorthands of its own that could drift from these.
+
 A *side* is ``"moving"`` (the modern photo) or ``"reference"`` (the vintage photo).  A *part* of
 a pair on one side is an endpoint index (0 or 1) of a line pair, 0 for a point pair, or None
 for the whole segment.
@@ -7,6 +10,7 @@ for the whole segment.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterable
 from dataclasses import replace
 
@@ -26,6 +30,9 @@ __all__ = [
     "add_pair",
     "remove_pair",
     "replace_pair",
+    "put_pair",
+    "relink",
+    "set_view",
     "pair_points",
     "with_points",
     "move_parts",
@@ -83,6 +90,23 @@ def replace_pair(session, pair: Pair):
     if isinstance(pair, LinePair):
         return replace(session, line_pairs=tuple(pair if p.id == pair.id else p for p in session.line_pairs))
     return replace(session, point_pairs=tuple(pair if p.id == pair.id else p for p in session.point_pairs))
+
+
+def put_pair(session, pair: Pair):
+    """The session with ``pair`` replacing the pair of its id (in place), or added after the others."""
+    return replace_pair(session, pair) if find_pair(session, pair.id) is not None else add_pair(session, pair)
+
+
+def relink(session, side: str, path):
+    """The session with photo ``side`` ("reference" or "moving") at ``path`` (made absolute); in
+    a perspective session both roles are the one photo."""
+    field = "reference_path" if side == "reference" else "moving_path"
+    return replace(session, **{field: os.path.abspath(path)})
+
+
+def set_view(session, view):
+    """The session with another ``view`` (what the views showed when it was saved)."""
+    return replace(session, view=view)
 
 
 def pair_points(pair: Pair, side: str) -> list[Point] | None:

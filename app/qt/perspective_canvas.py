@@ -22,6 +22,8 @@ from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from asapcore import PointPair
 
+from ..model import edits
+
 __all__ = ["PerspectiveCanvas", "KIND_COLOURS", "TOOLS"]
 
 TOOLS = ("select", "vertical", "horizontal", "angle", "move", "pin")
@@ -358,14 +360,14 @@ def _moved(state, kind, pid, part, xy):
     xy = (float(xy[0]), float(xy[1]))
     if kind == "point":
         pt = next(p for p in s.point_pairs if p.id == pid)
-        return replace(state, session=s.with_point(PointPair(xy, xy, id=pid, enabled=pt.enabled)))
+        return replace(state, session=edits.put_pair(s, PointPair(xy, xy, id=pid, enabled=pt.enabled)))
     line = next(p for p in s.line_pairs if p.id == pid)
     if line.kind in ("flexible", "linear"):
         ends = list(line.reference)
         ends[part] = xy
-        return replace(state, session=s.with_line(replace(line, reference=tuple(ends))))
+        return replace(state, session=edits.put_pair(s, replace(line, reference=tuple(ends))))
     ends = list(line.moving)
     ends[part] = xy
     if math.hypot(ends[1][0] - ends[0][0], ends[1][1] - ends[0][1]) < 1.0:
         return state  # a direction line cannot shrink to a point
-    return replace(state, session=s.with_line(replace(line, moving=tuple(ends))))
+    return replace(state, session=edits.put_pair(s, replace(line, moving=tuple(ends))))

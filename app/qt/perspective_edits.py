@@ -13,6 +13,7 @@ from asapcore.perspective import correct as P
 from asapcore.perspective.linefind import Suggestion, propose
 from asapcore.rendering.framing import Framing
 
+from ..model import edits
 from ..model.perspective_state import PerspectiveState
 from .perspective_panel import METHODS
 from .window_part import WindowPart
@@ -42,12 +43,12 @@ class PerspectiveEdits(WindowPart):
             line = LinePair((a, b), kind=tool, id=lid)
             text = f"Add a {tool} line"
         self.selected = ("line", lid)
-        self._edit_session(self.state.session.with_line(line), text)
+        self._edit_session(edits.put_pair(self.state.session, line), text)
 
     def add_pin(self, xy) -> None:
         pid = self._next_id()
         self.selected = ("point", pid)
-        self._edit_session(self.state.session.with_point(P.pinned_point((float(xy[0]), float(xy[1])), pid)), "Pin a point")
+        self._edit_session(edits.put_pair(self.state.session, P.pinned_point((float(xy[0]), float(xy[1])), pid)), "Pin a point")
 
     def delete_selected(self) -> None:
         if self.selected is None:
@@ -55,9 +56,9 @@ class PerspectiveEdits(WindowPart):
         kind, key = self.selected
         s = self.state.session
         if kind == "line":
-            self._edit_session(s.without_line(key), "Delete a line")
+            self._edit_session(edits.remove_pair(s, key), "Delete a line")
         elif kind == "point":
-            self._edit_session(s.without_point(key), "Delete a pin")
+            self._edit_session(edits.remove_pair(s, key), "Delete a pin")
         elif kind == "suggestion":
             self.reject_selected()
             return
@@ -68,7 +69,7 @@ class PerspectiveEdits(WindowPart):
         line = self._selected_line()
         if line is None or line.kind != "angle" or abs(line.angle - self.angle_box.value()) < 1e-9:
             return
-        self._edit_session(self.state.session.with_line(replace(line, angle=float(self.angle_box.value()))), "Change an angle")
+        self._edit_session(edits.put_pair(self.state.session, replace(line, angle=float(self.angle_box.value()))), "Change an angle")
 
     def _accept(self, indices, text: str) -> None:
         s = self.state
@@ -79,7 +80,7 @@ class PerspectiveEdits(WindowPart):
         lid = self._next_id()
         for k in indices:
             sug = s.suggestions[k]
-            session = session.with_line(LinePair(sug.segment, kind=sug.kind, id=lid))
+            session = edits.add_pair(session, LinePair(sug.segment, kind=sug.kind, id=lid))
             lid += 1
         left = [x for k, x in enumerate(s.suggestions) if k not in indices]
         self.selected = None

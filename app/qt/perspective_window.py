@@ -19,7 +19,7 @@ from PySide6.QtGui import QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import QListWidgetItem, QMainWindow, QMenu, QToolBar
 
 from .. import gcguard
-from ..model import core
+from ..model import core, edits
 from ..model.live import LiveSolve
 from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver
 from ..model.perspective_state import PerspectiveState
@@ -177,7 +177,7 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
             found = self.ask_path("open", f"Locate the photo {Path(path).name}", str(Path(path).parent),
                                   "Photos (*.png *.jpg *.jpeg *.tif *.tiff *.ppm *.pgm *.pnm)")
             if found:
-                self.state = PerspectiveState(self.state.session.with_images(moving=found), self.state.suggestions)
+                self.state = PerspectiveState(edits.relink(self.state.session, "moving", found), self.state.suggestions)
                 path = self.state.session.moving_path
         try:
             photo = core.read_image(path)

@@ -416,8 +416,9 @@ class Session:
 
     Notes
     -----
-    ``dataclasses.replace`` works; :meth:`with_line`, :meth:`without_line` and the others are
-    shorthands.  Relative paths given here are made absolute against the current folder.
+    Change it with ``dataclasses.replace``; the app's edits (``app.model.edits``: pairs added,
+    moved, removed, photos relinked) are the one edit API built on that.  Relative paths given here
+    are made absolute against the current folder.
     """
 
     reference_path: Path
@@ -478,49 +479,6 @@ class Session:
     def new(cls, reference_path: os.PathLike | str, moving_path: os.PathLike | str, method: Method | None = None):
         """A session without pairs: AAAP (beta 1e-3), 60 cells, free border."""
         return cls(reference_path, moving_path, method=method if method is not None else Method())
-
-    def with_line(self, line: LinePair) -> Session:
-        """This session with ``line`` added, or replacing the line of the same id (in place)."""
-        if any(p.id == line.id for p in self.line_pairs):
-            lines = tuple(line if p.id == line.id else p for p in self.line_pairs)
-        else:
-            lines = (*self.line_pairs, line)
-        return replace(self, line_pairs=lines)
-
-    def without_line(self, line_id) -> Session:
-        """This session without the line ``line_id`` (KeyError if there is none)."""
-        if not any(p.id == line_id for p in self.line_pairs):
-            raise KeyError(f"no line with id {line_id!r}")
-        return replace(self, line_pairs=tuple(p for p in self.line_pairs if p.id != line_id))
-
-    def with_point(self, point: PointPair) -> Session:
-        """This session with ``point`` added, or replacing the point of the same id (in place)."""
-        if any(p.id == point.id for p in self.point_pairs):
-            points = tuple(point if p.id == point.id else p for p in self.point_pairs)
-        else:
-            points = (*self.point_pairs, point)
-        return replace(self, point_pairs=points)
-
-    def without_point(self, point_id) -> Session:
-        """This session without the point ``point_id`` (KeyError if there is none)."""
-        if not any(p.id == point_id for p in self.point_pairs):
-            raise KeyError(f"no point with id {point_id!r}")
-        return replace(self, point_pairs=tuple(p for p in self.point_pairs if p.id != point_id))
-
-    def with_method(self, **changes) -> Session:
-        """This session with some method fields changed, e.g. ``with_method(beta=1e-2)``."""
-        return replace(self, method=replace(self.method, **changes))
-
-    def with_view(self, view: Mapping[str, Any]) -> Session:
-        return replace(self, view=view)
-
-    def with_images(self, reference: os.PathLike | str | None = None, moving: os.PathLike | str | None = None):
-        """This session with one or both photos relinked (e.g. after they were moved)."""
-        return replace(
-            self,
-            reference_path=self.reference_path if reference is None else reference,
-            moving_path=self.moving_path if moving is None else moving,
-        )
 
     # --- reading it ----------------------------------------------------------------------------
     @property

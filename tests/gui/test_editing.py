@@ -9,6 +9,7 @@ from PySide6.QtCore import QPointF, Qt
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QTableWidget
 
+from app.model import edits
 from asapcore import LinePair, PointPair
 
 pytestmark = pytest.mark.gui
@@ -295,7 +296,7 @@ def test_status_bar_folds_and_conflicts(qtbot, aligned):
     assert win.error_label.text() == ""
     # a pair pulled across another folds cells over: the warning shows
     s = win.model.session
-    folded = s.with_line(LinePair(moving=s.find(1).moving, reference=((440, 300), (40, 300)), id=1))
+    folded = edits.put_pair(s, LinePair(moving=s.find(1).moving, reference=((440, 300), (40, 300)), id=1))
     win.commit(s, folded, "fold")
     wait_for_state(qtbot, win)
     assert win.model.good_result.folded > 0

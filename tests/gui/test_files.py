@@ -13,7 +13,7 @@ from journey_helpers import menu_action
 from PIL import Image, ImageCms
 from PySide6.QtCore import Qt
 
-from app.model import core
+from app.model import core, edits
 from app.qt.dialogs import ExportChoice
 from asapcore import LinePair
 
@@ -72,7 +72,7 @@ def test_unsaved_changes_prompt_on_close(qtbot, window, photos, tmp_path):
 
 def test_a_missing_photo_is_relinked_and_the_pairs_kept(qtbot, window, photos, tmp_path):
     ref, mov = photos
-    session = core.Session.new(ref, mov).with_line(_pairs()[0])
+    session = edits.put_pair(core.Session.new(ref, mov), _pairs()[0])
     path = tmp_path / "moved.rephoto.json"
     core.save_session(session, path)
     hidden = str(tmp_path / "elsewhere.png")
@@ -229,7 +229,7 @@ def test_settings_remember_layout_folders_and_preferences(qtbot, window, photos,
 def test_an_old_session_in_checkerboard_mode_opens_in_checker_mode(qtbot, window, photos, tmp_path):
     """"checker" is the one name of that comparison (CLI, composite, GUI); old files still load."""
     path = tmp_path / "old.rephoto.json"
-    core.save_session(core.Session.new(*photos).with_view({"mode": "checkerboard", "checker_px": 24}), path)
+    core.save_session(edits.set_view(core.Session.new(*photos), {"mode": "checkerboard", "checker_px": 24}), path)
     assert window.open_session(str(path))
     assert window.options.mode == "checker" and window.options.checker_px == 24
     assert window.mode_actions["checker"].isChecked()

@@ -10,7 +10,7 @@ import pytest
 from conftest import moving_point
 
 from app import launcher
-from app.model import core
+from app.model import core, edits
 from app.qt.main_window import demo_session_path
 from asapcore import LinePair
 
@@ -39,7 +39,7 @@ def _session_file(photos, tmp_path):
     pairs = [LinePair(moving=(moving_point(a), moving_point(b)), reference=(a, b), id=i)
              for i, (a, b) in enumerate([((40, 60), (440, 60)), ((60, 80), (60, 306)), ((20, 345), (460, 345))], 1)]
     path = tmp_path / "shot.rephoto.json"
-    core.save_session(core.Session.new(*photos).with_line(pairs[0]).with_line(pairs[1]).with_line(pairs[2]), path)
+    core.save_session(edits.put_pair(edits.put_pair(edits.put_pair(core.Session.new(*photos), pairs[0]), pairs[1]), pairs[2]), path)
     return path
 
 

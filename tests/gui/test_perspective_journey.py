@@ -12,6 +12,7 @@ from PySide6.QtCore import QPoint, Qt
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication
 
+from app.model import edits
 from asapcore.io.photos import read_image
 from asapcore.perspective.keystone import facade, facade_lines, keystone
 from asapcore.perspective.upright import apply_homography
@@ -303,7 +304,7 @@ def test_a_moved_photo_is_asked_for_and_relinked(qtbot, window, photo_path, tmp_
     from asapcore.io.session import save
     from asapcore.perspective import correct as P
 
-    s = P.new_session(photo_path).with_line(
+    s = edits.put_pair(P.new_session(photo_path),
         __import__("asapcore").LinePair(((100, 100), (104, 300)), kind="vertical", id=1))
     session_path = tmp_path / "p.rephoto.json"
     save(s, session_path)

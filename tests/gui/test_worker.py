@@ -79,7 +79,7 @@ def test_stale_results_are_dropped(qtbot, window, photos):
 def test_the_warper_is_rebuilt_only_when_grid_or_energy_change(photos):
     ref, mov = photos
     # the engine's own path (AAAP, exact lines): new sessions default to auto, which softens them
-    session = core.Session.new(ref, mov, core.Method.from_preset("aaap")).with_line(_pairs()[0]).with_line(_pairs()[1])
+    session = edits.put_pair(edits.put_pair(core.Session.new(ref, mov, core.Method.from_preset("aaap")), _pairs()[0]), _pairs()[1])
     from PIL import Image
 
     size = Image.open(mov).size
@@ -93,7 +93,7 @@ def test_the_warper_is_rebuilt_only_when_grid_or_energy_change(photos):
         solver.run(SolveRequest(3, 0, edits.set_method(moved, **change), size, size))
     assert solver.rebuilds == 5
     bad = edits.set_method(moved, border="fixed")
-    r = solver.run(SolveRequest(4, 0, bad.with_line(LinePair(moving=((0, 0), (100, 0)), reference=((10, 10), (110, 10)),
+    r = solver.run(SolveRequest(4, 0, edits.put_pair(bad, LinePair(moving=((0, 0), (100, 0)), reference=((10, 10), (110, 10)),
                                                               id=9)), size, size))
     # a line on the fixed border asked to move: no longer an error (issue 8), the warp holds the
     # border and names the pair that misses
@@ -138,7 +138,7 @@ def test_a_shrunk_preview_source_renders_the_same_picture(photos):
     ref, mov = photos
     session = core.Session.new(ref, mov)
     for p in _pairs():
-        session = session.with_line(p)
+        session = edits.put_pair(session, p)
     warp = session.solve()
     full = load_photo(mov)
     h, w = full.display.shape[:2]
