@@ -97,7 +97,6 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
         self.live = LiveSolve(self.worker.submit)
         self.worker.result_ready.connect(self._on_worker_result, Qt.ConnectionType.QueuedConnection)
         self.worker.agreement_ready.connect(self._on_worker_agreement, Qt.ConnectionType.QueuedConnection)
-        self.worker.start()
 
         self.setWindowIcon(icon("app"))
         self._build_views()
@@ -120,6 +119,9 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
         self._show_welcome()
         self._update_title()
         self._update_actions()
+        # last: a Ctrl+C while the window is being built (a slow start under load) raises before
+        # any thread runs, so nothing is left running when the launcher exits (Qt aborts then)
+        self.worker.start()
 
     # =================================================================== building the window
     def _build_views(self) -> None:

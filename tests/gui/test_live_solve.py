@@ -116,3 +116,18 @@ def test_the_worker_reads_no_photo_header(photos, monkeypatch):
         s = replace(session, method=replace(session.method, cells=cells))
         assert solver.run(_request(k, s, ref, mov, settled=False)).ok
     assert solver.rebuilds == 2 and reads == []
+
+
+def test_a_ctrl_c_while_the_window_is_built_leaves_no_thread_running(qtbot, settings, monkeypatch):
+    """Under load the window can take seconds to build; Ctrl+C then raises inside the constructor
+    and the launcher exits: no thread may be running by then (Qt aborts the process otherwise)."""
+    import app.qt.main_window as mw
+    from app.qt.worker import running_threads
+
+    def interrupted(window):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mw, "Autosaver", interrupted)  # a late step of the construction
+    with pytest.raises(KeyboardInterrupt):
+        mw.MainWindow(settings=settings)
+    assert running_threads() == []
