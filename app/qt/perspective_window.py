@@ -125,10 +125,10 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         self.canvas = PerspectiveCanvas(self)
         self.setCentralWidget(self.canvas)
         gcguard.install()  # Qt objects are never collected on a worker thread
-        self._worker = SolverWorker(solver=PerspectiveSolver(), name="rephoto-perspective-solver")
-        self.live = LiveSolve(self._worker.submit)
-        self._worker.result_ready.connect(self._on_result, Qt.ConnectionType.QueuedConnection)
-        self._worker.start()
+        self.worker = SolverWorker(solver=PerspectiveSolver(), name="rephoto-perspective-solver")
+        self.live = LiveSolve(self.worker.submit)
+        self.worker.result_ready.connect(self._on_result, Qt.ConnectionType.QueuedConnection)
+        self.worker.start()
         self._build_actions()
         build_dock(self)
         self._build_menus()
@@ -432,8 +432,8 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
     def shutdown(self) -> None:
         self.jobs.stop_all()
         self.live.close()
-        if self._worker.isRunning():
-            self._worker.stop()
+        if self.worker.isRunning():
+            self.worker.stop()
 
     def closeEvent(self, event) -> None:
         if not self.maybe_save():

@@ -131,3 +131,23 @@ def test_a_ctrl_c_while_the_window_is_built_leaves_no_thread_running(qtbot, sett
     with pytest.raises(KeyboardInterrupt):
         mw.MainWindow(settings=settings)
     assert running_threads() == []
+
+
+def test_the_perspective_window_runs_on_the_shared_live_solve(qtbot, window, photos):
+    """One worker and one stale-result rule for both modes (issue 9)."""
+    from app.model.live import LiveSolve
+    from app.qt.perspective_entry import open_window
+    from app.qt.worker import SolverWorker
+    from asapcore.perspective import correct as P
+
+    win = open_window(window, P.new_session(photos[1]), None)
+    win.ask_unsaved = lambda: "discard"
+    assert isinstance(win.worker, SolverWorker) and isinstance(win.live, LiveSolve)
+    first = win.request_solve()
+    for _ in range(20):
+        last = win.request_solve()
+    assert last == first + 20
+    # the newest request is shown (the first segment detection may still add one of its own)
+    qtbot.waitUntil(lambda: win.shown_id == win.last_request_id >= last, timeout=20000)
+    assert win.result.request_id == win.last_request_id
+    win.close()

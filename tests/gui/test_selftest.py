@@ -33,12 +33,13 @@ def _resources_without(tmp_path, *relative):
 def test_the_window_asks_only_for_icons_the_helper_finds(qtbot, settings, monkeypatch):
     from PySide6.QtGui import QIcon
 
-    from app.qt import main_window
+    from app.qt import actions
     from app.qt.main_window import MainWindow
 
     asked = []
     real = assets.icon_path
-    monkeypatch.setattr(main_window, "icon_path", lambda name: asked.append(name) or real(name))
+    # every icon of the window comes through the declared actions' helper (app/qt/actions.py)
+    monkeypatch.setattr(actions, "icon_path", lambda name: asked.append(name) or real(name))
     win = MainWindow(settings=settings)
     qtbot.addWidget(win)
     try:
