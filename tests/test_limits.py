@@ -11,6 +11,7 @@ import os
 import resource
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -127,15 +128,22 @@ def load_text(folder, data) -> Session:
     return load(path)
 
 
-def test_sample_limit_refused_before_the_factorisation(folder):
+def test_sample_limit_refused_before_the_factorisation(folder, monkeypatch):
     data = changed("method", {"cells": 300, "samples_per_cell": 20})
     data["lines"] = [{"id": k, "kind": "linear", "moving": [[0, k], [239, 179 - k]], "reference": [[0, k], [199, 149 - k]]}
                      for k in range(5)]
     s = load_text(folder, data)
-    t0 = time.perf_counter()
+    # refused before any factorisation: one would fail the test here (a timed bound on the
+    # refusal was once the check, and a loaded machine can take seconds for anything)
+    from asapcore.solve import factor, solver
+
+    def factorised(*args, **kwargs):
+        raise AssertionError("the solver was built before the limit was checked")
+
+    monkeypatch.setattr(solver.Warper, "__init__", factorised)
+    monkeypatch.setattr(factor.SPDFactor, "__init__", factorised)
     with pytest.raises(SessionError) as info:
         s.solve()
-    assert time.perf_counter() - t0 < 2.0  # a 300-cell factorisation would take seconds
     assert info.value.json_path == "lines[0]"
     assert f"more than the {limits.MAX_SAMPLES}" in str(info.value)
 
@@ -196,11 +204,23 @@ def test_fifo_folder_device_refused_promptly(folder):
     os.mkdir(folder / "dir.png")
     os.symlink("/dev/zero", folder / "zero.png")
     for name, words in (("pipe.png", "is a pipe"), ("dir.png", "is a folder"), ("zero.png", "is a device")):
-        t0 = time.perf_counter()
         for call in (image_size, read_image):
-            with pytest.raises(PhotoError, match=words):
-                call(folder / name)
-        assert time.perf_counter() - t0 < 1.0
+            # in a thread: reading a pipe with no writer (or /dev/zero) would block the test for
+            # ever; refused from the file's type it returns at once, however loaded the machine
+            raised = []
+
+            def attempt(call=call, name=name):
+                try:
+                    call(folder / name)
+                except BaseException as exc:
+                    raised.append(exc)
+
+            t = threading.Thread(target=attempt, daemon=True)
+            t.start()
+            t.join(120)
+            assert not t.is_alive(), f"{call.__name__} blocked on {name}"
+            assert len(raised) == 1 and isinstance(raised[0], PhotoError), raised
+            assert words in str(raised[0])
 
 
 @pytest.mark.parametrize("name, words", [("pipe.png", "is a pipe"), ("dir.png", "is a folder"),
@@ -233,7 +253,7 @@ HOSTILE_CLI = [
 def _capped_cli(args, cwd):
     cap = 2 << 30
     return subprocess.run(
-        [sys.executable, "-m", "asapcore.cli", *args], capture_output=True, text=True, timeout=120, cwd=cwd,
+        [sys.executable, "-m", "asapcore.cli", *args], capture_output=True, text=True, timeout=300, cwd=cwd,
         env=dict(os.environ, PYTHONPATH=str(ROOT)),
         preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (cap, cap)),
     )
@@ -328,7 +348,7 @@ def test_libpng_messages_go_into_the_error_not_on_stderr(folder):
         good[k] ^= 0x5A
     (folder / "bad.png").write_bytes(bytes(good))
     done = subprocess.run([sys.executable, "-c", code, str(folder / "bad.png")], capture_output=True, text=True,
-                          timeout=60, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                          timeout=300, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert done.stderr == ""
     assert "damaged and cannot be read (libpng error:" in done.stdout
     assert done.stdout.count("\n") == 1
@@ -362,7 +382,7 @@ def test_the_solver_refuses_a_dense_problem_beyond_its_bound_without_a_session()
         "for case in (pts, [LinePair(((0, 0), (399, 299)), ((0, 0), (399, 299)), id=1, samples_per_cell=1e9)]):\n"
         "    try:\n        w.solve(case)\n    except ConstraintError as e:\n        print('refused:', e)\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
                           env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert done.returncode == 0, done.stderr[-1500:]
     lines = done.stdout.splitlines()
