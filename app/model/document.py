@@ -102,8 +102,9 @@ class Document:
         """Segments found in photo ``side`` ((n, 4) x0, y0, x1, y1), or None while unknown."""
         return self._detected.get(side)
 
-    def loading(self) -> bool:
-        return bool(self._loading)
+    def loading(self) -> dict[str, str]:
+        """The photos being read: ``{side: path}`` (empty when none)."""
+        return dict(self._loading)
 
     def load_photo(self, side: str, path: str) -> None:
         path = str(path)

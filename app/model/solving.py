@@ -198,6 +198,8 @@ class Solver:
     rebuilds : how often the method was prepared anew (a factorisation, for the engine).
     solves, renders : how many solves and preview renders were run; a release that settles the
         state of the last solved drag frame adds none (issue 9), except ``auto``'s settled choice.
+    reuse_settled : answer such a release from the drag frame (True); False solves and renders it
+        again, as before issue 9 (for a before/after benchmark).
     """
 
     def __init__(self):
@@ -207,6 +209,7 @@ class Solver:
         self.solves = 0
         self.renders = 0
         self._shown: _Shown | None = None
+        self.reuse_settled = True
         #: ``auto``'s candidate chosen at the last settled edit, kept during a drag (choosing
         #: costs 0.1-0.9 s, a drag frame must not)
         self.auto_choice: int | None = None
@@ -257,7 +260,7 @@ class Solver:
         """A settled request for the state the last drag frame already solved and drew: the same
         warp and picture (``auto`` makes its settled choice; only a different choice is drawn)."""
         shown = self._shown
-        if not request.settled or shown is None or not _same_state(shown.request, request):
+        if not self.reuse_settled or not request.settled or shown is None or not _same_state(shown.request, request):
             return None
         warp = shown.warp
         solve_ms = shown.solve_ms  # the figures of the picture on screen

@@ -89,7 +89,7 @@ def wait_for_state(qtbot, win, timeout=SLOW_MS):
     def done():
         r = win.model.result
         assert win.model.ready
-        assert not win._loading, f"photos still loading: {win._loading}"
+        assert not win.document.loading(), f"photos still loading: {win.document.loading()}"
         assert r is not None and r.session is win.model.session
         assert r.request_id == win.last_request_id
         assert not r.ok or win.reference_view.overlay_item.drawn_request_id == win.model.good_result.request_id

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import pytest
 from conftest import moving_point
-from gui_helpers import line, mouse, wait_for_state
+from gui_helpers import SLOW_MS, line, mouse, wait_for_state
 
 from app.model import core
 from app.model.photos import load_photo
@@ -45,7 +45,7 @@ def test_a_drag_solves_once_per_frame_at_most_and_its_release_adds_no_solve(qtbo
     for p in path[1:]:
         mouse(view, "move", p)
     assert win.model.phase == "changing"
-    qtbot.waitUntil(lambda: _answered(win), timeout=20000)  # the last frame is solved and drawn
+    qtbot.waitUntil(lambda: _answered(win), timeout=SLOW_MS)  # the last frame is solved and drawn
     frames = solver.solves - solves0
     assert 1 <= frames <= len(path) - 1  # never more solves than frames (superseded ones: fewer)
     assert solver.renders - renders0 == frames
@@ -61,7 +61,7 @@ def test_a_drag_solves_once_per_frame_at_most_and_its_release_adds_no_solve(qtbo
     assert (solver.solves, solver.renders) == (solves, renders)  # no second solve, no second render
     assert settled.warp is drawn.warp and settled.overlay is drawn.overlay
     # the settled extras still come: the edge-agreement figures of the released state
-    qtbot.waitUntil(lambda: bool(agreements), timeout=20000)
+    qtbot.waitUntil(lambda: bool(agreements), timeout=SLOW_MS)
     assert set(agreements[-1]) == {p.id for p in win.model.session.line_pairs}
     assert win.undo_stack.count() >= 1 and win.undo_stack.canUndo()
 
@@ -86,6 +86,9 @@ def test_the_solver_reuses_only_the_same_state(photos):
     # a request that is not settled (a drag frame) is always solved, even for a known state
     solver.run(_request(4, moved, ref, mov, settled=False))
     assert solver.solves == 3
+    solver.reuse_settled = False  # the loop as before issue 9 (a benchmark's "before")
+    solver.run(_request(5, moved, ref, mov, settled=True))
+    assert (solver.solves, solver.renders) == (4, 4)
 
 
 def test_auto_makes_its_settled_choice_on_release_without_a_second_render(photos):
@@ -148,6 +151,6 @@ def test_the_perspective_window_runs_on_the_shared_live_solve(qtbot, window, pho
         last = win.request_solve()
     assert last == first + 20
     # the newest request is shown (the first segment detection may still add one of its own)
-    qtbot.waitUntil(lambda: win.shown_id == win.last_request_id >= last, timeout=20000)
+    qtbot.waitUntil(lambda: win.shown_id == win.last_request_id >= last, timeout=SLOW_MS)
     assert win.result.request_id == win.last_request_id
     win.close()
