@@ -6,7 +6,7 @@ import os
 import shutil
 
 import pytest
-from gui_helpers import open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, open_new_session, wait_for_state
 from PySide6.QtCore import QMimeData, QPointF, Qt, QUrl
 from PySide6.QtGui import QDragEnterEvent, QDropEvent
 from PySide6.QtWidgets import QApplication, QWidget
@@ -43,8 +43,6 @@ def drop_on(target: QWidget, data: QMimeData) -> tuple[bool, bool]:
 
 
 def test_photos_dropped_on_the_welcome_page_open_a_session_vintage_first(qtbot, window, photos):
-    window.show()
-    qtbot.waitExposed(window)
     assert window.stack.currentWidget() is window.welcome
     assert drop_on(window.welcome, _mime(paths=photos)) == (True, True)
     wait_for_state(qtbot, window)
@@ -54,8 +52,6 @@ def test_photos_dropped_on_the_welcome_page_open_a_session_vintage_first(qtbot, 
 
 def test_a_photo_dropped_on_the_moving_view_replaces_it_and_text_changes_nothing(qtbot, window, photos, tmp_path):
     open_new_session(qtbot, window, *photos)
-    window.show()
-    qtbot.waitExposed(window)
     view = window.moving_view
     dropped = []
     view.filesDropped.connect(dropped.append)
@@ -66,7 +62,7 @@ def test_a_photo_dropped_on_the_moving_view_replaces_it_and_text_changes_nothing
     shutil.copy(photos[1], copy)
     assert drop_on(view.viewport(), _mime(paths=[copy])) == (True, True)
     assert dropped == [[copy]]
-    qtbot.waitUntil(lambda: str(window.model.session.moving_path) == copy, timeout=15000)
+    qtbot.waitUntil(lambda: str(window.model.session.moving_path) == copy, timeout=SLOW_MS)
     wait_for_state(qtbot, window)
     assert window.model.photos["moving"].path == copy
     assert str(window.model.session.reference_path) == os.path.abspath(photos[0])
