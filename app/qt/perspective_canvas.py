@@ -13,14 +13,23 @@ on release the edit is committed once, as one undo step.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import replace
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QBrush, QColor, QImage, QPainter, QPainterPath, QPen
+from PySide6.QtGui import QBrush, QColor, QImage, QKeyEvent, QMouseEvent, QPainter, QPainterPath, QPaintEvent, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from asapcore import PointPair
+from asapcore.io.session import Session
+
+from ..model.perspective_live import PerspectiveResult
+from .canvas.drawing import array_to_qimage
+
+if TYPE_CHECKING:
+    from .perspective_window import PerspectiveState, PerspectiveWindow
 
 __all__ = ["PerspectiveCanvas", "KIND_COLOURS", "TOOLS"]
 
@@ -36,15 +45,10 @@ KIND_COLOURS = {
 }
 HANDLE_PX = 9.0
 MARGIN = 12
-
-
-def _qimage(arr: np.ndarray) -> QImage:
-    arr = np.ascontiguousarray(arr)
-    h, w = arr.shape[:2]
-    fmt = QImage.Format.Format_RGBA8888 if arr.shape[2] == 4 else QImage.Format.Format_RGB888
-    img = QImage(arr.data, w, h, arr.strides[0], fmt)
-    img._keep = arr  # the QImage shares the buffer: keep it alive with it
-    return img
+#: a draggable handle: ("line" or "point", constraint id, end index, (x, y) in photo pixels)
+Handle = tuple[str, object, int, tuple[float, float]]
+#: what a press hits: ("handle", kind, id, part) or ("body", "line" or "suggestion", id or index, None)
+Hit = tuple[str, str, object, int | None]
 
 
 class _Pane:
@@ -70,7 +74,7 @@ class PerspectiveCanvas(QWidget):
 
     toolChanged = Signal(str)
 
-    def __init__(self, window, parent=None):
+    def __init__(self, window: PerspectiveWindow, parent: QWidget | None = None):
         super().__init__(parent)
         self.setObjectName("perspective_canvas")
         self.window_ = window
@@ -86,18 +90,18 @@ class PerspectiveCanvas(QWidget):
         self._result_img: QImage | None = None
         self._compare_img: QImage | None = None
         self.compare = False  # a third pane: the global homography from the same segments
-        self._drawing = None  # (start, end) in photo pixels while a segment is drawn
-        self._drag = None  # (kind, id, part, start_state) while a handle moves
+        self._drawing: tuple[tuple[float, float], tuple[float, float]] | None = None  # (start, end) in photo pixels while a segment is drawn
+        self._drag: tuple[str, object, int, PerspectiveState] | None = None  # (kind, id, part, start_state) while a handle moves
 
     # --- what to show ---------------------------------------------------------------------------
     def set_photo(self, display: np.ndarray | None) -> None:
-        self._photo_img = None if display is None else _qimage(display)
+        self._photo_img = None if display is None else array_to_qimage(display)
         self.update()
 
     def set_result(self, image: np.ndarray | None, compare: np.ndarray | None = None) -> None:
         if image is not None:
-            self._result_img = _qimage(image)
-        self._compare_img = None if compare is None else _qimage(compare)
+            self._result_img = array_to_qimage(image)
+        self._compare_img = None if compare is None else array_to_qimage(compare)
         self.update()
 
     def set_tool(self, tool: str) -> None:
@@ -108,10 +112,10 @@ class PerspectiveCanvas(QWidget):
         self.toolChanged.emit(tool)
 
     # --- geometry -------------------------------------------------------------------------------
-    def compare_pane(self):
+    def compare_pane(self) -> _Pane | None:
         """The pane of the homography's result when the comparison is shown, else None."""
         w = self.window_
-        res = w.result
+        res: PerspectiveResult | None = w.result
         if not (self.beside and self.compare and res is not None and res.compare is not None and res.compare.frame):
             return None
         r = QRectF(self.rect()).adjusted(MARGIN, MARGIN, -MARGIN, -MARGIN)
@@ -120,7 +124,7 @@ class PerspectiveCanvas(QWidget):
         return _Pane(QRectF(r.left() + 2 * (third + MARGIN), r.top(), third, r.height()), fr.x0 - 0.5, fr.y0 - 0.5,
                      fr.width, fr.height)
 
-    def panes(self):
+    def panes(self) -> tuple[_Pane | None, _Pane | None]:
         """(left pane over the photo, right pane over the corrected frame or None)."""
         w = self.window_
         if w.photo_size is None:
@@ -129,11 +133,11 @@ class PerspectiveCanvas(QWidget):
         r = QRectF(self.rect()).adjusted(MARGIN, MARGIN, -MARGIN, -MARGIN)
         if not self.beside:
             return _Pane(r, 0, 0, pw, ph), None
-        res = w.result
+        res: PerspectiveResult | None = w.result
         thirds = self.compare and res is not None and res.compare is not None
         half = (r.width() - 2 * MARGIN) / 3 if thirds else (r.width() - MARGIN) / 2
         left = _Pane(QRectF(r.left(), r.top(), half, r.height()), -0.5, -0.5, pw, ph)
-        right = None
+        right: _Pane | None = None
         if res is not None and res.frame is not None:
             fr = res.frame
             right = _Pane(QRectF(r.left() + half + MARGIN, r.top(), half, r.height()), fr.x0 - 0.5, fr.y0 - 0.5, fr.width, fr.height)
@@ -145,7 +149,7 @@ class PerspectiveCanvas(QWidget):
         return left.to_widget(x, y)
 
     # --- painting ---------------------------------------------------------------------------------
-    def paintEvent(self, event) -> None:
+    def paintEvent(self, event: QPaintEvent) -> None:
         p = QPainter(self)
         p.setRenderHint(QPainter.RenderHint.Antialiasing)
         p.fillRect(self.rect(), QColor(48, 48, 52))
@@ -156,7 +160,7 @@ class PerspectiveCanvas(QWidget):
             return
         if self._photo_img is not None:
             p.drawImage(left.target, self._photo_img)
-        res = self.window_.result
+        res: PerspectiveResult | None = self.window_.result
         if self.over and res is not None and res.frame is not None and self._result_img is not None:
             # the corrected photo lives in the photo's own pixel frame: draw it where it lands
             fr = res.frame
@@ -166,10 +170,10 @@ class PerspectiveCanvas(QWidget):
             p.drawImage(QRectF(tl, br), self._result_img)
             p.setOpacity(1.0)
         self._paint_constraints(p, left)
-        if right is not None:
+        if right is not None and res is not None:  # a right pane is the result's frame
             self._paint_result(p, right, res, self._result_img, "AAAP" if self.window_.method == "grid" else "")
         third = self.compare_pane()
-        if third is not None and self._compare_img is not None:
+        if third is not None and self._compare_img is not None and res is not None and res.compare is not None:
             self._paint_result(p, third, res.compare, self._compare_img, "global homography")
         p.end()
 
@@ -187,7 +191,7 @@ class PerspectiveCanvas(QWidget):
             chosen = sel == ("suggestion", k)
             p.setPen(self._pen(KIND_COLOURS["suggestion"], 3.0 if chosen else 1.5, dashed=True))
             p.drawLine(pane.to_widget(*a), pane.to_widget(*b))
-        for line in w.state.session.line_pairs:
+        for line in _session(w.state).line_pairs:
             colour = KIND_COLOURS[line.kind]
             if not line.enabled:
                 colour = QColor(150, 150, 150)
@@ -210,7 +214,7 @@ class PerspectiveCanvas(QWidget):
             for h in handles:
                 p.drawEllipse(pane.to_widget(*h), 4.0, 4.0)
             p.setBrush(Qt.BrushStyle.NoBrush)
-        for pt in w.state.session.point_pairs:
+        for pt in _session(w.state).point_pairs:
             chosen = sel == ("point", pt.id)
             p.setPen(self._pen(KIND_COLOURS["point"], 3.0 if chosen else 2.0))
             c = pane.to_widget(*pt.reference)
@@ -223,7 +227,7 @@ class PerspectiveCanvas(QWidget):
             p.setPen(self._pen(KIND_COLOURS.get(kind, QColor(255, 255, 255)), 2.0))
             p.drawLine(pane.to_widget(*a), pane.to_widget(*b))
 
-    def _paint_result(self, p: QPainter, pane: _Pane, res, image, label: str = "") -> None:
+    def _paint_result(self, p: QPainter, pane: _Pane, res: PerspectiveResult, image: QImage | None, label: str = "") -> None:
         if image is not None:
             p.drawImage(pane.target, image)
         if label:
@@ -246,7 +250,7 @@ class PerspectiveCanvas(QWidget):
         t = res.transform
         if t is None:
             return
-        for line in self.window_.state.session.line_pairs:
+        for line in _session(self.window_.state).line_pairs:
             if not line.enabled:
                 continue
             q = np.asarray(t(np.array(line.moving, dtype=float)))
@@ -254,9 +258,9 @@ class PerspectiveCanvas(QWidget):
             p.drawLine(pane.to_widget(*q[0]), pane.to_widget(*q[1]))
 
     # --- hit tests --------------------------------------------------------------------------------
-    def _handles(self):
+    def _handles(self) -> Iterator[Handle]:
         """(kind, id, part, (x, y)) of every draggable handle, in photo pixels."""
-        s = self.window_.state.session
+        s = _session(self.window_.state)
         for line in s.line_pairs:
             ends = line.reference if line.kind in ("flexible", "linear") else line.moving
             for part, xy in enumerate(ends):
@@ -264,7 +268,7 @@ class PerspectiveCanvas(QWidget):
         for pt in s.point_pairs:
             yield ("point", pt.id, 0, pt.reference)
 
-    def _hit(self, pos: QPointF, pane: _Pane):
+    def _hit(self, pos: QPointF, pane: _Pane) -> Hit | None:
         best, best_d = None, HANDLE_PX
         for kind, pid, part, xy in self._handles():
             q = pane.to_widget(*xy)
@@ -276,13 +280,13 @@ class PerspectiveCanvas(QWidget):
         x, y = pane.to_image(pos)
         tol = HANDLE_PX / pane.scale
 
-        def near(seg) -> float:
+        def near(seg: Sequence[Sequence[float]]) -> float:
             a, b = np.asarray(seg, dtype=float)
             d = b - a
             t = np.clip(np.dot([x, y] - a, d) / max(np.dot(d, d), 1e-12), 0, 1)
             return float(np.hypot(*(a + t * d - [x, y])))
 
-        for line in self.window_.state.session.line_pairs:
+        for line in _session(self.window_.state).line_pairs:
             if near(line.moving) <= tol:
                 return ("body", "line", line.id, None)
         for k, sug in enumerate(self.window_.state.suggestions):
@@ -291,7 +295,7 @@ class PerspectiveCanvas(QWidget):
         return None
 
     # --- mouse ------------------------------------------------------------------------------------
-    def mousePressEvent(self, event) -> None:
+    def mousePressEvent(self, event: QMouseEvent) -> None:
         left, _ = self.panes()
         if left is None or event.button() != Qt.MouseButton.LeftButton:
             return
@@ -312,10 +316,10 @@ class PerspectiveCanvas(QWidget):
             return
         what, kind, pid, part = hit
         self.window_.select((kind, pid))
-        if what == "handle":
+        if what == "handle" and part is not None:  # a handle always names its end
             self._drag = (kind, pid, part, self.window_.state)
 
-    def mouseMoveEvent(self, event) -> None:
+    def mouseMoveEvent(self, event: QMouseEvent) -> None:
         left, _ = self.panes()
         if left is None:
             return
@@ -327,7 +331,7 @@ class PerspectiveCanvas(QWidget):
             kind, pid, part, start = self._drag
             self.window_.preview_state(_moved(start, kind, pid, part, xy))
 
-    def mouseReleaseEvent(self, event) -> None:
+    def mouseReleaseEvent(self, event: QMouseEvent) -> None:
         left, _ = self.panes()
         if left is None or event.button() != Qt.MouseButton.LeftButton:
             return
@@ -344,7 +348,7 @@ class PerspectiveCanvas(QWidget):
             after = _moved(start, kind, pid, part, xy)
             self.window_.commit(start, after, "Move handle")
 
-    def keyPressEvent(self, event) -> None:
+    def keyPressEvent(self, event: QKeyEvent) -> None:
         if event.key() == Qt.Key.Key_Escape and self._drawing is not None:
             self._drawing = None
             self.update()
@@ -352,9 +356,14 @@ class PerspectiveCanvas(QWidget):
         super().keyPressEvent(event)
 
 
-def _moved(state, kind, pid, part, xy):
+def _session(state: PerspectiveState) -> Session:
+    # PerspectiveState (the window's) types its session as object
+    return cast(Session, state.session)
+
+
+def _moved(state: PerspectiveState, kind: str, pid: object, part: int, xy: Sequence[float]) -> PerspectiveState:
     """``state`` with one handle moved to ``xy`` (photo pixels)."""
-    s = state.session
+    s = _session(state)
     xy = (float(xy[0]), float(xy[1]))
     if kind == "point":
         pt = next(p for p in s.point_pairs if p.id == pid)

@@ -35,13 +35,14 @@ def pair_colour(pair_id: object) -> QColor:
 
 
 def array_to_qimage(arr: np.ndarray) -> QImage:
-    """A deep-copied QImage of an (h, w, 3) uint8 RGB or (h, w) uint8 grey array."""
+    """A deep-copied QImage of an (h, w) grey, (h, w, 3) RGB or (h, w, 4) RGBA uint8 array
+    (the copy owns its pixels: the array may go)."""
     a = np.ascontiguousarray(arr)
     if a.ndim == 2:
-        img = QImage(a.data, a.shape[1], a.shape[0], a.strides[0], QImage.Format.Format_Grayscale8)
+        fmt = QImage.Format.Format_Grayscale8
     else:
-        img = QImage(a.data, a.shape[1], a.shape[0], a.strides[0], QImage.Format.Format_RGB888)
-    return img.copy()
+        fmt = QImage.Format.Format_RGBA8888 if a.shape[2] == 4 else QImage.Format.Format_RGB888
+    return QImage(a.data, a.shape[1], a.shape[0], a.strides[0], fmt).copy()
 
 
 def photo_rect(photo: _Sized) -> QRectF:
