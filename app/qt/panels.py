@@ -39,6 +39,7 @@ from ..model.model import Selection, SessionModel
 from ..model.solving import SolveResult
 from .canvas import pair_colour
 from .commands import Commit
+from .subscriptions import Subscriptions
 
 __all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
 
@@ -89,16 +90,15 @@ class PairTable(QTableWidget):
         self._syncing = False
         self.itemSelectionChanged.connect(self._on_row_selected)
         self.itemChanged.connect(self._on_item_changed)
-        model.events.session.connect(self._on_session)
-        model.events.result.connect(self._on_result)
-        model.events.selection.connect(self._on_selection)
-        model.events.agreement.connect(self._on_result)
+        self._subscriptions = Subscriptions(
+            (model.events.session, self._on_session),
+            (model.events.result, self._on_result),
+            (model.events.selection, self._on_selection),
+            (model.events.agreement, self._on_result),
+        )
 
     def disconnect_model(self) -> None:
-        self.session_model.events.agreement.disconnect(self._on_result)
-        self.session_model.events.session.disconnect(self._on_session)
-        self.session_model.events.result.disconnect(self._on_result)
-        self.session_model.events.selection.disconnect(self._on_selection)
+        self._subscriptions.disconnect()
 
     def row_of(self, pair_id: object) -> int:
         return self._ids.index(pair_id) if pair_id in self._ids else -1
@@ -269,7 +269,6 @@ class MethodPanel(QWidget):
         self.auto_choice = QLabel()
         self.auto_choice.setObjectName("auto_choice")
         form.addRow("Chosen", self.auto_choice)
-        model.events.result.connect(self._on_result)
         self._form = form
         self._param_widgets: dict[str, tuple[Param, ParamWidget]] = {}
         self._param_rows: list[ParamWidget] = []
@@ -307,13 +306,12 @@ class MethodPanel(QWidget):
         self.cells.valueChanged.connect(lambda v: self._set("cells", int(v), f"Grid cells {v}"))
         self.samples.valueChanged.connect(lambda v: self._set("samples_per_cell", float(v), f"Samples per cell {v}"))
         self.border.currentTextChanged.connect(lambda v: self._set("border", v, f"Border {v}"))
-        model.events.session.connect(self._on_session)
+        self._subscriptions = Subscriptions((model.events.result, self._on_result), (model.events.session, self._on_session))
         self.show_method(Method())
         self.setEnabled(False)
 
     def disconnect_model(self) -> None:
-        self.model.events.session.disconnect(self._on_session)
-        self.model.events.result.disconnect(self._on_result)
+        self._subscriptions.disconnect()
 
     def _on_result(self, result: SolveResult | None) -> None:
         report = getattr(getattr(result, "warp", None), "info", {}).get("auto") if result is not None else None

@@ -36,6 +36,7 @@ from ...model.model import SessionModel, ViewOptions
 from ...model.solving import SolveResult
 from ..commands import Commit
 from ..drops import accept_file_drag, dropped_paths
+from ..subscriptions import Subscriptions
 from .drawing import array_to_qimage, photo_rect
 from .loupe import Loupe
 from .mesh import MeshItem
@@ -120,20 +121,17 @@ class PhotoView(ZoomPanView):
         self._swipe_drag = False
         self._flicker = QTimer(self)
         self._flicker.timeout.connect(self._toggle_flicker)
-        model.events.session.connect(self._on_session)
-        model.events.selection.connect(self._on_any)
-        model.events.result.connect(self._on_result)
-        model.events.photos.connect(self._on_photos)
-        model.events.agreement.connect(self._on_any)
-        options.events.changed.connect(self._on_option)
+        self._subscriptions = Subscriptions(
+            (model.events.session, self._on_session),
+            (model.events.selection, self._on_any),
+            (model.events.result, self._on_result),
+            (model.events.photos, self._on_photos),
+            (model.events.agreement, self._on_any),
+            (options.events.changed, self._on_option),
+        )
 
     def disconnect_model(self) -> None:
-        self.model.events.agreement.disconnect(self._on_any)
-        self.model.events.session.disconnect(self._on_session)
-        self.model.events.selection.disconnect(self._on_any)
-        self.model.events.result.disconnect(self._on_result)
-        self.model.events.photos.disconnect(self._on_photos)
-        self.options.events.changed.disconnect(self._on_option)
+        self._subscriptions.disconnect()
         self._flicker.stop()
         self._repaint_timer.stop()
 
