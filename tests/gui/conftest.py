@@ -89,6 +89,24 @@ def app_data(tmp_path, monkeypatch):
     return folder
 
 
+def _close_windows_left_open() -> None:
+    """Close what a test left on screen (a perspective window it never closed, a window of a test
+    that failed half-way), its unsaved-work question answered "discard".
+
+    Left open, it belongs to no later test, and the first one that quits the application
+    (``gui.main``) had Qt close it: its "Save the changes?" box then waited for ever."""
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance()
+    if app is None:
+        return
+    for widget in app.topLevelWidgets():
+        if hasattr(widget, "ask_unsaved"):
+            widget.ask_unsaved = lambda: "discard"
+        if widget.isVisible():
+            widget.close()
+
+
 @pytest.fixture(autouse=True)
 def no_thread_left_running():
     """Fail the test when it leaves a QThread of the app, or a Python thread, running."""
@@ -101,6 +119,7 @@ def no_thread_left_running():
              if t not in before and t.is_alive() and not isinstance(t, threading._DummyThread)]
     if left:
         stop_all()  # so that the process does not abort on a destroyed running QThread
+    _close_windows_left_open()
     # the test's windows and dialogs are cyclic garbage: free them here, on the GUI thread,
     # not in a later test's worker thread (app.gcguard)
     import gc
