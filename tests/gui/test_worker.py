@@ -59,18 +59,27 @@ def test_stale_results_are_dropped(qtbot, window, photos):
     good = window.model.good_result
     from dataclasses import replace
 
+    from PySide6.QtCore import QCoreApplication
+
+    # through the worker's own signal (queued to the GUI thread, as the worker's results come)
     older = replace(good, request_id=good.request_id - 1)
-    window._on_worker_result(older)
+    window.worker.result_ready.emit(older)
+    QCoreApplication.processEvents()  # delivers the queued call posted just now
     assert window.model.good_result is good
     other_session = replace(good, request_id=good.request_id + 50, generation=good.generation - 1)
-    window._on_worker_result(other_session)
+    window.worker.result_ready.emit(other_session)
+    QCoreApplication.processEvents()
     assert window.model.good_result is good
+    newer = replace(good, request_id=good.request_id + 50)  # the rule lets a newer one through
+    window.worker.result_ready.emit(newer)
+    QCoreApplication.processEvents()
+    assert window.model.good_result is newer
 
 
 def test_the_warper_is_rebuilt_only_when_grid_or_energy_change(photos):
     ref, mov = photos
     # the engine's own path (AAAP, exact lines): new sessions default to auto, which softens them
-    session = core.Session.new(ref, mov, core.Method.from_preset("aaap")).with_line(_pairs()[0]).with_line(_pairs()[1])
+    session = edits.put_pair(edits.put_pair(core.Session.new(ref, mov, core.Method.from_preset("aaap")), _pairs()[0]), _pairs()[1])
     from PIL import Image
 
     size = Image.open(mov).size
@@ -84,7 +93,7 @@ def test_the_warper_is_rebuilt_only_when_grid_or_energy_change(photos):
         solver.run(SolveRequest(3, 0, edits.set_method(moved, **change), size, size))
     assert solver.rebuilds == 5
     bad = edits.set_method(moved, border="fixed")
-    r = solver.run(SolveRequest(4, 0, bad.with_line(LinePair(moving=((0, 0), (100, 0)), reference=((10, 10), (110, 10)),
+    r = solver.run(SolveRequest(4, 0, edits.put_pair(bad, LinePair(moving=((0, 0), (100, 0)), reference=((10, 10), (110, 10)),
                                                               id=9)), size, size))
     # a line on the fixed border asked to move: no longer an error (issue 8), the warp holds the
     # border and names the pair that misses
@@ -129,7 +138,7 @@ def test_a_shrunk_preview_source_renders_the_same_picture(photos):
     ref, mov = photos
     session = core.Session.new(ref, mov)
     for p in _pairs():
-        session = session.with_line(p)
+        session = edits.put_pair(session, p)
     warp = session.solve()
     full = load_photo(mov)
     h, w = full.display.shape[:2]
