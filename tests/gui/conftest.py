@@ -97,10 +97,9 @@ def _close_windows_left_open() -> None:
     (``gui.main``) had Qt close it: its "Save the changes?" box then waited for ever."""
     from PySide6.QtWidgets import QApplication
 
-    app = QApplication.instance()
-    if app is None:
+    if QApplication.instance() is None:
         return
-    for widget in app.topLevelWidgets():
+    for widget in QApplication.topLevelWidgets():
         if hasattr(widget, "ask_unsaved"):
             widget.ask_unsaved = lambda: "discard"
         if widget.isVisible():
