@@ -38,8 +38,16 @@ def _percentile(values, q):
 
 
 def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 8.0,
-        preview_pixels: int | None = None, radius: float = 25.0, window_size=(1500, 900), app=None) -> dict:
-    """Run the bench; returns the figures as a dict (see :func:`main` for their meaning)."""
+        preview_pixels: int | None = None, radius: float = 25.0, window_size=(1500, 900), app=None,
+        paths: tuple[str, ...] = ("after",), rounds: int = 1) -> dict:
+    """Run the bench; returns the figures as a dict (see :func:`main` for their meaning).
+
+    ``paths`` names live paths of :data:`app.qt.worker.LIVE_PATHS`.  Each round drags once with
+    each path in turn (the same circle, in the same window), so paths are compared on the same
+    machine in the same minutes.  The top-level figures are those of the last path's drags;
+    ``figures["paths"]`` maps each path to the median over its rounds of every number, and
+    ``figures["drags"]`` lists each drag's figures in the order run.
+    """
     os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     from PySide6.QtCore import QElapsedTimer, QEvent, QEventLoop, QPointF, QSettings, Qt, QTimer
     from PySide6.QtGui import QMouseEvent
@@ -49,6 +57,12 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
     from ..model.solving import PREVIEW_PIXELS, preview_scale
     from .gui import make_application
     from .main_window import MainWindow, demo_session_path
+    from .worker import LIVE_PATHS, live_path, use_live_path
+
+    unknown = [name for name in paths if name not in LIVE_PATHS]
+    if unknown or not paths or rounds < 1:
+        raise RuntimeError(f"live paths must be some of {', '.join(LIVE_PATHS)} and rounds >= 1, got {paths}, {rounds}")
+    path_before = live_path()
 
     app = app or make_application()
     session_path = session_path or str(demo_session_path())
@@ -120,108 +134,138 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             QApplication.sendEvent(vp, QMouseEvent(etype, pos, QPointF(vp.mapToGlobal(pos.toPoint())), button, buttons,
                                                    Qt.KeyboardModifier.NoModifier))
 
-        events = []  # (t_event, request_id)
-        paints = []  # (t_end_of_paint, drawn_request_id)
-        handler_ms = []
-        paint_ms = []
-        view.painted.connect(lambda rid: (paints.append((time.perf_counter(), rid)), paint_ms.append(view.last_paint_ms)))
-        # heartbeat: the longest gap between two 1 ms timer ticks is the longest GUI-thread block
-        beat = {"last": None, "max": 0.0}
-        clock = QElapsedTimer()
+        def drag() -> dict:
+            """One drag around the circle and back to its start; the figures of :func:`main`."""
+            events = []  # (t_event, request_id)
+            paints = []  # (t_end_of_paint, drawn_request_id)
+            handler_ms = []
+            paint_ms = []
+            def on_paint(rid):
+                paints.append((time.perf_counter(), rid))
+                paint_ms.append(view.last_paint_ms)
 
-        def tick():
-            now = time.perf_counter()
-            if beat["last"] is not None:
-                beat["max"] = max(beat["max"], now - beat["last"])
-            beat["last"] = now
+            view.painted.connect(on_paint)
+            # heartbeat: the longest gap between two 1 ms timer ticks is the longest GUI-thread block
+            beat = {"last": None, "max": 0.0}
+            clock = QElapsedTimer()
 
-        heart = QTimer()
-        heart.setTimerType(Qt.TimerType.PreciseTimer)
-        heart.timeout.connect(tick)
-        superseded0 = win.worker.superseded_total
-        shown = []
-        received = {}
-        win.resultShown.connect(lambda r: (shown.append(r), received.__setitem__(r.request_id, time.perf_counter())))
+            def tick():
+                now = time.perf_counter()
+                if beat["last"] is not None:
+                    beat["max"] = max(beat["max"], now - beat["last"])
+                beat["last"] = now
 
-        send("press", start)
-        app.processEvents()
-        path = []
-        for k in range(1, moves + 1):
-            a = 2 * math.pi * k / moves
-            path.append((start[0] + radius * math.sin(a), start[1] - radius * (1 - math.cos(a)) * 0.5))
-        state = {"i": 0}
+            heart = QTimer()
+            heart.setTimerType(Qt.TimerType.PreciseTimer)
+            heart.timeout.connect(tick)
+            superseded0 = win.worker.superseded_total
+            shown = []
+            received = {}
+            def on_shown(r):
+                shown.append(r)
+                received[r.request_id] = time.perf_counter()
 
-        def step():
-            i = state["i"]
-            if i >= len(path):
-                driver.stop()
-                return
-            t0 = time.perf_counter()
-            send("move", path[i])
-            t1 = time.perf_counter()
-            handler_ms.append((t1 - t0) * 1e3)
-            events.append((t0, win.last_request_id))
-            state["i"] = i + 1
+            win.resultShown.connect(on_shown)
 
-        driver = QTimer()
-        driver.setTimerType(Qt.TimerType.PreciseTimer)
-        driver.timeout.connect(step)
-        clock.start()
-        heart.start(HEARTBEAT_MS)
-        driver.start(max(1, int(round(interval_ms))))
-        pump_until(lambda: state["i"] >= len(path), moves * interval_ms / 1000 * 20 + 30)
-        last_id = win.last_request_id
-        pump_until(lambda: any(rid >= last_id for _, rid in paints), 30)
-        heart.stop()
-        send("release", path[-1])
-        final_id = win.last_request_id
-        pump_until(lambda: win.model.result is not None and win.model.result.request_id >= final_id, 30)
+            send("press", start)
+            app.processEvents()
+            path = []
+            for k in range(1, moves + 1):
+                a = 2 * math.pi * k / moves
+                path.append((start[0] + radius * math.sin(a), start[1] - radius * (1 - math.cos(a)) * 0.5))
+            state = {"i": 0}
 
-        latencies = []
-        unseen = 0
-        for t_ev, rid in events:
-            t_show = next((t for t, drawn in paints if drawn >= rid and t >= t_ev), None)
-            if t_show is None:
-                unseen += 1
-            else:
-                latencies.append((t_show - t_ev) * 1e3)
-        in_drag = [r for r in shown if r.request_id <= last_id]
-        ids_shown = {r.request_id for r in in_drag}
-        requested = {rid for _, rid in events}
-        stages = [((r.finished_at - r.submitted_at) * 1e3, (received[r.request_id] - r.finished_at) * 1e3)
-                  for r in in_drag if r.request_id in received]
-        figures = {
-            "submit_to_finish_median_ms": statistics.median([a for a, _ in stages]) if stages else math.nan,
-            "finish_to_gui_median_ms": statistics.median([b for _, b in stages]) if stages else math.nan,
-            "session": session_path,
-            "reference_size": (ref.width, ref.height),
-            "preview_size": preview,
-            "preview_mp": preview[0] * preview[1] / 1e6,
-            "moves": len(events),
-            "interval_ms": interval_ms,
-            "latency_median_ms": statistics.median(latencies) if latencies else math.nan,
-            "latency_p95_ms": _percentile(latencies, 0.95),
-            "latency_max_ms": max(latencies) if latencies else math.nan,
-            "never_shown": unseen,
-            "gui_block_max_ms": max(0.0, beat["max"] * 1e3 - HEARTBEAT_MS),
-            "handler_max_ms": max(handler_ms) if handler_ms else math.nan,
-            "handler_median_ms": statistics.median(handler_ms) if handler_ms else math.nan,
-            "paint_median_ms": statistics.median(paint_ms) if paint_ms else math.nan,
-            "paints": len(paint_ms),
-            "results_shown": len(in_drag),
-            "skipped_superseded": win.worker.superseded_total - superseded0,
-            "skipped_states": len(requested - ids_shown),
-            "solve_median_ms": statistics.median([r.solve_ms for r in in_drag]) if in_drag else math.nan,
-            "render_median_ms": statistics.median([r.render_ms for r in in_drag if r.overlay is not None])
-            if in_drag else math.nan,
-            "solve_cpu_median_ms": statistics.median([r.cpu_ms[0] for r in in_drag]) if in_drag else math.nan,
-            "render_cpu_median_ms": statistics.median([r.cpu_ms[1] for r in in_drag]) if in_drag else math.nan,
-            "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan,
-            "cpus": os.cpu_count(),
-            "errors": errors + ([win.error_label.text()] if win.error_label.text() else []),
-        }
+            def step():
+                i = state["i"]
+                if i >= len(path):
+                    driver.stop()
+                    return
+                t0 = time.perf_counter()
+                send("move", path[i])
+                t1 = time.perf_counter()
+                handler_ms.append((t1 - t0) * 1e3)
+                events.append((t0, win.last_request_id))
+                state["i"] = i + 1
+
+            driver = QTimer()
+            driver.setTimerType(Qt.TimerType.PreciseTimer)
+            driver.timeout.connect(step)
+            clock.start()
+            heart.start(HEARTBEAT_MS)
+            driver.start(max(1, int(round(interval_ms))))
+            pump_until(lambda: state["i"] >= len(path), moves * interval_ms / 1000 * 20 + 30)
+            last_id = win.last_request_id
+            pump_until(lambda: any(rid >= last_id for _, rid in paints), 30)
+            heart.stop()
+            send("release", path[-1])
+            final_id = win.last_request_id
+            pump_until(lambda: win.model.result is not None and win.model.result.request_id >= final_id, 30)
+            view.painted.disconnect(on_paint)
+            win.resultShown.disconnect(on_shown)
+            pump_until(lambda: False, 0.3)  # the settled solve's edge offsets, before the next drag
+
+            latencies = []
+            unseen = 0
+            for t_ev, rid in events:
+                t_show = next((t for t, drawn in paints if drawn >= rid and t >= t_ev), None)
+                if t_show is None:
+                    unseen += 1
+                else:
+                    latencies.append((t_show - t_ev) * 1e3)
+            in_drag = [r for r in shown if r.request_id <= last_id]
+            ids_shown = {r.request_id for r in in_drag}
+            requested = {rid for _, rid in events}
+            stages = [((r.finished_at - r.submitted_at) * 1e3, (received[r.request_id] - r.finished_at) * 1e3)
+                      for r in in_drag if r.request_id in received]
+            figures = {
+                "submit_to_finish_median_ms": statistics.median([a for a, _ in stages]) if stages else math.nan,
+                "finish_to_gui_median_ms": statistics.median([b for _, b in stages]) if stages else math.nan,
+                "session": session_path,
+                "reference_size": (ref.width, ref.height),
+                "preview_size": preview,
+                "preview_mp": preview[0] * preview[1] / 1e6,
+                "moves": len(events),
+                "interval_ms": interval_ms,
+                "latency_median_ms": statistics.median(latencies) if latencies else math.nan,
+                "latency_p95_ms": _percentile(latencies, 0.95),
+                "latency_max_ms": max(latencies) if latencies else math.nan,
+                "never_shown": unseen,
+                "gui_block_max_ms": max(0.0, beat["max"] * 1e3 - HEARTBEAT_MS),
+                "handler_max_ms": max(handler_ms) if handler_ms else math.nan,
+                "handler_median_ms": statistics.median(handler_ms) if handler_ms else math.nan,
+                "paint_median_ms": statistics.median(paint_ms) if paint_ms else math.nan,
+                "paints": len(paint_ms),
+                "results_shown": len(in_drag),
+                "skipped_superseded": win.worker.superseded_total - superseded0,
+                "skipped_states": len(requested - ids_shown),
+                "solve_median_ms": statistics.median([r.solve_ms for r in in_drag]) if in_drag else math.nan,
+                "render_median_ms": statistics.median([r.render_ms for r in in_drag if r.overlay is not None])
+                if in_drag else math.nan,
+                "solve_cpu_median_ms": statistics.median([r.cpu_ms[0] for r in in_drag]) if in_drag else math.nan,
+                "render_cpu_median_ms": statistics.median([r.cpu_ms[1] for r in in_drag]) if in_drag else math.nan,
+                "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan,
+                "cpus": os.cpu_count(),
+                "errors": errors + ([win.error_label.text()] if win.error_label.text() else []),
+            }
+            return figures
+
+        drags = []
+        for _ in range(rounds):
+            for name in paths:
+                use_live_path(name)
+                figures = drag()
+                figures["path"] = name
+                drags.append(figures)
+        numbers = [k for k, v in drags[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        summary = {name: {k: statistics.median([d[k] for d in drags if d["path"] == name]) for k in numbers}
+                   for name in paths}
+        figures = dict(drags[-1], paths=summary, drags=drags, rounds=rounds)
+        figures.update(summary[paths[-1]])
+        figures["errors"] = [e for d in drags for e in d["errors"]]
         return figures
     finally:
+        if path_before is not None:
+            use_live_path(path_before)
         win.model._saved = win.model.session
         win.close()
         win.shutdown()
@@ -235,9 +279,16 @@ def main(argv=None) -> int:
     p.add_argument("--moves", type=int, default=300)
     p.add_argument("--interval-ms", type=float, default=8.0, help="time between mouse moves (default 8 ms)")
     p.add_argument("--preview-pixels", type=int, default=None, help="overlay pixel budget (default 1000000)")
+    p.add_argument("--path", default="after", help="live path to measure: after (the app's) or before (the "
+                   "loop before issue 9)")
+    p.add_argument("--compare", action="store_true", help="drag with the before and the after path in turn, "
+                   "--rounds times each, and report both and their ratio")
+    p.add_argument("--rounds", type=int, default=None, help="drags per path (default 1; 5 with --compare)")
     args = p.parse_args(argv)
+    paths = ("before", "after") if args.compare else (args.path,)
+    rounds = args.rounds or (5 if args.compare else 1)
     try:
-        f = run(args.session, args.moves, args.interval_ms, args.preview_pixels)
+        f = run(args.session, args.moves, args.interval_ms, args.preview_pixels, paths=paths, rounds=rounds)
     except (FileNotFoundError, RuntimeError) as exc:
         print(f"bench: {exc}", file=sys.stderr)
         return 2
@@ -260,7 +311,34 @@ def main(argv=None) -> int:
           + ("  -- other processes were busy: figures are pessimistic" if f['load_average'] > 1.2 else ""))
     if f["errors"]:
         print(f"  errors: {f['errors']}")
+    if len(paths) > 1:
+        _print_comparison(f, paths)
     return 0
+
+
+#: (figure, label, target) rows of the --compare table
+_COMPARED = [
+    ("latency_median_ms", "latency median, ms", 16), ("latency_p95_ms", "latency p95, ms", 33),
+    ("latency_max_ms", "latency max, ms", None), ("gui_block_max_ms", "longest GUI block, ms", 50),
+    ("results_shown", "results shown", None), ("submit_to_finish_median_ms", "submit -> result, ms", None),
+    ("finish_to_gui_median_ms", "result -> GUI thread, ms", None), ("solve_median_ms", "solve, ms", None),
+    ("render_median_ms", "preview render, ms", None), ("solve_cpu_median_ms", "solve thread CPU, ms", None),
+    ("render_cpu_median_ms", "render thread CPU, ms", None), ("load_average", "load average", None),
+]
+
+
+def _print_comparison(f: dict, paths) -> None:
+    before, after = paths[0], paths[-1]
+    print(f"\n  {f['rounds']} drags per path, interleaved ({' / '.join(paths)}); medians over the drags:")
+    print(f"  {'':28s}{before:>10s}{after:>10s}{'ratio':>8s}  target")
+    for key, label, target in _COMPARED:
+        a, b = f["paths"][before][key], f["paths"][after][key]
+        ratio = b / a if a else math.nan
+        goal = "" if target is None else f"<= {target} ({'ok' if b <= target else 'MISSED'})"
+        print(f"  {label:28s}{a:10.1f}{b:10.1f}{ratio:8.2f}  {goal}")
+    print("  per drag (path: median / p95 latency ms, load):")
+    print("   " + "; ".join(f"{d['path']}: {d['latency_median_ms']:.0f}/{d['latency_p95_ms']:.0f} "
+                           f"({d['load_average']:.1f})" for d in f["drags"]))
 
 
 if __name__ == "__main__":

@@ -7,18 +7,23 @@ and ``wait()``.  Results leave the thread only through signals; receivers connec
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
+import sys
 import threading
+import time
 import traceback
 import weakref
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from PySide6.QtCore import QThread, Signal
 from PySide6.QtGui import QImage
 
-from ..model.solving import Solver, SolveRequest
+from ..model.solving import Solver, SolveRequest, SolveResult
 
-__all__ = ["SolverWorker", "Job", "running_threads", "stop_all"]
+__all__ = ["SolverWorker", "Job", "running_threads", "stop_all", "LivePath", "LIVE_PATHS", "use_live_path",
+           "live_path"]
 
 _log = logging.getLogger(__name__)
 _started: weakref.WeakSet[QThread] = weakref.WeakSet()
@@ -27,6 +32,48 @@ _started: weakref.WeakSet[QThread] = weakref.WeakSet()
 #: delete the QThread while it is still running, and Qt aborts the process ("QThread:
 #: Destroyed while thread is still running", the compare view's crash)
 _alive: set[QThread] = set()
+
+
+@dataclass(frozen=True)
+class LivePath:
+    """How the live loop shares the interpreter between the GUI thread and the solver thread.
+
+    Attributes
+    ----------
+    lattice : how the preview finds its lattice (:data:`asapcore.rendering.preview.LATTICES`).
+    switch_interval : seconds a thread running Python keeps the GIL while another waits
+        (``sys.setswitchinterval``).  Python's 5 ms default lets the solver's Python hold a
+        mouse event, a paint or a result's delivery on the GUI thread for up to 5 ms at each
+        hand-over; the live loop hands it over every 0.5 ms.
+    """
+
+    lattice: str
+    switch_interval: float
+
+
+#: "before": the loop as it was before issue 9 (for ``python -m app.qt.bench --compare``);
+#: "after": what the app uses
+LIVE_PATHS = {
+    "before": LivePath(lattice="scan", switch_interval=0.005),
+    "after": LivePath(lattice="vectorised", switch_interval=0.0005),
+}
+_live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
+
+
+def use_live_path(name: str) -> None:
+    """Set the process-wide live path (:data:`LIVE_PATHS`); the app starts on "after"."""
+    global _live_path
+    from asapcore.rendering import preview
+
+    path = LIVE_PATHS[name]
+    preview.set_lattice(path.lattice)
+    sys.setswitchinterval(path.switch_interval)
+    _live_path = name
+
+
+def live_path() -> str | None:
+    """The name of the live path in use (see :func:`use_live_path`); None before any was set."""
+    return _live_path
 
 
 def _keep(thread: QThread) -> None:
@@ -64,6 +111,11 @@ def stop_all() -> None:
 class SolverWorker(QThread):
     """Solves the latest submitted snapshot; a newer submission replaces a pending one.
 
+    A settled request for the state the last result already shows (a mouse release re-sends
+    the drag's last session, now settled) is answered with that result under the new id, not
+    solved and rendered again (:meth:`_reuse`); only the settled-only work (the edge offsets)
+    runs for it.  ``solved_total`` and ``reused_total`` count both kinds.
+
     Signals
     -------
     result_ready(SolveResult) : emitted on the worker thread for every request that was run.
@@ -80,7 +132,12 @@ class SolverWorker(QThread):
         self._pending: SolveRequest | None = None
         self._superseded = 0
         self.superseded_total = 0
+        self.solved_total = 0
+        self.reused_total = 0
+        self._last: tuple[SolveRequest, SolveResult] | None = None  # worker thread only
         self.solver = Solver()  # touched only by run() once the thread started
+        if _live_path is None:
+            use_live_path("after")
         self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
 
     def start(self, *args) -> None:
@@ -117,8 +174,14 @@ class SolverWorker(QThread):
                 request, skipped = self._pending, self._superseded
                 self._pending, self._superseded = None, 0
             try:
-                result = self.solver.run(request, skipped, cancel=self.isInterruptionRequested)
-                if result.overlay is not None:
+                result = self._reuse(request, skipped)
+                if result is not None:
+                    self.reused_total += 1
+                else:
+                    result = self.solver.run(request, skipped, cancel=self.isInterruptionRequested)
+                    self.solved_total += 1
+                    self._last = (request, result)
+                if result.overlay is not None and result.image is None:
                     ov = result.overlay
                     img = QImage(ov.data, ov.shape[1], ov.shape[0], ov.strides[0], QImage.Format.Format_ARGB32_Premultiplied)
                     object.__setattr__(result, "image", img)  # the result keeps ``ov`` alive with it
@@ -129,6 +192,28 @@ class SolverWorker(QThread):
                 return
             self.result_ready.emit(result)
             self._measure_agreement(request, result)
+
+    def _reuse(self, request: SolveRequest, skipped: int) -> SolveResult | None:
+        """The last result again, under ``request``'s id, when ``request`` is settled and asks for
+        exactly what that result shows (same session value, photos and overlay budget); else None.
+
+        ``auto`` is always solved: a settled edit is where it chooses its candidate anew.
+        """
+        if self._last is None or not request.settled:
+            return None
+        before, result = self._last
+        if (result.warp is None or not result.ok or result.image is None and result.overlay is not None
+                or request.generation != before.generation or request.moving_size != before.moving_size
+                or request.reference_size != before.reference_size or request.preview_pixels != before.preview_pixels
+                or request.moving_factor != before.moving_factor
+                or request.moving_display is not before.moving_display
+                or (request.moving_display is None) != (result.overlay is None)
+                or getattr(request.session.method, "name", None) == "auto"):
+            return None
+        if request.session is not before.session and request.session != before.session:
+            return None
+        return dataclasses.replace(result, request_id=request.request_id, session=request.session, skipped=skipped,
+                                   submitted_at=request.submitted_at, finished_at=time.perf_counter())
 
     def _newer_waiting(self) -> bool:
         with self._cond:

@@ -26,8 +26,7 @@ Quality
 ``"exact"``: the inverse bilinear map at every pixel (see :mod:`asapcore.rendering._raster`), in bands
 of rows run on two threads; a banded render equals an unbanded one bit for bit.
 ``"preview"``: the exact map on a lattice every ``PREVIEW_STEP`` output pixels, upsampled
-bilinearly.  The grid is extended by extrapolated rings of cells so the lattice has values
-just outside the grid too, which keeps the border sharp.
+bilinearly (:mod:`asapcore.rendering.preview`).
 """
 from __future__ import annotations
 
@@ -45,6 +44,8 @@ import numpy as np
 from ..errors import RephotoError
 from ..transforms.grid_warp import Warp
 from ._raster import CellSet, rasterise_band
+from .preview import PREVIEW_STEP, output_frame, preview_source, transform_preview_source
+from .preview import bands as _bands
 
 __all__ = [
     "render",
@@ -60,8 +61,6 @@ __all__ = [
 
 QUALITIES = ("exact", "preview")
 INTERPOLATIONS = {"bilinear": cv2.INTER_LINEAR, "bicubic": cv2.INTER_CUBIC}
-#: lattice spacing (output pixels) of the preview's sample map
-PREVIEW_STEP = 8
 #: pixels per band of an exact render when ``tile`` is not given
 BAND_PIXELS = 1 << 18
 #: worker threads of an exact render (numpy and OpenCV release the GIL)
@@ -107,70 +106,12 @@ class Rendering:
 
 
 # --- geometry -------------------------------------------------------------------------------
-def _output_frame(scale: float, step: float = 1.0, offset: float = 0.0):
-    """Affine map reference -> raster coordinates as ``(ref - shift) * factor``.
-
-    Raster node ``n`` sits at output pixel ``offset + step * n``; output pixel ``x_o`` shows
-    reference point ``(x_o + 0.5) / scale - 0.5``.
-    """
-    shift = (offset + 0.5) / scale - 0.5
-    factor = scale / step
-    return shift, factor
-
-
 def _cells(warp: Warp, shift: float, factor: float) -> CellSet:
     """The warp's cells in raster coordinates; cell ``k`` keeps index ``k``."""
     g = warp.grid
     jj, ii = np.divmod(np.arange(g.n_cells), g.nx)
     origin = np.asarray(g.origin) + g.cell_size * np.stack([ii, jj], axis=1)
     return CellSet((warp.quads - shift) * factor, origin, g.cell_size)
-
-
-def _extrapolated_vertices(warp: Warp, rings: int) -> np.ndarray:
-    """The deformed vertices with ``rings`` extra rings, (ny + 1 + 2r, nx + 1 + 2r, 2).
-
-    Ring ``r`` continues each border cell's bilinear map linearly (``v0 + r (v0 - v1)``), so an
-    extra cell is the border cell's own map extended beyond the grid.
-    """
-    g = warp.grid
-    v = warp.vertices.reshape(g.ny + 1, g.nx + 1, 2)
-    r = np.arange(1, rings + 1, dtype=float)[:, None, None]
-
-    def extend(a, axis):
-        a = np.moveaxis(a, axis, 0)
-        lo = a[0] + r * (a[0] - a[1])
-        hi = a[-1] + r * (a[-1] - a[-2])
-        out = np.concatenate([lo[::-1], a, hi], axis=0)
-        return np.moveaxis(out, 0, axis)
-
-    return extend(extend(v, 0), 1)
-
-
-def _extended_cells(warp: Warp, rings: int, shift: float, factor: float) -> CellSet:
-    """The warp's cells first, then the cells of ``rings`` extrapolated rings around them."""
-    g = warp.grid
-    v = (_extrapolated_vertices(warp, rings) - shift) * factor
-    quads = np.stack([v[:-1, :-1], v[:-1, 1:], v[1:, 1:], v[1:, :-1]], axis=2)  # (ny', nx', 4, 2)
-    jj, ii = np.mgrid[-rings : g.ny + rings, -rings : g.nx + rings]
-    inner = (ii >= 0) & (ii < g.nx) & (jj >= 0) & (jj < g.ny)
-    # original cells keep their order and come first, so they win over the extension
-    order = (~inner).ravel().argsort(kind="stable")
-    quads = quads.reshape(-1, 4, 2)[order]
-    origin = np.asarray(g.origin) + g.cell_size * np.stack([ii.ravel()[order], jj.ravel()[order]], axis=1)
-    return CellSet(quads, origin, g.cell_size)
-
-
-def _preview_rings(warp: Warp, scale: float, step: int) -> int:
-    """Rings of extrapolated cells so every lattice node near the grid gets a value."""
-    g = warp.grid
-    v = warp.vertices.reshape(g.ny + 1, g.nx + 1, 2)
-    gaps = [
-        np.linalg.norm(v[0] - v[1], axis=-1), np.linalg.norm(v[-1] - v[-2], axis=-1),
-        np.linalg.norm(v[:, 0] - v[:, 1], axis=-1), np.linalg.norm(v[:, -1] - v[:, -2], axis=-1),
-    ]
-    thinnest = max(float(min(x.min() for x in gaps)) * scale, 1e-9)
-    # a pixel interpolates nodes up to step * sqrt(2) away; take twice that
-    return int(min(16, max(1, math.ceil(3.0 * step / thinnest))))
 
 
 def _photo_box(warp: Warp, image_shape) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -221,68 +162,16 @@ def _check_image(image: np.ndarray) -> np.ndarray:
 
 
 # --- sample maps ----------------------------------------------------------------------------
-def _bands(height: int, rows: int) -> list[tuple[int, int]]:
-    """``(first, stop)`` rows of consecutive bands of at most ``rows`` rows."""
-    rows = min(rows, _MAX_SOURCE_SIDE - 1)
-    return [(r, min(r + rows, height)) for r in range(0, height, rows)]
-
-
 def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: int | None):
     """Bands of rows and a function giving each band's exact map (float32 (rows, width, 2))
     and the number of its pixels covered more than once."""
-    shift, factor = _output_frame(scale)
+    shift, factor = output_frame(scale)
     cells = _cells(warp, shift, factor).prepare()
     rows = int(tile) if tile is not None else max(1, BAND_PIXELS // width)
 
     def band(r0: int, r1: int):
         maps = rasterise_band(cells, r0, r1, width)
         return maps.map_xy, maps.overlap_pixels, False
-
-    return _bands(height, rows), band
-
-
-def _block_inside(block: np.ndarray, box) -> bool:
-    """True if every pixel a preview band interpolates from ``block`` lies inside ``box``.
-
-    Bilinear interpolation stays in the convex hull of the nodes, so it is enough that all
-    nodes do (with a margin for rounding).
-
-    Parameters
-    ----------
-    block : float32 (rows, nx, 2), the lattice nodes the band interpolates.
-    """
-    lo = np.asarray(box[0], dtype=np.float32) + np.float32(1e-3)
-    hi = np.asarray(box[1], dtype=np.float32) - np.float32(1e-3)
-    return bool(np.all((block > lo) & (block < hi)))
-
-
-def _preview_source(warp: Warp, height: int, width: int, scale: float, box):
-    """As :func:`_exact_source` for the preview: the exact map on a lattice every
-    ``PREVIEW_STEP`` pixels, upsampled bilinearly one band at a time.
-
-    The band layout is fixed (a multiple of the step), so the result does not depend on
-    ``tile``; the lattice's overlap count is reported with the first band.
-    """
-    k = PREVIEW_STEP
-    offset = (k - 1) / 2 - k  # lattice node n sits at output pixel offset + k n
-    shift, factor = _output_frame(scale, k, offset)
-    cells = _extended_cells(warp, _preview_rings(warp, scale, k), shift, factor)
-    ny, nx = math.ceil(height / k) + 2, math.ceil(width / k) + 2
-    coarse = rasterise_band(cells, 0, ny, nx)
-    rows = max(k, (BAND_PIXELS // width) // k * k)
-
-    def band(r0: int, r1: int):
-        # cv2.resize puts destination pixel X at source (X + 0.5) / k - 0.5: lattice node i0 + n
-        # is output pixel offset + k (i0 + n), so destination row Y is output row Y + k (i0 - 1).
-        # The block starts one node above the band and ends two below, so no row used here
-        # is within half a step of the block's edge (where resize would clamp).
-        i0 = r0 // k
-        i1 = min(ny, -(-r1 // k) + 2)
-        block = coarse.map_xy[i0:i1]
-        fine = cv2.resize(block, (nx * k, (i1 - i0) * k), interpolation=cv2.INTER_LINEAR)
-        top = r0 - k * (i0 - 1)
-        overlap = coarse.overlap_pixels if r0 == 0 else 0
-        return fine[top : top + r1 - r0, k : k + width], overlap, _block_inside(block, box)
 
     return _bands(height, rows), band
 
@@ -298,21 +187,7 @@ def _transform_source(transform, height: int, width: int, scale: float, tile: in
     inverts only a lattice every ``PREVIEW_STEP`` output pixels and upsamples it."""
     rows = int(tile) if tile is not None else max(1, BAND_PIXELS // width)
     if quality == "preview":
-        k = PREVIEW_STEP
-        # node n sits at output pixel (k - 1) / 2 - k + k n, so cv2.resize by k puts output pixel
-        # X at node row/column X + k after the resize; one node of margin on each side
-        ny, nx = math.ceil(height / k) + 2, math.ceil(width / k) + 2
-        xs = (k - 1) / 2 - k + k * np.arange(nx)
-        ys = (k - 1) / 2 - k + k * np.arange(ny)
-        q = np.stack(np.meshgrid((xs + 0.5) / scale - 0.5, (ys + 0.5) / scale - 0.5), axis=-1).reshape(-1, 2)
-        coarse = np.asarray(transform.inverse(q), dtype=np.float32).reshape(ny, nx, 2)
-        coarse = np.nan_to_num(coarse, nan=-1e6, posinf=-1e6, neginf=-1e6)
-        fine = cv2.resize(coarse, (nx * k, ny * k), interpolation=cv2.INTER_LINEAR)[k : k + height, k : k + width]
-
-        def preview_band(r0: int, r1: int):
-            return fine[r0:r1], 0, False
-
-        return _bands(height, rows), preview_band
+        return transform_preview_source(transform, height, width, scale, rows)
 
     def band(r0: int, r1: int):
         map_xy = np.asarray(transform.sample_map(r0, r1, width, scale), dtype=np.float32)
@@ -326,7 +201,7 @@ def _map_source(warp, height, width, quality, scale, tile, box):
     if not isinstance(warp, Warp):
         return _transform_source(warp, height, width, float(scale), tile, quality)
     if quality == "preview":
-        return _preview_source(warp, height, width, float(scale), box)
+        return preview_source(warp, height, width, float(scale), box)
     return _exact_source(warp, height, width, float(scale), tile)
 
 
