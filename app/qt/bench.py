@@ -197,9 +197,11 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             last_id = win.last_request_id
             pump_until(lambda: any(rid >= last_id for _, rid in paints), 30)
             heart.stop()
+            t_release = time.perf_counter()
             send("release", path[-1])
             final_id = win.last_request_id
             pump_until(lambda: win.model.result is not None and win.model.result.request_id >= final_id, 30)
+            release_ms = (received.get(final_id, math.nan) - t_release) * 1e3
             view.painted.disconnect(on_paint)
             win.resultShown.disconnect(on_shown)
             pump_until(lambda: False, 0.3)  # the settled solve's edge offsets, before the next drag
@@ -229,6 +231,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 "latency_median_ms": statistics.median(latencies) if latencies else math.nan,
                 "latency_p95_ms": _percentile(latencies, 0.95),
                 "latency_max_ms": max(latencies) if latencies else math.nan,
+                "release_to_settled_ms": release_ms,
                 "never_shown": unseen,
                 "gui_block_max_ms": max(0.0, beat["max"] * 1e3 - HEARTBEAT_MS),
                 "handler_max_ms": max(handler_ms) if handler_ms else math.nan,
@@ -300,6 +303,7 @@ def main(argv=None) -> int:
     print(f"  latency event -> overlay on screen: median {f['latency_median_ms']:.1f} ms "
           f"[{ok(f['latency_median_ms'] <= 16)} <= 16], p95 {f['latency_p95_ms']:.1f} ms "
           f"[{ok(f['latency_p95_ms'] <= 33)} <= 33], max {f['latency_max_ms']:.1f} ms")
+    print(f"  mouse release -> settled result on the GUI thread: {f['release_to_settled_ms']:.1f} ms")
     print(f"  longest GUI-thread block: {f['gui_block_max_ms']:.1f} ms [{ok(f['gui_block_max_ms'] <= 50)} <= 50]; "
           f"mouse-move handler median {f['handler_median_ms']:.1f} ms, max {f['handler_max_ms']:.1f} ms; "
           f"reference view repaint median {f['paint_median_ms']:.1f} ms ({f['paints']} repaints)")
@@ -320,6 +324,7 @@ def main(argv=None) -> int:
 _COMPARED = [
     ("latency_median_ms", "latency median, ms", 16), ("latency_p95_ms", "latency p95, ms", 33),
     ("latency_max_ms", "latency max, ms", None), ("gui_block_max_ms", "longest GUI block, ms", 50),
+    ("release_to_settled_ms", "release -> settled result, ms", None),
     ("results_shown", "results shown", None), ("submit_to_finish_median_ms", "submit -> result, ms", None),
     ("finish_to_gui_median_ms", "result -> GUI thread, ms", None), ("solve_median_ms", "solve, ms", None),
     ("render_median_ms", "preview render, ms", None), ("solve_cpu_median_ms", "solve thread CPU, ms", None),

@@ -45,17 +45,20 @@ class LivePath:
         (``sys.setswitchinterval``).  Python's 5 ms default lets the solver's Python hold a
         mouse event, a paint or a result's delivery on the GUI thread for up to 5 ms at each
         hand-over; the live loop hands it over every 0.5 ms.
+    reuse_settled : a settled request for the state on screen (a mouse release) is answered
+        with the result already shown instead of a second solve and render.
     """
 
     lattice: str
     switch_interval: float
+    reuse_settled: bool
 
 
 #: "before": the loop as it was before issue 9 (for ``python -m app.qt.bench --compare``);
 #: "after": what the app uses
 LIVE_PATHS = {
-    "before": LivePath(lattice="scan", switch_interval=0.005),
-    "after": LivePath(lattice="vectorised", switch_interval=0.0005),
+    "before": LivePath(lattice="scan", switch_interval=0.005, reuse_settled=False),
+    "after": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True),
 }
 _live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
 
@@ -199,7 +202,7 @@ class SolverWorker(QThread):
 
         ``auto`` is always solved: a settled edit is where it chooses its candidate anew.
         """
-        if self._last is None or not request.settled:
+        if self._last is None or not request.settled or not LIVE_PATHS[_live_path or "after"].reuse_settled:
             return None
         before, result = self._last
         if (result.warp is None or not result.ok or result.image is None and result.overlay is not None

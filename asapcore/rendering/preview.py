@@ -37,6 +37,7 @@ _SCAN_BAND_PIXELS = 1 << 18
 #: candidate (node, cell) pairs per lattice node above which :func:`lattice_map` hands over to
 #: the scan converter (cells much larger than the lattice spacing: a wildly stretched warp)
 _CANDIDATES_PER_NODE = 16
+_CANDIDATES_SLACK = 4096
 _MAX_SIDE = 32766
 
 _lattice = "vectorised"
@@ -103,7 +104,7 @@ def lattice_map(cells: CellSet, rows: int, cols: int) -> BandMaps:
     nw = np.maximum(x1 - x0 + 1, 0)
     count = nw * np.maximum(y1 - y0 + 1, 0)
     total = int(count.sum())
-    if total > _CANDIDATES_PER_NODE * rows * cols + 4096:
+    if total > _CANDIDATES_PER_NODE * rows * cols + _CANDIDATES_SLACK:
         return rasterise_band(cells, 0, rows, cols)
     cell = np.repeat(np.arange(m), count)  # cell-major: each node meets its cells in index order
     local = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
