@@ -276,6 +276,52 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         tmp.cleanup()
 
 
+def worker_steps(session_path: str | None = None, frames: int = 60, rounds: int = 5,
+                 paths: tuple[str, ...] = ("before", "after"), radius: float = 25.0) -> dict:
+    """The worker's step alone, without Qt's event loop: ``Solver.run`` on the states of one drag
+    around the circle, ``rounds`` times per path, paths interleaved.
+
+    Returns {path: {"solve_ms", "render_ms", "solve_cpu_ms", "render_cpu_ms"}}, medians over
+    every frame (wall time, and CPU time of the thread: the latter is what load does not inflate).
+    """
+    from asapcore.io import session as session_io
+
+    from ..model import edits
+    from ..model.photos import load_photo
+    from ..model.solving import Solver, SolveRequest
+    from .main_window import demo_session_path
+    from .worker import live_path, use_live_path
+
+    session = session_io.load(session_path or str(demo_session_path()))
+    ref, mov = load_photo(str(session.reference_path)), load_photo(str(session.moving_path))
+    pair = next((p for p in edits.all_pairs(session) if p.enabled and edits.pair_points(p, "reference")), None)
+    if pair is None:
+        raise RuntimeError("the session has no pair with a reference endpoint to drag")
+    pts = edits.pair_points(pair, "reference")
+    states = [edits.replace_pair(session, edits.with_points(pair, "reference", [
+        (pts[0][0] + radius * math.sin(2 * math.pi * k / frames),
+         pts[0][1] - radius * (1 - math.cos(2 * math.pi * k / frames)) * 0.5), *pts[1:]])) for k in range(frames)]
+    before = live_path()
+    solver = Solver()
+    figures: dict = {name: [] for name in paths}
+    try:
+        for _ in range(rounds):
+            for name in paths:
+                use_live_path(name)
+                for i, state in enumerate(states):
+                    r = solver.run(SolveRequest(i, 0, state, (mov.width, mov.height), (ref.width, ref.height),
+                                                moving_display=mov.bgra, moving_factor=mov.bgra_factor))
+                    if r.error:
+                        raise RuntimeError(r.error)
+                    figures[name].append((r.solve_ms, r.render_ms, *r.cpu_ms))
+    finally:
+        if before is not None:
+            use_live_path(before)
+    keys = ("solve_ms", "render_ms", "solve_cpu_ms", "render_cpu_ms")
+    return {name: {k: statistics.median(v[j] for v in rows) for j, k in enumerate(keys)}
+            for name, rows in figures.items()}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m app.qt.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--session", help="session to drag in (default: the demo session)")
@@ -287,7 +333,25 @@ def main(argv=None) -> int:
     p.add_argument("--compare", action="store_true", help="drag with the before and the after path in turn, "
                    "--rounds times each, and report both and their ratio")
     p.add_argument("--rounds", type=int, default=None, help="drags per path (default 1; 5 with --compare)")
+    p.add_argument("--worker-only", action="store_true", help="time the worker's solve and preview render alone "
+                   "(no window) for the before and the after path, interleaved")
     args = p.parse_args(argv)
+    if args.worker_only:
+        try:
+            steps = worker_steps(args.session, rounds=args.rounds or 5)
+        except (FileNotFoundError, RuntimeError) as exc:
+            print(f"bench: {exc}", file=sys.stderr)
+            return 2
+        print("worker step alone (medians over the frames; thread CPU time in brackets):")
+        for name, v in steps.items():
+            print(f"  {name:7s} solve {v['solve_ms']:5.1f} ms ({v['solve_cpu_ms']:4.1f}), preview render "
+                  f"{v['render_ms']:5.1f} ms ({v['render_cpu_ms']:4.1f})")
+        if {"before", "after"} <= set(steps):
+            a, b = steps["before"], steps["after"]
+            print(f"  after / before: render {b['render_ms'] / a['render_ms']:.2f} "
+                  f"(CPU {b['render_cpu_ms'] / a['render_cpu_ms']:.2f}), step "
+                  f"{(b['solve_ms'] + b['render_ms']) / (a['solve_ms'] + a['render_ms']):.2f}")
+        return 0
     paths = ("before", "after") if args.compare else (args.path,)
     rounds = args.rounds or (5 if args.compare else 1)
     try:

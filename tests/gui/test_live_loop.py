@@ -89,3 +89,21 @@ def test_the_app_runs_the_after_path(window):
     from asapcore.rendering import preview
 
     assert preview.lattice() == LIVE_PATHS["after"].lattice
+
+
+def test_the_bench_compares_both_paths_in_one_run_and_restores_the_app_s(qapp, window):
+    from app.qt import bench
+
+    if not bench.Path(bench.__file__).parents[2].joinpath("resources", "demo").exists():
+        pytest.skip("no demo session in this checkout")
+    f = bench.run(moves=20, interval_ms=8, app=qapp, paths=("before", "after"), rounds=1)
+    assert [d["path"] for d in f["drags"]] == ["before", "after"]
+    for name in ("before", "after"):
+        figures = f["paths"][name]
+        assert figures["moves"] == 20 and figures["latency_median_ms"] > 0 and figures["results_shown"] >= 1
+    assert f["errors"] == []
+    assert live_path() == "after" and sys.getswitchinterval() == pytest.approx(0.0005)
+    steps = bench.worker_steps(frames=3, rounds=1)
+    assert set(steps) == {"before", "after"}
+    assert all(v["solve_ms"] > 0 and v["render_ms"] > 0 for v in steps.values())
+    assert live_path() == "after"
