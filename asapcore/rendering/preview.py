@@ -36,7 +36,7 @@ ONE_BAND_PIXELS = 1 << 21
 _SCAN_BAND_PIXELS = 1 << 18
 #: candidate (node, cell) pairs per lattice node above which :func:`lattice_map` hands over to
 #: the scan converter (cells much larger than the lattice spacing: a wildly stretched warp)
-_CANDIDATES_PER_NODE = 16
+_CANDIDATES_PER_NODE = 8
 _CANDIDATES_SLACK = 4096
 _MAX_SIDE = 32766
 
