@@ -213,8 +213,13 @@ class SolverWorker(QThread):
                 or (request.moving_display is None) != (result.overlay is None)
                 or getattr(request.session.method, "name", None) == "auto"):
             return None
-        if request.session is not before.session and request.session != before.session:
-            return None
+        if request.session is not before.session:
+            try:
+                same = bool(request.session == before.session)
+            except Exception:  # a value that cannot be compared: solve it
+                same = False
+            if not same:
+                return None
         return dataclasses.replace(result, request_id=request.request_id, session=request.session, skipped=skipped,
                                    submitted_at=request.submitted_at, finished_at=time.perf_counter())
 
