@@ -255,7 +255,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         drags = []
         for _ in range(rounds):
             for name in paths:
-                use_live_path(name)
+                use_live_path(name, win.worker.solver)
                 figures = drag()
                 figures["path"] = name
                 drags.append(figures)
@@ -268,7 +268,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         return figures
     finally:
         if path_before is not None:
-            use_live_path(path_before)
+            use_live_path(path_before, win.worker.solver)
         win.model._saved = win.model.session
         win.close()
         win.shutdown()
@@ -307,7 +307,7 @@ def worker_steps(session_path: str | None = None, frames: int = 60, rounds: int 
     try:
         for _ in range(rounds):
             for name in paths:
-                use_live_path(name)
+                use_live_path(name, solver)
                 for i, state in enumerate(states):
                     r = solver.run(SolveRequest(i, 0, state, (mov.width, mov.height), (ref.width, ref.height),
                                                 moving_display=mov.bgra, moving_factor=mov.bgra_factor))

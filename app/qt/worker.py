@@ -7,11 +7,9 @@ and ``wait()``.  Results leave the thread only through signals; receivers connec
 """
 from __future__ import annotations
 
-import dataclasses
 import logging
 import sys
 import threading
-import time
 import traceback
 import weakref
 from collections.abc import Callable
@@ -20,10 +18,9 @@ from dataclasses import dataclass
 from PySide6.QtCore import QThread, Signal
 from PySide6.QtGui import QImage
 
-from ..model.solving import Solver, SolveRequest, SolveResult
+from ..model.solving import Solver, SolveRequest
 
-__all__ = ["SolverWorker", "Job", "running_threads", "stop_all", "LivePath", "LIVE_PATHS", "use_live_path",
-           "live_path"]
+__all__ = ["SolverWorker", "Job", "running_threads", "stop_all", "LivePath", "LIVE_PATHS", "use_live_path", "live_path"]
 
 _log = logging.getLogger(__name__)
 _started: weakref.WeakSet[QThread] = weakref.WeakSet()
@@ -45,8 +42,9 @@ class LivePath:
         (``sys.setswitchinterval``).  Python's 5 ms default lets the solver's Python hold a
         mouse event, a paint or a result's delivery on the GUI thread for up to 5 ms at each
         hand-over; the live loop hands it over every 0.5 ms.
-    reuse_settled : a settled request for the state on screen (a mouse release) is answered
-        with the result already shown instead of a second solve and render.
+    reuse_settled : a settled request for the state the last drag frame drew (a mouse release)
+        is answered from that frame instead of a second solve and render
+        (:attr:`app.model.solving.Solver.reuse_settled`, set on each worker's solver).
     """
 
     lattice: str
@@ -63,14 +61,18 @@ LIVE_PATHS = {
 _live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
 
 
-def use_live_path(name: str) -> None:
-    """Set the process-wide live path (:data:`LIVE_PATHS`); the app starts on "after"."""
+def use_live_path(name: str, *solvers) -> None:
+    """Set the process-wide live path (:data:`LIVE_PATHS`; the app starts on "after") and the
+    release reuse of the given solvers (:class:`app.model.solving.Solver`)."""
     global _live_path
     from asapcore.rendering import preview
 
     path = LIVE_PATHS[name]
     preview.set_lattice(path.lattice)
     sys.setswitchinterval(path.switch_interval)
+    for solver in solvers:
+        if hasattr(solver, "reuse_settled"):
+            solver.reuse_settled = path.reuse_settled
     _live_path = name
 
 
@@ -114,11 +116,6 @@ def stop_all() -> None:
 class SolverWorker(QThread):
     """Solves the latest submitted snapshot; a newer submission replaces a pending one.
 
-    A settled request for the state the last result already shows (a mouse release re-sends
-    the drag's last session, now settled) is answered with that result under the new id, not
-    solved and rendered again (:meth:`_reuse`); only the settled-only work (the edge offsets)
-    runs for it.  ``solved_total`` and ``reused_total`` count both kinds.
-
     Signals
     -------
     result_ready(SolveResult) : emitted on the worker thread for every request that was run.
@@ -128,17 +125,16 @@ class SolverWorker(QThread):
     #: (request_id, generation, {pair id: asapcore.rendering.agreement.Agreement}), after a settled solve
     agreement_ready = Signal(object)
 
-    def __init__(self, parent=None):
+    def __init__(self, parent=None, solver=None, name: str = "rephoto-solver"):
         super().__init__(parent)
-        self.setObjectName("rephoto-solver")
+        self.setObjectName(name)
         self._cond = threading.Condition()
         self._pending: SolveRequest | None = None
         self._superseded = 0
         self.superseded_total = 0
-        self.solved_total = 0
-        self.reused_total = 0
-        self._last: tuple[SolveRequest, SolveResult] | None = None  # worker thread only
-        self.solver = Solver()  # touched only by run() once the thread started
+        #: touched only by run() once the thread started; anything with ``run(request, skipped,
+        #: cancel)`` (the perspective window gives its PerspectiveSolver)
+        self.solver = solver if solver is not None else Solver()
         if _live_path is None:
             use_live_path("after")
         self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
@@ -177,14 +173,8 @@ class SolverWorker(QThread):
                 request, skipped = self._pending, self._superseded
                 self._pending, self._superseded = None, 0
             try:
-                result = self._reuse(request, skipped)
-                if result is not None:
-                    self.reused_total += 1
-                else:
-                    result = self.solver.run(request, skipped, cancel=self.isInterruptionRequested)
-                    self.solved_total += 1
-                    self._last = (request, result)
-                if result.overlay is not None and result.image is None:
+                result = self.solver.run(request, skipped, cancel=self.isInterruptionRequested)
+                if getattr(result, "overlay", None) is not None:
                     ov = result.overlay
                     img = QImage(ov.data, ov.shape[1], ov.shape[0], ov.strides[0], QImage.Format.Format_ARGB32_Premultiplied)
                     object.__setattr__(result, "image", img)  # the result keeps ``ov`` alive with it
@@ -195,33 +185,6 @@ class SolverWorker(QThread):
                 return
             self.result_ready.emit(result)
             self._measure_agreement(request, result)
-
-    def _reuse(self, request: SolveRequest, skipped: int) -> SolveResult | None:
-        """The last result again, under ``request``'s id, when ``request`` is settled and asks for
-        exactly what that result shows (same session value, photos and overlay budget); else None.
-
-        ``auto`` is always solved: a settled edit is where it chooses its candidate anew.
-        """
-        if self._last is None or not request.settled or not LIVE_PATHS[_live_path or "after"].reuse_settled:
-            return None
-        before, result = self._last
-        if (result.warp is None or not result.ok or result.image is None and result.overlay is not None
-                or request.generation != before.generation or request.moving_size != before.moving_size
-                or request.reference_size != before.reference_size or request.preview_pixels != before.preview_pixels
-                or request.moving_factor != before.moving_factor
-                or request.moving_display is not before.moving_display
-                or (request.moving_display is None) != (result.overlay is None)
-                or getattr(request.session.method, "name", None) == "auto"):
-            return None
-        if request.session is not before.session:
-            try:
-                same = bool(request.session == before.session)
-            except Exception:  # a value that cannot be compared: solve it
-                same = False
-            if not same:
-                return None
-        return dataclasses.replace(result, request_id=request.request_id, session=request.session, skipped=skipped,
-                                   submitted_at=request.submitted_at, finished_at=time.perf_counter())
 
     def _newer_waiting(self) -> bool:
         with self._cond:
@@ -240,7 +203,8 @@ class SolverWorker(QThread):
     def _measure_agreement(self, request: SolveRequest, result) -> None:
         """After a settled solve, when nothing newer waits: the per-pair edge offsets (a drag never
         waits for them: they are skipped while a drag goes on and abandoned when a request comes)."""
-        if (result.warp is None or not request.settled or request.reference_display is None
+        if (getattr(result, "warp", None) is None or not getattr(request, "settled", False)
+                or request.reference_display is None
                 or request.moving_full is None or self._newer_waiting()):
             return
         from asapcore.rendering.agreement import pair_agreements

@@ -44,8 +44,8 @@ def test_a_release_shows_the_drags_last_result_without_solving_it_again(qtbot, w
     window.model.set_session(replace(session, method=replace(session.method, name=method)), "changed")
     wait_for_state(qtbot, window, timeout=30000)
     drag_result, end = _drag_endpoint_and_hold(qtbot, window)
-    worker = window.worker
-    solved0, reused0 = worker.solved_total, worker.reused_total
+    solver = window.worker.solver
+    solves0, renders0 = solver.solves, solver.renders
     agreements = []
     window.model.events.agreement.connect(agreements.append)
 
@@ -56,11 +56,11 @@ def test_a_release_shows_the_drags_last_result_without_solving_it_again(qtbot, w
     final = window.model.result
     assert final.request_id == window.last_request_id and final.session is window.model.session
     if method == "auto":
-        # a settled edit is where auto chooses its candidate: it must be solved again
-        assert worker.solved_total == solved0 + 1 and worker.reused_total == reused0
+        # a settled edit is where auto chooses its candidate: that choice is solved once more
+        assert solver.solves == solves0 + 1
         assert final.warp is not drag_result.warp
     else:
-        assert worker.solved_total == solved0 and worker.reused_total == reused0 + 1
+        assert solver.solves == solves0 and solver.renders == renders0 and final.reused
         assert final.warp is drag_result.warp and final.overlay is drag_result.overlay
         assert window.reference_view.overlay_item.drawn_request_id == final.request_id
     # the settled-only work still runs for the settled state: its edge offsets arrive
@@ -75,16 +75,16 @@ def test_an_edit_after_the_release_is_solved(qtbot, window, photos):
     drag_result, end = _drag_endpoint_and_hold(qtbot, window)
     mouse(window.reference_view, "release", end)
     wait_for_state(qtbot, window, timeout=30000)
-    solved0 = window.worker.solved_total
+    solves0 = window.worker.solver.solves
     window.undo_stack.undo()  # a settled state other than the one shown: solved, not reused
     wait_for_state(qtbot, window, timeout=30000)
-    assert window.worker.solved_total == solved0 + 1
+    assert window.worker.solver.solves == solves0 + 1 and not window.model.result.reused
     assert window.model.result.warp is not drag_result.warp
     assert window.model.session.find(1).reference[1] != drag_result.session.find(1).reference[1]
 
 
 def test_the_app_runs_the_after_path(window):
-    assert live_path() == "after"
+    assert live_path() == "after" and window.worker.solver.reuse_settled
     assert sys.getswitchinterval() == pytest.approx(LIVE_PATHS["after"].switch_interval)
     from asapcore.rendering import preview
 
