@@ -167,7 +167,7 @@ def _warped(s, args, stream) -> tuple:
 
 
 def cmd_warp(args, out_stream, err_stream) -> int:
-    from .io.photos import write_image
+    from .io.export import write_warped
 
     s = _load(args.session, None, args.beta) if args.method == "homography" else None
     if s is None or s.mode != "perspective":
@@ -178,47 +178,34 @@ def cmd_warp(args, out_stream, err_stream) -> int:
         from .perspective.cli import cmd_warp_perspective
 
         return cmd_warp_perspective(s, args, out_stream, err_stream, _check_output)
-    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
+    inputs = (s.reference_path, s.moving_path, args.session)
+    _check_output(Path(args.output), args.overwrite, inputs)  # before the render: fail fast
     warp, moving, image, mask = _warped(s, args, err_stream)
-    _refuse_empty(warp, mask)
-    if out.suffix.lower() in (".jpg", ".jpeg") and image.dtype == np.uint16:
-        image = (image // 257).astype(np.uint8)  # JPEG is 8-bit; say so
-        print("rephoto: JPEG holds 8 bits per channel; the 16-bit render was reduced", file=err_stream)
-    if out.suffix.lower() in (".jpg", ".jpeg") and image.ndim == 3 and image.shape[2] == 4:
-        image = np.ascontiguousarray(image[:, :, :3])
-    if image.ndim == 3 and image.shape[2] == 3 and out.suffix.lower() in (".png", ".tif", ".tiff"):
-        # keep the uncovered area transparent, as the mask says
-        alpha = np.where(mask, np.iinfo(image.dtype).max, 0).astype(image.dtype)
-        image = np.concatenate([image, alpha[..., None]], axis=2)
-    write_image(
-        out,
-        image,
-        quality=args.quality,
-        icc_profile=moving.icc_profile,
-        exif=moving.exif,
-        protected=(s.reference_path, s.moving_path),
-    )
-    print(f"wrote {out} ({image.shape[1]} x {image.shape[0]}, {len(warp.folded_cells)} folded cells)", file=out_stream)
+    done = write_warped(args.output, image, mask, moving, transform=warp, transparent=not args.opaque,
+                        quality=args.quality, overwrite=args.overwrite, protected=inputs)
+    for note in done.notes:
+        print(f"rephoto: {note}", file=err_stream)
+    print(f"wrote {done.path} ({done.width} x {done.height}, {len(warp.folded_cells)} folded cells)", file=out_stream)
     return 0
 
 
 def cmd_composite(args, out_stream, err_stream) -> int:
-    from .io.photos import read_image, to_uint8, write_image
-    from .rendering.composite import composite
+    from .io.export import write_composite
+    from .io.photos import read_image
 
     s = _load_args(args)
-    out = _check_output(Path(args.output), args.overwrite, (s.reference_path, s.moving_path, args.session))
+    inputs = (s.reference_path, s.moving_path, args.session)
+    _check_output(Path(args.output), args.overwrite, inputs)
     if not 0.0 <= args.opacity <= 1.0:
         raise CliError("--opacity must be between 0 and 1")
     warp, _, image, mask = _warped(s, args, err_stream)
-    _refuse_empty(warp, mask)
     reference = read_image(s.reference_path)
-    picture = composite(reference.pixels, image, mask, mode=args.mode, opacity=args.opacity, size=args.checker_size)
-    if out.suffix.lower() in (".jpg", ".jpeg"):
-        picture = to_uint8(picture)
-    write_image(out, picture, quality=args.quality, icc_profile=reference.icc_profile,
-                protected=(s.reference_path, s.moving_path))
-    print(f"wrote {out} ({args.mode}, {picture.shape[1]} x {picture.shape[0]})", file=out_stream)
+    done = write_composite(args.output, args.mode, reference, image, mask, transform=warp, opacity=args.opacity,
+                           checker_size=args.checker_size, quality=args.quality, overwrite=args.overwrite,
+                           protected=inputs)
+    for note in done.notes:
+        print(f"rephoto: {note}", file=err_stream)
+    print(f"wrote {done.path} ({args.mode}, {done.width} x {done.height})", file=out_stream)
     return 0
 
 
@@ -411,14 +398,19 @@ def build_parser() -> argparse.ArgumentParser:
         return p
 
     def with_output(p, default_quality=95):
-        p.add_argument("-o", "--output", required=True, help="output file (.png, .jpg or .tif)")
+        from .io.formats import WRITE_SUFFIXES
+
+        p.add_argument("-o", "--output", required=True, help=f"output file ({', '.join(WRITE_SUFFIXES)})")
         p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
         p.add_argument("--quality", type=int, default=default_quality, help="JPEG quality 1-100 (default 95)")
         p.add_argument("--preview", action="store_true", help="fast preview sampling instead of the exact render")
         p.add_argument("--interpolation", choices=("bilinear", "bicubic"), default="bilinear")
         return p
 
-    with_output(with_session(sub.add_parser("warp", help="render the warped moving photo in the reference frame")))
+    wp = with_output(with_session(sub.add_parser("warp", help="render the warped moving photo in the reference frame")))
+    wp.add_argument("--opaque", action="store_true",
+                    help="PNG/TIFF: no alpha channel, black where the warped photo does not reach "
+                         "(default: transparent there)")
     comp = with_output(with_session(sub.add_parser("composite", help="a comparison picture of the two photos")))
     comp.add_argument("--mode", choices=("blend", "side-by-side", "difference", "checker"), default="blend")
     comp.add_argument("--opacity", type=float, default=0.5, help="blend: weight of the warped photo (0-1)")

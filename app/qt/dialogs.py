@@ -24,13 +24,14 @@ from PySide6.QtWidgets import (
 )
 
 from ..model.composites import COMPOSITES
+from . import filedialogs as _fd
 from .filedialogs import get_path
 
 __all__ = ["PHOTO_FILTER", "SESSION_FILTER", "NewSessionDialog", "ExportDialog", "ExportChoice", "WelcomePage"]
 
-PHOTO_FILTER = "Photos (*.jpg *.jpeg *.png *.tif *.tiff *.ppm *.pgm *.bmp *.webp);;All files (*)"
 SESSION_FILTER = "Rephoto sessions (*.rephoto.json);;JSON files (*.json);;All files (*)"
-PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".ppm", ".pgm", ".bmp", ".webp")
+# the endings the readers take (asapcore.io.formats, through filedialogs)
+PHOTO_FILTER, PHOTO_SUFFIXES = _fd.PHOTO_FILTER, _fd.PHOTO_SUFFIXES
 
 
 class _PathField(QWidget):
@@ -108,12 +109,12 @@ class ExportChoice:
     path: str
     what: str  # "warped" or one of COMPOSITES
     quality: int = 95
-    transparent: bool = False
+    transparent: bool = True  # as `rephoto warp` (asapcore.io.export): alpha 0 outside the warped photo
     opacity: float = 0.5
     interpolation: str = "bilinear"
 
 
-FORMATS = {"PNG": ".png", "TIFF": ".tif", "JPEG": ".jpg"}
+FORMATS = _fd.EXPORT_FORMATS
 
 
 class ExportDialog(QDialog):
@@ -145,6 +146,7 @@ class ExportDialog(QDialog):
         self.interp.addItems(["bilinear", "bicubic"])
         form.addRow("Interpolation", self.interp)
         self.transparent = QCheckBox("Transparent where the warped photo does not reach (PNG, TIFF)")
+        self.transparent.setChecked(True)  # the one rule of asapcore.io.export, as `rephoto warp`
         if not composite:
             form.addRow(self.transparent)
         path_row = QHBoxLayout()
@@ -154,7 +156,9 @@ class ExportDialog(QDialog):
         path_row.addWidget(self.path, 1)
         path_row.addWidget(browse)
         form.addRow("File", path_row)
-        form.addRow(QLabel("Full resolution; the moving photo's colour profile and EXIF data are kept."))
+        whose = "reference" if composite else "moving"
+        form.addRow(QLabel(f"Full resolution; the {whose} photo's colour profile and EXIF data are kept; "
+                           "16 bits where the format holds them."))
         buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel)
         buttons.button(QDialogButtonBox.StandardButton.Ok).setText("Export")
         buttons.accepted.connect(self.accept)

@@ -8,7 +8,19 @@ from __future__ import annotations
 
 from PySide6.QtWidgets import QFileDialog, QWidget
 
-__all__ = ["get_path", "make_dialog"]
+from asapcore.io import formats as _formats
+
+__all__ = ["get_path", "make_dialog", "PHOTO_FILTER", "PHOTO_SUFFIXES", "IMAGE_FILTER", "EXPORT_FORMATS"]
+
+# Every list of endings below is read from asapcore.io.formats (the readers' and writers' own list)
+#: endings of the photos that can be opened
+PHOTO_SUFFIXES: tuple[str, ...] = _formats.READ_SUFFIXES
+#: the open dialogs' filter for photos
+PHOTO_FILTER = _formats.name_filter("read") + ";;All files (*)"
+#: the save dialogs' filter for exported images
+IMAGE_FILTER = _formats.name_filter("write")
+#: the export dialog's formats, in its order: label -> the ending it proposes
+EXPORT_FORMATS: dict[str, str] = {f.label: f.suffixes[0] for f in _formats.WRITE_FORMATS}
 
 
 def make_dialog(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "",

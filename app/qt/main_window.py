@@ -35,11 +35,10 @@ from .. import gcguard  # apart from the line others edit
 from ..assets import demo_session, icon_path  # apart from the line others edit
 from ..assets import root as resource_root
 from ..model import core, edits
-from ..model.composites import composite
-from ..model.exporting import OutputRefused, check_warp, collapse_reason, guard_export
+from ..model.exporting import OutputRefused, collapse_reason, guard_export, run_export
 from ..model.model import COMPARISON_MODES, SessionModel, ViewOptions
 from ..model.photos import detect_segments, load_photo
-from ..model.solving import PREVIEW_PIXELS, Solver, SolveRequest
+from ..model.solving import PREVIEW_PIXELS, SolveRequest
 from . import perspective_entry
 from .autosave import Autosaver
 from .canvas import PhotoView
@@ -1004,36 +1003,11 @@ class MainWindow(QMainWindow):
             return None
         self.settings.setValue("paths/export_folder", os.path.dirname(os.path.abspath(choice.path)))
         ref, mov = self.model.photos["reference"], self.model.photos["moving"]
+        session_path = self.model.path
 
-        def work(progress, cancelled):
-            request = SolveRequest(0, 0, session, (mov.width, mov.height), (ref.width, ref.height), None)
-            solved = Solver().run(request)
-            if not solved.ok:
-                raise RuntimeError(f"the warp cannot be solved: {solved.error}")
-            progress(0.02)
-            pixels = mov.photo.pixels
-            image, mask = core.render(pixels, solved.warp, (ref.height, ref.width), quality="exact",
-                                      interpolation=choice.interpolation,
-                                      progress=lambda f: progress(0.02 + 0.9 * f), cancel=cancelled)
-            if image is None or cancelled():
-                return None
-            check_warp(solved.warp, mask)
-            photo = mov.photo
-            if choice.what == "warped":
-                out = image
-                if choice.transparent:
-                    out = _with_alpha(image, mask)
-                icc, exif = photo.icc_profile, photo.exif
-            else:
-                out = composite(choice.what, ref.photo.pixels, image, mask, opacity=choice.opacity)
-                icc, exif = ref.photo.icc_profile, ref.photo.exif
-            if choice.path.lower().endswith((".jpg", ".jpeg")):
-                out = core.photo_io.to_uint8(out[:, :, :3] if out.ndim == 3 else out)
-            progress(0.95)
-            core.write_image(choice.path, out, quality=choice.quality, icc_profile=icc, exif=exif,
-                             protected=(session.reference_path, session.moving_path))
-            progress(1.0)
-            return choice.path
+        def work(progress, cancelled):  # the core's export path, as `rephoto warp` / `composite`
+            done = run_export(choice, session, session_path, ref.photo, mov.photo, progress, cancelled)
+            return None if done is None else choice.path
 
         job = Job(work, "export")
         dlg = QProgressDialog("Exporting at full resolution\u2026", "Cancel", 0, 1000, self)
@@ -1175,14 +1149,6 @@ class MainWindow(QMainWindow):
         self.shutdown()
         self.autosave.close()
         event.accept()
-
-
-def _with_alpha(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    peak = np.iinfo(image.dtype).max if np.issubdtype(image.dtype, np.integer) else 1.0
-    if image.ndim == 2:
-        image = np.repeat(image[:, :, None], 3, axis=2)
-    alpha = (mask.astype(image.dtype) * peak)[:, :, None]
-    return np.concatenate([image[:, :, :3], alpha], axis=2)
 
 
 class _FakePos:

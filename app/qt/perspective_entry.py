@@ -16,10 +16,11 @@ from PySide6.QtWidgets import QPushButton
 from asapcore.perspective import correct as P
 
 from ..model import core
+from . import filedialogs
 
 __all__ = ["install", "route", "new_perspective", "open_any", "open_window", "perspective_demo_path"]
 
-PHOTO_FILTER = "Photos (*.png *.jpg *.jpeg *.tif *.tiff *.ppm *.pgm *.pnm)"
+PHOTO_FILTER = filedialogs.PHOTO_FILTER  # asapcore.io.formats: the readers' list
 
 
 def perspective_demo_path() -> Path:

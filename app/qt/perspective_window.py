@@ -35,6 +35,7 @@ from PySide6.QtWidgets import (
 )
 
 from asapcore import LinePair
+from asapcore.io.export import write_warped
 from asapcore.io.session import Method
 from asapcore.perspective import correct as P
 from asapcore.perspective.linefind import Suggestion, propose
@@ -43,6 +44,7 @@ from asapcore.rendering.framing import Framing
 from .. import gcguard
 from ..model import core
 from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver
+from . import filedialogs
 from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
 from .worker import Job
 
@@ -367,7 +369,7 @@ class PerspectiveWindow(QMainWindow):
         if not Path(path).is_file():
             # the photo moved: ask for it, keep the constraints (saving records the new place)
             found = self.ask_path("open", f"Locate the photo {Path(path).name}", str(Path(path).parent),
-                                  "Photos (*.png *.jpg *.jpeg *.tif *.tiff *.ppm *.pgm *.pnm)")
+                                  filedialogs.PHOTO_FILTER)
             if found:
                 self.state = PerspectiveState(self.state.session.with_images(moving=found), self.state.suggestions)
                 path = self.state.session.moving_path
@@ -811,7 +813,7 @@ class PerspectiveWindow(QMainWindow):
             return None
         if path is None:
             path = self.ask_path("save", "Export corrected photo", default_export_path(self.state.session),
-                                 "Images (*.png *.jpg *.jpeg *.tif *.tiff)")
+                                 filedialogs.IMAGE_FILTER)
         if not path:
             return None
         from asapcore.io.outputs import OutputError, check_output
@@ -824,19 +826,15 @@ class PerspectiveWindow(QMainWindow):
         session = self.state.session
         photo = self.photo
         method = self.method
+        session_path = self.path
 
         def work(progress, cancelled):
             transform, warper = P.solve_session(session, method=method)
             grid = warper.grid if warper is not None else None
             result = P.correct(photo.pixels, transform, session.framing, grid=grid, progress=lambda f: progress(0.9 * f))
-            image, mask = result.image, result.mask
-            if path.lower().endswith((".jpg", ".jpeg")):
-                image = core.photo_io.to_uint8(image[:, :, :3] if image.ndim == 3 else image)
-            elif image.ndim == 3 and image.shape[2] == 3:
-                alpha = np.where(mask, np.iinfo(image.dtype).max, 0).astype(image.dtype)
-                image = np.concatenate([image, alpha[..., None]], axis=2)
-            core.write_image(path, image, icc_profile=photo.icc_profile, exif=photo.exif,
-                             protected=(session.moving_path,))
+            # the core's one export path (as `rephoto warp` of this session); the guard again just before
+            write_warped(path, result.image, result.mask, photo, transparent=True, overwrite=True,
+                         protected=(session.moving_path, session_path))
             progress(1.0)
             return path
 

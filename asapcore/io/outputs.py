@@ -17,12 +17,13 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from ..errors import RephotoError
+from .formats import WRITE_SUFFIXES
 
 __all__ = ["OutputError", "check_output", "KINDS", "same_file"]
 
 #: file endings each kind of output may have
 KINDS: dict[str, tuple[str, ...]] = {
-    "image": (".png", ".jpg", ".jpeg", ".tif", ".tiff"),
+    "image": tuple(WRITE_SUFFIXES),  # asapcore.io.formats: the one list
     "mesh": (".json", ".npz"),
     "screenshot": (".png", ".jpg", ".jpeg"),
     "session": (".json",),

@@ -8,8 +8,6 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import RephotoError
 
 __all__ = ["add_new_parser", "cmd_new", "cmd_warp_perspective"]
@@ -74,7 +72,7 @@ def cmd_new(args, out_stream, err_stream) -> int:
 
 def cmd_warp_perspective(s, args, out_stream, err_stream, check_output, progress_bar=None) -> int:
     """``rephoto warp`` on a perspective session: solve, frame (crop by default), write."""
-    from ..io.photos import write_image
+    from ..io.export import write_warped
     from . import correct as P
 
     out = check_output(Path(args.output), args.overwrite, (s.moving_path, args.session))
@@ -83,23 +81,12 @@ def cmd_warp_perspective(s, args, out_stream, err_stream, check_output, progress
     result, transform, photo = P.correct_session(s, method=method, quality=quality,
                                                  interpolation=getattr(args, "interpolation", "bilinear"),
                                                  progress=progress_bar)
-    image, mask = result.image, result.mask
-    suffix = out.suffix.lower()
-    if suffix in (".jpg", ".jpeg"):
-        if image.dtype == np.uint16:
-            from ..io.photos import to_uint8
-
-            image = to_uint8(image)
-            print("rephoto: JPEG holds 8 bits per channel; the 16-bit render was reduced", file=err_stream)
-        if image.ndim == 3 and image.shape[2] == 4:
-            image = np.ascontiguousarray(image[:, :, :3])
-    elif image.ndim == 3 and image.shape[2] == 3:
-        alpha = np.where(mask, np.iinfo(image.dtype).max, 0).astype(image.dtype)
-        image = np.concatenate([image, alpha[..., None]], axis=2)
-    write_image(out, image, quality=args.quality, icc_profile=photo.icc_profile, exif=photo.exif,
-                protected=(s.moving_path,))
+    done = write_warped(out, result.image, result.mask, photo, transparent=not getattr(args, "opaque", False),
+                        quality=args.quality, overwrite=args.overwrite, protected=(s.moving_path, args.session))
+    for note in done.notes:
+        print(f"rephoto: {note}", file=err_stream)
     r = result.rect
     folded = len(getattr(transform, "folded_cells", ()))
-    print(f"wrote {out} ({image.shape[1]} x {image.shape[0]}, {s.framing.mode} at x {r.x0}..{r.x1}, "
+    print(f"wrote {out} ({done.width} x {done.height}, {s.framing.mode} at x {r.x0}..{r.x1}, "
           f"y {r.y0}..{r.y1}, {method}, {folded} folded cells)", file=out_stream)
     return 0
