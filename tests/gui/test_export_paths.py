@@ -1,0 +1,103 @@
+"""File > Export and ``rephoto warp`` / ``rephoto composite`` are one path (issue 9): the same
+session gives the same pixels and the same metadata, whichever way it is exported.
+
+The session's photos carry distinct ICC profiles and EXIF, and the moving one is 16-bit, so a
+difference in bit depth, rounding, alpha or metadata between the two paths shows here."""
+from __future__ import annotations
+
+import io
+import os
+
+import numpy as np
+import pytest
+from data_gen.sessions import MOVING_MAKE, REFERENCE_MAKE, make_session
+from gui_helpers import wait_for_state
+from journey_helpers import fill_file_dialog, menu_action, on_next_modal, press_button
+from PIL import Image
+from PySide6.QtWidgets import QCheckBox, QComboBox, QDoubleSpinBox, QLineEdit
+
+from asapcore import cli
+from asapcore.io.photos import read_image
+
+pytestmark = pytest.mark.gui
+
+
+def _make(exif):
+    e = Image.Exif()
+    e.load(exif)
+    return e.get(0x010F)
+
+
+def _open_from_the_menu(qtbot, win, path):
+    state = on_next_modal(lambda dlg: fill_file_dialog(dlg, path))
+    menu_action(win, "File", "Open Session").trigger()
+    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=10000)
+    if state["error"]:
+        raise state["error"]
+    qtbot.waitUntil(lambda: win.model.ready and win.model.path == os.path.abspath(path), timeout=15000)
+    wait_for_state(qtbot, win)  # its warp on screen: the export actions are enabled
+    assert win.act_export.isEnabled()
+
+
+def _export_from_the_menu(qtbot, win, entry, out, fmt, kind=None):
+    """File > ``entry``: the format, kind and file name chosen in the dialog's widgets, then Export."""
+
+    def fill(dlg):
+        combos = dlg.findChildren(QComboBox)
+        [c for c in combos if c.findText("JPEG") >= 0][0].setCurrentText(fmt)
+        if kind is not None:
+            [c for c in combos if c.findText("checker") >= 0][0].setCurrentText(kind)
+            dlg.findChild(QDoubleSpinBox).setValue(0.5)
+        box = dlg.findChild(QCheckBox)
+        assert kind is not None or fmt == "JPEG" or box.isChecked()  # transparent outside by default
+        edit = [e for e in dlg.findChildren(QLineEdit) if e.isVisible() and e.text().endswith(os.path.splitext(out)[1])]
+        edit[0].setText(out)
+        press_button(dlg, "Export")
+
+    win.export_relay = None  # the export about to start makes a new relay: only its outcome counts
+    state = on_next_modal(fill)
+    menu_action(win, "File", entry).trigger()
+    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=10000)
+    if state["error"]:
+        raise state["error"]
+    qtbot.waitUntil(lambda: win.export_relay is not None and win.export_relay.outcome is not None, timeout=60000)
+    return win.export_relay.outcome
+
+
+def _same(gui_path, cli_path):
+    g, c = read_image(gui_path), read_image(cli_path)
+    assert g.pixels.dtype == c.pixels.dtype and g.pixels.shape == c.pixels.shape
+    assert np.array_equal(g.pixels, c.pixels), f"{gui_path}: {np.abs(g.pixels.astype(int) - c.pixels).max()} levels apart"
+    assert g.icc_profile == c.icc_profile and g.icc_profile is not None
+    assert g.exif == c.exif and g.exif is not None
+    return g
+
+
+@pytest.mark.parametrize("fmt, suffix", [("PNG", ".png"), ("TIFF", ".tif"), ("JPEG", ".jpg")])
+def test_the_menu_and_the_command_line_export_the_same_file(qtbot, window, tmp_path, fmt, suffix):
+    session = str(make_session(tmp_path))
+    moving, reference = read_image(tmp_path / "modern.tif"), read_image(tmp_path / "vintage.png")
+    _open_from_the_menu(qtbot, window, session)
+
+    warped_gui, warped_cli = str(tmp_path / f"gui_warped{suffix}"), str(tmp_path / f"cli_warped{suffix}")
+    assert _export_from_the_menu(qtbot, window, "Export Warped Photo", warped_gui, fmt) == ("ok", warped_gui), \
+        window.errors
+    err = io.StringIO()
+    assert cli.main(["warp", session, "-o", warped_cli], io.StringIO(), err) == 0, err.getvalue()
+    photo = _same(warped_gui, warped_cli)
+    assert photo.icc_profile == moving.icc_profile and _make(photo.exif) == MOVING_MAKE
+    if fmt == "JPEG":
+        assert photo.pixels.dtype == np.uint8 and photo.pixels.shape[2] == 3
+    else:  # 16 bits kept, transparent where the warped photo does not reach
+        assert photo.pixels.dtype == np.uint16 and photo.pixels.shape[2] == 4
+        assert 0 < (photo.pixels[..., 3] == 0).mean() < 0.5
+
+    comp_gui, comp_cli = str(tmp_path / f"gui_checker{suffix}"), str(tmp_path / f"cli_checker{suffix}")
+    assert _export_from_the_menu(qtbot, window, "Export Composite", comp_gui, fmt, "checker") == ("ok", comp_gui), \
+        window.errors
+    assert cli.main(["composite", session, "-o", comp_cli, "--mode", "checker"], io.StringIO(), err) == 0, \
+        err.getvalue()
+    photo = _same(comp_gui, comp_cli)
+    assert photo.icc_profile == reference.icc_profile and _make(photo.exif) == REFERENCE_MAKE
+    assert photo.pixels.dtype == (np.uint8 if fmt == "JPEG" else np.uint16)
+    assert not window.errors
