@@ -307,10 +307,10 @@ def test_memory_error_said_in_words(folder, monkeypatch):
 
 def test_png_header_bomb_under_the_pixel_limit_refused_before_decoding(folder, monkeypatch):
     """14000 x 14000 (196 MP) with 12 bytes of data: too little to hold it, refused without decoding."""
-    from asapcore.io import photos as pio
+    import cv2
 
     (folder / "b.png").write_bytes(header_bomb(14000, 14000))
-    monkeypatch.setattr(pio.cv2, "imdecode", lambda *a: pytest.fail("the decoder was called"))
+    monkeypatch.setattr(cv2, "imdecode", lambda *a: pytest.fail("the decoder was called"))
     with pytest.raises(PhotoError, match="cannot hold the 14000 x 14000 pixels"):
         read_image(folder / "b.png")
     assert image_size(folder / "b.png") == (14000, 14000)  # the header itself is readable

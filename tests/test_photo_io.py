@@ -17,6 +17,7 @@ from data_gen import images as gen
 from PIL import Image, ImageOps
 
 from asapcore.errors import RephotoError
+from asapcore.io import decode as pdecode
 from asapcore.io import photos as pio
 from asapcore.io.photos import Photo, PhotoError, image_size, read_image, to_uint8, write_image
 
@@ -415,8 +416,8 @@ def _forbid_decoding(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("a pixel decoder was called")
 
-    monkeypatch.setattr(pio.cv2, "imdecode", boom)
-    monkeypatch.setattr(pio, "_decode_tiff", boom)
+    monkeypatch.setattr(cv2, "imdecode", boom)
+    monkeypatch.setattr(pdecode, "_decode_tiff", boom)
 
 
 def test_huge_png_is_refused_before_decoding(tmp_path, monkeypatch):
@@ -597,7 +598,7 @@ def test_failed_replace_leaves_the_old_file_and_no_temp(tmp_path, monkeypatch):
     def fail(*args):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(pio.os, "replace", fail)
+    monkeypatch.setattr(os, "replace", fail)
     with pytest.raises(PhotoError, match=r"Cannot write 'out\.png': No space left on device\."):
         write_image(target, gen.upright(5, 5, 3, seed=4))
     assert sha(target) == before
@@ -614,7 +615,7 @@ def test_encoder_failing_midway_leaves_the_old_file_and_no_temp(tmp_path, monkey
         real(f, data, **kwargs)
         raise OSError(5, "Input/output error")
 
-    monkeypatch.setattr(pio.tifffile, "imwrite", half)
+    monkeypatch.setattr(tifffile, "imwrite", half)
     with pytest.raises(PhotoError, match="Input/output error"):
         write_image(target, gen.upright(5, 5, 3, seed=4))
     assert sha(target) == before

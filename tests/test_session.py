@@ -8,12 +8,13 @@ import shutil
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from asapcore import Grid, LinePair, PointPair, Warper, preset
 from asapcore.errors import RephotoError
-from asapcore.io import photos as pio
+from asapcore.io import atomic
 from asapcore.io import session as sm
 from asapcore.io.photos import PhotoError, write_image
 from asapcore.io.session import Extra, Method, Session, SessionError, load, save
@@ -566,7 +567,7 @@ def test_write_failing_midway_keeps_the_old_file_and_leaves_no_temp(tmp_path, ph
         def __exit__(self, *exc):
             self.f.close()
 
-    monkeypatch.setattr(pio, "open", lambda *a, **k: HalfDisk(real_open(*a, **k)), raising=False)
+    monkeypatch.setattr(atomic, "open", lambda *a, **k: HalfDisk(real_open(*a, **k)), raising=False)
     with pytest.raises(SessionError, match="No space left on device"):
         save(Session.new(*photos), path)
     assert written and written[0] > 0  # the temporary file really was half written
@@ -644,7 +645,7 @@ def test_grid_uses_the_header_only(tmp_path, photos, monkeypatch):
     def boom(*a, **k):
         raise AssertionError("decoded a photo")
 
-    monkeypatch.setattr(pio.cv2, "imdecode", boom)
+    monkeypatch.setattr(cv2, "imdecode", boom)
     s = Session.new(*photos).with_method(cells=20)
     assert s.grid() == Grid.for_image(80, 60, cells=20)
 

@@ -49,9 +49,9 @@ def make_application(argv=None):
     """The QApplication (created once), with names for QSettings and the dark Fusion look."""
     from PySide6.QtWidgets import QApplication
 
-    from asapcore.io import photos as photo_io
+    from asapcore.io import decode as photo_decode
 
-    photo_io.capture_library_messages = False  # fd 2 is shared with Qt and the app's threads
+    photo_decode.capture_library_messages = False  # fd 2 is shared with Qt and the app's threads
     app = QApplication.instance()
     if app is None:
         app = QApplication(list(argv) if argv is not None else [sys.argv[0]])
