@@ -23,6 +23,10 @@ def __getattr__(name):
         import importlib
 
         return importlib.import_module(_LAZY[name], __name__)
+    if name == "Session":  # `from asapcore import Session`, loaded on first use as its module
+        from .io.session import Session
+
+        return Session
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __version__ = "0.1.0"
@@ -37,6 +41,7 @@ __all__ = [
     "PRESETS",
     "PointPair",
     "RephotoError",
+    "Session",
     "Warp",
     "Warper",
     "methods",

@@ -12,7 +12,7 @@ from typing import BinaryIO
 __all__ = ["atomic_write", "is_read_only", "same_file"]
 
 
-def atomic_write(path: os.PathLike | str, write: Callable[[BinaryIO], None]) -> None:
+def atomic_write(path: os.PathLike | str, write: Callable[[BinaryIO], object]) -> None:
     """Write a file so that it is either complete or untouched.
 
     ``write`` fills a temporary file in the same folder (opened ``w+b``); it is flushed,
