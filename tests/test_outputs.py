@@ -141,5 +141,7 @@ def test_collapse_reason_on_a_known_collapsed_and_a_known_good_warp():
 
 
 def test_the_guard_is_the_only_writer_check_in_the_cli():
-    text = (ROOT / "asapcore" / "cli.py").read_text()
-    assert "check_output" in text and ".exists() and not overwrite" not in text
+    texts = {p.name: p.read_text() for p in (ROOT / "asapcore" / "cli").glob("*.py")}
+    texts["export.py"] = (ROOT / "asapcore" / "io" / "export.py").read_text()
+    assert "check_output" in texts["writing.py"] and "check_output" in texts["export.py"]
+    assert not any(".exists() and not overwrite" in t for t in texts.values())

@@ -42,7 +42,7 @@ def test_the_wheel_carries_every_icon_and_the_demo(wheel):
         assert f"rephoto_app/resources/demo/{f}" in names
     # the GUI ships under a name that cannot collide with another project's top-level "app"
     assert not any(n.startswith("app/") for n in names)
-    assert "rephoto_app/launcher.py" in names and "asapcore/cli.py" in names
+    assert "rephoto_app/launcher.py" in names and "asapcore/cli/__init__.py" in names and "asapcore/cli/writing.py" in names
     entry = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     assert "rephoto = rephoto_app.launcher:main" in zipfile.ZipFile(wheel).read(entry).decode()
 

@@ -1,0 +1,6 @@
+"""``python -m asapcore.cli``: the Qt-free command line."""
+import sys
+
+from . import main
+
+sys.exit(main())
