@@ -180,8 +180,8 @@ class ExportDialog(QDialog):
             self.path.setText(base + FORMATS[name])
 
     def _browse(self) -> None:
-        ext = FORMATS[self.format.currentText()]
-        path = get_path(self, "save", self.windowTitle(), self.path.text(), f"*{ext}", confirm_overwrite=False)
+        path = get_path(self, "save", self.windowTitle(), self.path.text(), _fd.export_filter(self.format.currentText()),
+                        confirm_overwrite=False)
         if path:
             self.path.setText(path)
 

@@ -10,7 +10,7 @@ from PySide6.QtWidgets import QFileDialog, QWidget
 
 from asapcore.io import formats as _formats
 
-__all__ = ["get_path", "make_dialog", "PHOTO_FILTER", "PHOTO_SUFFIXES", "IMAGE_FILTER", "EXPORT_FORMATS"]
+__all__ = ["get_path", "make_dialog", "PHOTO_FILTER", "PHOTO_SUFFIXES", "IMAGE_FILTER", "EXPORT_FORMATS", "export_filter"]
 
 # Every list of endings below is read from asapcore.io.formats (the readers' and writers' own list)
 #: endings of the photos that can be opened
@@ -21,6 +21,12 @@ PHOTO_FILTER = _formats.name_filter("read") + ";;All files (*)"
 IMAGE_FILTER = _formats.name_filter("write")
 #: the export dialog's formats, in its order: label -> the ending it proposes
 EXPORT_FORMATS: dict[str, str] = {f.label: f.suffixes[0] for f in _formats.WRITE_FORMATS}
+
+
+def export_filter(label: str) -> str:
+    """The save dialog's filter for the export format ``label`` ("TIFF (*.tif *.tiff)")."""
+    fmt = next(f for f in _formats.WRITE_FORMATS if f.label == label)
+    return f"{fmt.label} (" + " ".join(f"*{s}" for s in fmt.suffixes) + ")"
 
 
 def make_dialog(parent: QWidget | None, kind: str, caption: str, start: str = "", flt: str = "",

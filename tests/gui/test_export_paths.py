@@ -14,7 +14,8 @@ from data_gen.sessions import MOVING_MAKE, REFERENCE_MAKE, make_session
 from gui_helpers import wait_for_state
 from journey_helpers import fill_file_dialog, menu_action, on_next_modal, press_button
 from PIL import Image
-from PySide6.QtWidgets import QCheckBox, QComboBox, QDoubleSpinBox, QLineEdit
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QCheckBox, QComboBox, QDoubleSpinBox, QLineEdit, QPushButton
 
 from asapcore import cli
 from asapcore.io.photos import read_image
@@ -101,3 +102,66 @@ def test_the_menu_and_the_command_line_export_the_same_file(qtbot, window, tmp_p
     assert photo.icc_profile == reference.icc_profile and _make(photo.exif) == REFERENCE_MAKE
     assert photo.pixels.dtype == (np.uint8 if fmt == "JPEG" else np.uint16)
     assert not window.errors
+
+
+def _filters_of_a_browse(qtbot, win, entry, find_browse):
+    """Open File > ``entry``, click the Browse button ``find_browse(dialog)`` finds, and return the
+    name filters and the chosen one of the file dialog it opens (both dialogs are then closed)."""
+    seen = {}
+
+    def outer(dlg):
+        seen["outer"] = dlg
+
+        def inner_handler(fd):
+            assert fd.objectName() == "file_dialog"
+            seen["filters"] = list(fd.nameFilters())
+            fd.reject()
+
+        seen["inner"] = on_next_modal(inner_handler, besides=dlg)
+        QTimer.singleShot(0, find_browse(dlg).click)  # the nested, modal file dialog
+
+        def close_when_done():
+            if "filters" in seen:
+                dlg.reject()
+            else:
+                QTimer.singleShot(25, close_when_done)
+
+        QTimer.singleShot(25, close_when_done)
+
+    state = on_next_modal(outer)
+    menu_action(win, "File", entry).trigger()
+    qtbot.waitUntil(lambda: state["seen"] is not None and "filters" in seen, timeout=15000)
+    for s in (state, seen["inner"]):
+        if s["error"]:
+            raise s["error"]
+    return seen
+
+
+def _suffixes(filters):
+    return {w[1:] for f in filters for w in f[f.find("(") + 1 : f.rfind(")")].split() if w != "*"}
+
+
+def test_the_dialogs_offer_exactly_the_formats_the_core_reads_and_writes(qtbot, window, tmp_path):
+    from asapcore.io.formats import READ_SUFFIXES, WRITE_FORMATS, WRITE_SUFFIXES
+
+    def browse(dlg):
+        return [b for b in dlg.findChildren(QPushButton) if "Browse" in b.text() and b.isVisible()][0]
+
+    seen = _filters_of_a_browse(qtbot, window, "New Session", browse)
+    offered = _suffixes(seen["filters"][:1])  # the photo filter (the next one is "All files")
+    assert offered == set(READ_SUFFIXES) and ".bmp" not in offered and ".webp" not in offered
+    assert seen["filters"][1:] == ["All files (*)"]
+    for suffix in offered:  # and each opens: a photo of that ending, written by Pillow
+        path = tmp_path / f"p{suffix}"
+        Image.fromarray(np.full((6, 8, 3), 90, np.uint8)).convert("1" if suffix == ".pbm" else "RGB").save(
+            path, format={".jpg": "JPEG", ".jpeg": "JPEG", ".png": "PNG", ".tif": "TIFF", ".tiff": "TIFF"}.get(suffix, "PPM"))
+        assert read_image(path).pixels.shape[:2] == (6, 8), suffix
+
+    session = str(make_session(tmp_path))
+    _open_from_the_menu(qtbot, window, session)
+    seen = _filters_of_a_browse(qtbot, window, "Export Warped Photo", browse)
+    combo = [c for c in seen["outer"].findChildren(QComboBox) if c.findText("JPEG") >= 0][0]
+    labels = [combo.itemText(k) for k in range(combo.count())]
+    assert labels == [f.label for f in WRITE_FORMATS]
+    assert seen["filters"] == ["PNG (*.png)"]  # the format chosen (PNG first), with every ending it has
+    assert _suffixes(seen["filters"]) <= set(WRITE_SUFFIXES)
