@@ -39,12 +39,10 @@ def _exif(make: str) -> bytes:
 
 
 def reference_icc() -> bytes:
-    try:
-        from PIL import ImageCms
-
-        return ImageCms.ImageCmsProfile(ImageCms.createProfile("LAB")).tobytes()
-    except ImportError:  # pragma: no cover
-        return b"\x00\x00\x01\x00reference-icc" + bytes(range(200))
+    """An RGB profile told apart from the moving photo's: the same sRGB with another creator
+    field and no profile ID (valid to libpng and lcms, unlike a Lab profile in an RGB PNG)."""
+    icc = gen.icc_profile()
+    return icc[:80] + b"rpht" + bytes(16) + icc[100:]
 
 
 def _moved(point) -> tuple[float, float]:
