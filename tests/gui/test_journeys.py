@@ -167,12 +167,11 @@ def test_journey_new_draw_save_reopen_export(qtbot, window, photos, tmp_path):
     assert cli.main(["warp", target, "-o", warped_cli], io.StringIO(), err) == 0, err.getvalue()
     assert cli.main(["composite", target, "-o", comp_cli, "--mode", "blend", "--opacity", "0.5"],
                     io.StringIO(), err) == 0, err.getvalue()
-    g, c = read_image(warped_gui).pixels.astype(int), read_image(warped_cli).pixels.astype(int)
-    assert g.shape == c.shape and g.shape[2] == 4
-    assert np.array_equal(g[..., 3] > 0, c[..., 3] > 0)
-    assert np.abs(g - c)[c[..., 3] > 0].max() <= 1
-    g, c = read_image(comp_gui).pixels.astype(int), read_image(comp_cli).pixels.astype(int)
-    assert g.shape == c.shape and np.abs(g - c).max() <= 1
+    # (one export path, asapcore.io.export: the same pixels, not merely close ones)
+    g, c = read_image(warped_gui).pixels, read_image(warped_cli).pixels
+    assert g.shape == c.shape and g.shape[2] == 4 and np.array_equal(g, c)
+    g, c = read_image(comp_gui).pixels, read_image(comp_cli).pixels
+    assert g.shape == c.shape and np.array_equal(g, c)
     # and the warp really lines the photos up: the warped wall agrees with the vintage one
     ref = read_image(photos[0]).pixels.astype(float)
     warped = read_image(warped_gui).pixels.astype(float)
