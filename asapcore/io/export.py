@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..rendering.composite import composite
-from ..transforms.degenerate import check_warp
+from ..transforms.degenerate import DegenerateWarp, check_warp
 from .formats import holds_16_bit, holds_alpha, write_format
 from .outputs import check_output
 from .photos import Photo, write_image
@@ -140,15 +140,16 @@ def write_warped(path: os.PathLike | str, image: np.ndarray, mask: np.ndarray, m
     """
     protected = tuple(protected)
     fmt = _format_of(path, overwrite, protected)
-    check_warp(transform, mask) if transform is not None else _check_covered(mask)
+    _check_result(transform, mask)
     pixels, notes = pixels_for(fmt, image, mask, transparent=transparent)
     return _write(path, pixels, moving, quality=quality, overwrite=overwrite, protected=protected, notes=notes)
 
 
-def _check_covered(mask: np.ndarray | None) -> None:
-    from ..transforms.degenerate import DegenerateWarp
-
-    if mask is not None and not np.any(mask):
+def _check_result(transform, mask: np.ndarray | None) -> None:
+    """A collapsed warp, or a render that covers nothing, is no result to write."""
+    if transform is not None:
+        check_warp(transform, mask)
+    elif mask is not None and not np.any(mask):
         raise DegenerateWarp("the warped photo covers no pixel of the output; nothing to write")
 
 
@@ -163,7 +164,7 @@ def write_composite(path: os.PathLike | str, kind: str, reference: Photo, image:
     """
     protected = tuple(protected)
     fmt = _format_of(path, overwrite, protected)
-    check_warp(transform, mask) if transform is not None else _check_covered(mask)
+    _check_result(transform, mask)
     picture = composite(reference.pixels, image, mask, mode=kind, opacity=opacity, size=checker_size)
     pixels, notes = pixels_for(fmt, picture)
     return _write(path, pixels, reference, quality=quality, overwrite=overwrite, protected=protected, notes=notes)
