@@ -96,7 +96,7 @@ from .session_schema import (
     MODES,
     SessionError,
 )
-from .session_value import Extra, Method, Session
+from .session_value import Extra, Method, Session, warper_key
 
 __all__ = [
     "FORMAT",
@@ -110,6 +110,7 @@ __all__ = [
     "save",
     "to_dict",
     "from_dict",
+    "warper_key",
 ]
 
 

@@ -147,6 +147,16 @@ def _absolute(path: os.PathLike | str, where: str) -> Path:
     return Path(os.path.abspath(text))
 
 
+def warper_key(grid: Grid, params: Any) -> tuple:
+    """What a factored Warper depends on, and so when one can be reused: the one rule for it.
+
+    ``params`` is a :class:`Method` (what a session asks for) or a :class:`Warper` (what one was
+    built with): both carry ``alpha``, ``beta``, ``border`` and ``samples_per_cell``.  The pairs
+    are not in it: they change on every edit and the Warper solves each set anew.
+    """
+    return (grid, float(params.alpha), float(params.beta), str(params.border), float(params.samples_per_cell))
+
+
 @dataclass(frozen=True)
 class Session:
     """One re-photography job, as a value: change it by making modified copies.
@@ -168,8 +178,9 @@ class Session:
 
     Notes
     -----
-    ``dataclasses.replace`` works; :meth:`with_line`, :meth:`without_line` and the others are
-    shorthands.  Relative paths given here are made absolute against the current folder.
+    Change it with ``dataclasses.replace``; the app's edits (``app.model.edits``: pairs added,
+    moved, removed, photos relinked) are the one edit API built on that.  Relative paths given here
+    are made absolute against the current folder.
     """
 
     reference_path: Path
@@ -230,49 +241,6 @@ class Session:
     def new(cls, reference_path: os.PathLike | str, moving_path: os.PathLike | str, method: Method | None = None):
         """A session without pairs: AAAP (beta 1e-3), 60 cells, free border."""
         return cls(reference_path, moving_path, method=method if method is not None else Method())
-
-    def with_line(self, line: LinePair) -> Session:
-        """This session with ``line`` added, or replacing the line of the same id (in place)."""
-        if any(p.id == line.id for p in self.line_pairs):
-            lines = tuple(line if p.id == line.id else p for p in self.line_pairs)
-        else:
-            lines = (*self.line_pairs, line)
-        return replace(self, line_pairs=lines)
-
-    def without_line(self, line_id) -> Session:
-        """This session without the line ``line_id`` (KeyError if there is none)."""
-        if not any(p.id == line_id for p in self.line_pairs):
-            raise KeyError(f"no line with id {line_id!r}")
-        return replace(self, line_pairs=tuple(p for p in self.line_pairs if p.id != line_id))
-
-    def with_point(self, point: PointPair) -> Session:
-        """This session with ``point`` added, or replacing the point of the same id (in place)."""
-        if any(p.id == point.id for p in self.point_pairs):
-            points = tuple(point if p.id == point.id else p for p in self.point_pairs)
-        else:
-            points = (*self.point_pairs, point)
-        return replace(self, point_pairs=points)
-
-    def without_point(self, point_id) -> Session:
-        """This session without the point ``point_id`` (KeyError if there is none)."""
-        if not any(p.id == point_id for p in self.point_pairs):
-            raise KeyError(f"no point with id {point_id!r}")
-        return replace(self, point_pairs=tuple(p for p in self.point_pairs if p.id != point_id))
-
-    def with_method(self, **changes) -> Session:
-        """This session with some method fields changed, e.g. ``with_method(beta=1e-2)``."""
-        return replace(self, method=replace(self.method, **changes))
-
-    def with_view(self, view: Mapping[str, Any]) -> Session:
-        return replace(self, view=view)
-
-    def with_images(self, reference: os.PathLike | str | None = None, moving: os.PathLike | str | None = None):
-        """This session with one or both photos relinked (e.g. after they were moved)."""
-        return replace(
-            self,
-            reference_path=self.reference_path if reference is None else reference,
-            moving_path=self.moving_path if moving is None else moving,
-        )
 
     # --- reading it ----------------------------------------------------------------------------
     @property
@@ -335,21 +303,16 @@ class Session:
             limits.check_coordinates(self._where(False), sizes)
         limits.check_load(self._where(), grid, self.method.samples_per_cell)
 
-    def warper(self, reuse: Warper | None = None) -> Warper:
+    def warper(self, reuse: Warper | None = None, grid: Grid | None = None) -> Warper:
         """A Warper for this session's grid and method: ``reuse`` if it fits, else a new one.
 
         Building a Warper factors the energy (the slow part); keep the one returned and pass it
-        back as ``reuse`` while only pairs change.
+        back as ``reuse`` while only pairs change.  ``grid``: the grid over the moving photo when
+        the caller knows its size (no header read), else :meth:`grid`.
         """
-        grid = self.grid()
+        grid = self.grid() if grid is None else grid
         m = self.method
-        if reuse is not None and (
-            reuse.grid == grid
-            and reuse.alpha == m.alpha
-            and reuse.beta == m.beta
-            and reuse.border == m.border
-            and reuse.samples_per_cell == m.samples_per_cell
-        ):
+        if reuse is not None and warper_key(reuse.grid, reuse) == warper_key(grid, m):
             return reuse
         if len(np.unique(fixed_dofs(grid, m.border))) >= 2 * grid.n_vertices:
             raise _problem("method.cells", f"with {grid.nx} x {grid.ny} cells and the {m.border} border no grid "

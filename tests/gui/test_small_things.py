@@ -121,7 +121,7 @@ def test_checker_size_is_set_in_the_toolbar(qtbot, aligned):
     view = win.reference_view
 
     def coarse_checkers():
-        win.findChild(QComboBox, "mode_combo").setCurrentText("checkerboard")  # a new mode: repaints
+        win.findChild(QComboBox, "mode_combo").setCurrentText("checker")  # a new mode: repaints
         spin.setValue(100)
 
     repainted(qtbot, view, coarse_checkers)

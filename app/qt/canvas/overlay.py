@@ -21,7 +21,7 @@ __all__ = ["OverlayItem"]
 
 class OverlayItem(ModelItem):
     """The latest good preview of the warped moving photo (blend, difference, flicker, swipe,
-    normalised difference, edges, checkerboard)."""
+    normalised difference, edges, checker)."""
 
     def __init__(self, view: PhotoView):
         super().__init__(view)
@@ -91,7 +91,7 @@ class OverlayItem(ModelItem):
             picture = self._derived(result, mode)
             if picture is not None:
                 painter.drawImage(target, picture, source)
-        elif mode == "checkerboard":
+        elif mode == "checker":
             self._paint_checkerboard(painter, option, img, target, s)
         painter.restore()
         self.drawn_request_id = result.request_id
