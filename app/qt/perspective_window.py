@@ -23,6 +23,7 @@ from ..model import core, edits
 from ..model.live import LiveSolve
 from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver
 from ..model.perspective_state import PerspectiveState
+from . import filedialogs
 from .actions import ActionSpec, build_actions, fill
 from .jobs import JobPool
 from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
@@ -176,7 +177,7 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         if not Path(path).is_file():
             # the photo moved: ask for it, keep the constraints (saving records the new place)
             found = self.ask_path("open", f"Locate the photo {Path(path).name}", str(Path(path).parent),
-                                  "Photos (*.png *.jpg *.jpeg *.tif *.tiff *.ppm *.pgm *.pnm)")
+                                  filedialogs.PHOTO_FILTER)
             if found:
                 self.state = PerspectiveState(edits.relink(self.state.session, "moving", found), self.state.suggestions)
                 path = self.state.session.moving_path
