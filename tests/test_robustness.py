@@ -138,24 +138,21 @@ def test_consistent_scenes_solve_exactly(seed, kind, cells, log_beta):
     warp = Warper(grid, 1.0, 10**log_beta, border=sc.border).solve(sc.pairs)
     worst = max(constraint_misses(warp, sc.pairs, grid.cell_size).values())
     if warp.conflicts or worst > HOLD_PX:
-        # only a scene with no exact grid solution within the photo may be reported as a
-        # conflict (the oracle decides); where the refinement stalls on an ill-conditioned
-        # factor a consistent scene can still miss (up to 6e-3 px seen: the named xfail case
-        # below; counted by `python -m asapcore.experiments.robustness`), but never visibly (0.01 px)
+        # only a scene with no exact grid solution within the photo may miss or be reported
+        # as a conflict (the oracle decides)
         if is_consistent(sc, grid):
-            assert warp.conflicts == {} and worst < 0.01, (dict(warp.conflicts), worst)
+            assert warp.conflicts == {} and worst < HOLD_PX, (dict(warp.conflicts), worst)
 
 
-@pytest.mark.xfail(strict=True, reason="known engine limit (issue 8 open): the refinement stalls on this "
-                   "consistent junction scene and a row misses by 6e-3 px (under the 0.01 px visible miss, over "
-                   "the 1e-5 px the issue asks for); found by a random hypothesis run in CI rehearsal")
-def test_regression_junctions_seed_17496508_holds_to_a_thousandth():
+def test_regression_junctions_seed_17496508_holds_to_the_issues_bound():
+    # rows near-dependent (the exact solution moves vertices 503 px): plain iterative refinement
+    # with the dense factor contracted by 0.98 a step and stalled at 6e-3 px; GMRES holds it
     sc = consistent_scene(np.random.default_rng(17496508), "junctions")
     grid = Grid.for_image(sc.width, sc.height, cells=29)
     warp = Warper(grid, 1.0, 1.0, border=sc.border).solve(sc.pairs)
     assert is_consistent(sc, grid)
     assert warp.conflicts == {}
-    assert max(constraint_misses(warp, sc.pairs, grid.cell_size).values()) < 1e-3
+    assert max(constraint_misses(warp, sc.pairs, grid.cell_size).values()) < HOLD_PX
 
 
 def test_a_consistent_scene_on_a_201_cell_grid():

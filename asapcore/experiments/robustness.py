@@ -253,15 +253,25 @@ def held_out_error(warp, scene: Scene) -> float:
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
+#: grid sizes (cells on the long side) the run draws from, 10..201 log-spaced: a grid value
+#: is shared by many cases so that one Warper (one factorisation) serves all of them
+GRID_CELLS = (10, 14, 20, 29, 42, 60, 90, 135, 201)
+#: betas, 1e-4..10 at half decades, shared for the same reason
+BETAS = tuple(float(10 ** (e / 2)) for e in range(-8, 3))
+
+
 def _cells_for(rng, max_cells: int = 201) -> int:
-    return int(round(math.exp(rng.uniform(math.log(10), math.log(max_cells)))))
+    sizes = [c for c in GRID_CELLS if c <= max_cells] or [max_cells]
+    # smaller grids more often (they are where rows crowd a cell), every size still drawn
+    weights = np.array([1.0 / (1 + i) ** 0.5 for i in range(len(sizes))])
+    return int(sizes[int(rng.choice(len(sizes), p=weights / weights.sum()))])
 
 
 def draw_case(seed: int, index: int, max_cells: int = 201) -> tuple[Scene, int, float]:
     """Case ``index`` of run ``seed``: (scene, cells, beta), reproducible one by one."""
     rng = np.random.default_rng([seed, index])
     cells = _cells_for(rng, max_cells)
-    beta = float(10 ** rng.uniform(-4, 1))
+    beta = BETAS[int(rng.integers(len(BETAS)))]
     return consistent_scene(rng), cells, beta
 
 
@@ -302,25 +312,49 @@ def is_consistent(scene: Scene, grid: Grid) -> bool:
     return miss <= 1e-9 and reach <= math.hypot(scene.width, scene.height)
 
 
-def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = None, max_cells: int = 201) -> dict:
-    """Solve ``cases`` consistent scenes; count false conflicts and misses over ``HOLD_PX``.
+def _empty_counts() -> dict:
+    return {"cases": 0, "false_conflicts": 0, "misses": 0, "errors": 0, "folded": 0, "worst_px": 0.0,
+            "inconsistent": 0, "failures": []}
 
-    A scene the solver does not meet is checked by the oracle :func:`rows_consistent`; only
-    if an exact solution exists is it counted as a failure ("inconsistent" otherwise).
+
+def _merge(total: dict, part: dict) -> None:
+    for k, v in part.items():
+        if k == "worst_px":
+            total[k] = max(total[k], v)
+        elif k == "failures":
+            total[k] += v
+        else:
+            total[k] += v
+
+
+def _case_key(seed: int, index: int, max_cells: int) -> tuple:
+    sc, cells, beta = draw_case(seed, index, max_cells)
+    return (cells, beta, sc.border)
+
+
+def run_group(seed: int, indices: list[int], max_cells: int = 201) -> dict:
+    """Solve the cases ``indices`` (all of one grid, beta and border) with one Warper.
+
+    Reusing the Warper is the GUI's own path (its Green's functions and blocks are cached
+    across solves); every case still gets the complete solve of its own constraints.
     """
-    counts = {"cases": 0, "false_conflicts": 0, "misses": 0, "errors": 0, "folded": 0, "worst_px": 0.0,
-              "inconsistent": 0}
-    failures = []
-    t0 = time.perf_counter()
-    for index in range(cases):
+    counts = _empty_counts()
+    warpers: dict[tuple, Warper] = {}
+    for index in indices:
         sc, cells, beta = draw_case(seed, index, max_cells)
         grid = Grid.for_image(sc.width, sc.height, cells=cells)
+        key = (sc.width, sc.height, cells, beta, sc.border)
+        if key not in warpers:
+            warpers.clear()
+            warpers[key] = Warper(grid, 1.0, beta, border=sc.border)
+        warper = warpers[key]
+        grid = warper.grid
         counts["cases"] += 1
         try:
-            warp = Warper(grid, 1.0, beta, border=sc.border).solve(sc.pairs)
+            warp = warper.solve(sc.pairs)
         except Exception as exc:  # noqa: BLE001 - counted and reported, the run goes on
             counts["errors"] += 1
-            failures.append((index, cells, beta, sc.border, sc.kind, repr(exc)))
+            counts["failures"].append((index, cells, beta, sc.border, sc.kind, repr(exc)))
             continue
         worst = max(constraint_misses(warp, sc.pairs, grid.cell_size).values(), default=0.0)
         if len(warp.folded_cells):
@@ -332,18 +366,60 @@ def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = No
             counts["worst_px"] = max(counts["worst_px"], worst)
             if warp.conflicts:
                 counts["false_conflicts"] += 1
-                failures.append((index, cells, beta, sc.border, sc.kind, f"conflicts {dict(warp.conflicts)}"))
+                counts["failures"].append((index, cells, beta, sc.border, sc.kind, f"conflicts {dict(warp.conflicts)}"))
             if worst > HOLD_PX:
                 counts["misses"] += 1
-                failures.append((index, cells, beta, sc.border, sc.kind, f"miss {worst:.3g} px"))
+                counts["failures"].append((index, cells, beta, sc.border, sc.kind, f"miss {worst:.3g} px"))
         else:
             counts["worst_px"] = max(counts["worst_px"], worst)
-        if progress is not None and counts["cases"] % 50 == 0:
+    return counts
+
+
+def _run_group_args(args):
+    return run_group(*args)
+
+
+def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = None, max_cells: int = 201,
+        workers: int = 1, chunk: int = 25) -> dict:
+    """Solve ``cases`` consistent scenes; count false conflicts and misses over ``HOLD_PX``.
+
+    A scene the solver does not meet is checked by the oracle :func:`rows_consistent`; only
+    if an exact solution exists is it counted as a failure ("inconsistent" otherwise).  Cases
+    are grouped by grid, beta and border (one factorisation per group) and run in chunks of
+    ``chunk`` cases on ``workers`` processes; ``max_seconds`` stops handing out chunks.
+    """
+    groups: dict[tuple, list[int]] = {}
+    for index in range(cases):
+        groups.setdefault(_case_key(seed, index, max_cells), []).append(index)
+    jobs = [(seed, idx[i : i + chunk], max_cells) for idx in groups.values() for i in range(0, len(idx), chunk)]
+    jobs.sort(key=lambda j: j[1][0])  # the first cases first: a time-limited run covers the start
+    counts = _empty_counts()
+    t0 = time.perf_counter()
+
+    def add(part):
+        _merge(counts, part)
+        if progress is not None:
             progress(counts)
-        if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-            break
+
+    if workers <= 1:
+        for job in jobs:
+            add(run_group(*job))
+            if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+                break
+    else:
+        import concurrent.futures as cf
+        import multiprocessing
+
+        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            pending = {pool.submit(_run_group_args, job) for job in jobs}
+            for fut in cf.as_completed(pending):
+                add(fut.result())
+                if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+                    for f in pending:
+                        f.cancel()
+                    break
     counts["seconds"] = time.perf_counter() - t0
-    counts["failures"] = failures
+    counts["failures"].sort()
     return counts
 
 
@@ -353,15 +429,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-seconds", type=float, default=None, help="stop after this long and report what ran")
     parser.add_argument("--max-cells", type=int, default=201, help="largest grid (cells on the long side; default 201)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     args = parser.parse_args(argv)
 
     def progress(c):
+        if c["cases"] // 250 == getattr(progress, "last", -1):
+            return
+        progress.last = c["cases"] // 250  # type: ignore[attr-defined]
         print(f"  {c['cases']} cases, {c['false_conflicts']} false conflicts, {c['misses']} misses > {HOLD_PX:g} px, "
               f"{c['errors']} errors", file=sys.stderr, flush=True)
 
-    counts = run(args.cases, args.seed, progress, args.max_seconds, args.max_cells)
+    counts = run(args.cases, args.seed, progress, args.max_seconds, args.max_cells, args.workers)
     print(f"{counts['cases']} consistent scenes (beta 1e-4..10, grids 10..{args.max_cells} cells, free/fixed/sliding borders) "
-          f"in {counts['seconds']:.0f} s")
+          f"in {counts['seconds']:.0f} s (seed {args.seed})")
     print(f"scenes with no exact grid solution within the photo's size (oracle, not counted): {counts['inconsistent']}")
     print(f"false conflicts: {counts['false_conflicts']}")
     print(f"constraints missing by more than {HOLD_PX:g} px: {counts['misses']}  (worst {counts['worst_px']:.2e} px)")

@@ -93,6 +93,8 @@ def _pivoted_cholesky(A: np.ndarray, rtol: float | None = None):
 
 #: largest miss (px) of a constraint row accepted without another refinement step
 ROW_TOLERANCE = 2e-6
+#: most refinement (GMRES) steps before the dependent rows are judged
+REFINE_STEPS = 8
 #: relative pivot (per row of A) below which a row is numerically dependent: machine epsilon
 RANK_RTOL = float(np.finfo(float).eps)
 #: a dependent row that misses by more than this (px) is a contradiction.  A hundredth of a
@@ -680,17 +682,50 @@ class Warper:
             return final_miss + (sol.target - r) - shift * lam
 
         def refine(limit):
+            # GMRES on the kept rows, right-preconditioned by the dense factor: z -> C K^-1 C^T
+            # applied through the sparse factor (one back-substitution per step) after the
+            # dense solve.  Plain refinement is the first step of it; where the dense factor
+            # is far from the sparse one (rows near-dependent, cond(A) near 1/eps) plain
+            # refinement contracted by 0.98 a step (6e-3 px after 4, 1e-3 after 100), while
+            # the Krylov space holds the few directions the dense factor gets wrong.
             nonlocal delta, lam, final_miss, refinements
             steps = 0
-            while m and kept.any() and steps < limit and float(np.abs(system_residual()[kept]).max()) > tol:
-                dlam, da = sol.dense_solve(system_residual())
-                delta = delta + back_substitute(dlam, da)
-                lam = lam + dlam
-                refinements += 1
-                steps += 1
+            while m and kept.any() and steps < limit:
+                res = system_residual()[kept]
+                if float(np.abs(res).max()) <= tol:
+                    return
+                beta0 = float(np.linalg.norm(res))
+                V = [res / beta0]
+                H = np.zeros((limit - steps + 1, limit - steps))
+                dirs = []
+                j = 0
+                while steps < limit:
+                    v = np.zeros(m)
+                    v[kept] = V[j]
+                    dlam, da = sol.dense_solve(v)
+                    dd = back_substitute(dlam, da)
+                    dirs.append((dlam, dd))
+                    w = ((r - row_residual(dd)) + shift * dlam)[kept]
+                    for i in range(j + 1):
+                        H[i, j] = float(V[i] @ w)
+                        w = w - H[i, j] * V[i]
+                    H[j + 1, j] = float(np.linalg.norm(w))
+                    steps += 1
+                    refinements += 1
+                    e1 = np.zeros(j + 2)
+                    e1[0] = beta0
+                    y, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], e1, rcond=None)
+                    est = float(np.linalg.norm(e1 - H[: j + 2, : j + 1] @ y))
+                    j += 1
+                    if est <= 0.1 * tol or H[j, j - 1] <= 1e-300:
+                        break
+                    V.append(w / H[j, j - 1])
+                for yi, (dlam, dd) in zip(y, dirs):
+                    lam = lam + yi * dlam
+                    delta = delta + yi * dd
                 final_miss = row_residual(delta)
 
-        refine(4)
+        refine(REFINE_STEPS)
         if len(sol.dropped):
             # The dependent rows' misses once the kept ones hold, measured on the refined solve
             # (W itself carries the factor's rounding).  Beyond rounding they contradict: share.
