@@ -50,10 +50,13 @@ def test_street_b_sixteen_linear_lines_is_a_real_warp(street_b):
     assert _inside(warp, size, 0.5)
     assert warp.conflicts == {} and max(warp.residuals.values()) < VISIBLE_PX
     assert len(warp.folded_cells) == 0
-    # an independent path: the soft solve (shifted, differently conditioned factor) at a
-    # precision of 1e-3 px must agree with the exact one to well under a pixel
-    soft = Warper(grid, beta=1e-2).solve(pairs, precision=1e-3)
-    assert float(np.abs(soft.vertices - warp.vertices).max()) < 0.5
+    # every row is held (rank 646 of 646: the GMRES refinement resolves what A's factor cannot)
+    assert max(warp.residuals.values()) < 1e-5
+    # an independent path: the soft solve (shifted, differently conditioned factor) tends to
+    # the exact one as its precision shrinks (6.7 px apart at 1e-3 px, 0.005 px at 1e-6 px:
+    # the rows are near-dependent, so a thousandth of a px of slack moves vertices far)
+    soft = Warper(grid, beta=1e-2).solve(pairs, precision=1e-6)
+    assert float(np.abs(soft.vertices - warp.vertices).max()) < 0.05
 
 
 @pytest.mark.parametrize("beta", [

@@ -262,8 +262,9 @@ BETAS = tuple(float(10 ** (e / 2)) for e in range(-8, 3))
 
 def _cells_for(rng, max_cells: int = 201) -> int:
     sizes = [c for c in GRID_CELLS if c <= max_cells] or [max_cells]
-    # smaller grids more often (they are where rows crowd a cell), every size still drawn
-    weights = np.array([1.0 / (1 + i) ** 0.5 for i in range(len(sizes))])
+    # smaller grids more often (rows crowd their cells; a large grid's case costs ~cells^2 in
+    # Green's functions), every size still drawn: weight 1/cells
+    weights = 1.0 / np.asarray(sizes, dtype=float)
     return int(sizes[int(rng.choice(len(sizes), p=weights / weights.sum()))])
 
 

@@ -93,8 +93,11 @@ def _pivoted_cholesky(A: np.ndarray, rtol: float | None = None):
 
 #: largest miss (px) of a constraint row accepted without another refinement step
 ROW_TOLERANCE = 2e-6
+#: a row farther than this (relative to its norm) from the span of the others is independent in
+#: double precision: 1e4 machine epsilons, well clear of the rounding of a least-squares fit
+PROMOTE_RTOL = 1e4 * float(np.finfo(float).eps)
 #: most refinement (GMRES) steps before the dependent rows are judged
-REFINE_STEPS = 8
+REFINE_STEPS = 24
 #: relative pivot (per row of A) below which a row is numerically dependent: machine epsilon
 RANK_RTOL = float(np.finfo(float).eps)
 #: a dependent row that misses by more than this (px) is a contradiction.  A hundredth of a
@@ -247,6 +250,10 @@ class Warper:
     solve_chunk = 32
     #: rows nearer than this to others count as dependent (None: rounding); see solve's retry
     _gap = None
+    #: keep rows that the Gram rank calls independent but A cannot resolve (see _factor_rows)
+    _keep_unresolved = True
+    #: the last exact factor had such rows
+    _a_unresolved = False
 
     def __init__(
         self,
@@ -499,6 +506,16 @@ class Warper:
             except UnstableSolve:
                 if shift:
                     raise
+                if self._a_unresolved:
+                    # rows A could not resolve were kept (see _factor_rows) and the result is
+                    # meaningless: they are only independent by a hair; count them dependent
+                    self._keep_unresolved = False
+                    try:
+                        return self._solve(constraints, strict, shift)
+                    except UnstableSolve:
+                        pass
+                    finally:
+                        self._keep_unresolved = True
             # The exact solve was meaningless (see _check_meaningful): rows the rounding-level
             # rank rule kept as independent were too close to hold.  Solve once more with rows
             # nearer than DEPENDENT_GAP counted as dependent: their misses are then shared in
@@ -511,6 +528,7 @@ class Warper:
 
     def _solve(self, constraints: Iterable[Constraint], strict: bool = False, shift: float = 0.0) -> Warp:
         t_start = time.perf_counter()
+        self._a_unresolved = False
         items = check_ids(constraints)
         compiled = [self._compile(c) for c in items]
         limits.check_solver_load([len(cc.samples) for cc in compiled], [])  # before any dense block
@@ -690,10 +708,22 @@ class Warper:
             # the Krylov space holds the few directions the dense factor gets wrong.
             nonlocal delta, lam, final_miss, refinements
             steps = 0
+            goal = tol
+            last_dep = np.inf
             while m and kept.any() and steps < limit:
                 res = system_residual()[kept]
-                if float(np.abs(res).max()) <= tol:
-                    return
+                if float(np.abs(res).max()) <= goal:
+                    # Dependent rows follow the kept ones, C_d = W C_k: through a large W
+                    # (near-dependent kept rows) a kept miss of 2e-6 px became a dependent
+                    # one of 1.3e-4 px on a consistent facade.  Hold the kept rows tighter
+                    # while that helps; a contradiction's miss does not shrink, and stops it.
+                    dep = float(np.abs(final_miss[sol.dropped]).max()) if len(sol.dropped) and shift == 0.0 else 0.0
+                    if dep <= tol or dep > 0.5 * last_dep or goal < 1e-12:
+                        return
+                    last_dep = dep
+                    goal = max(goal * 0.3 * tol / dep, 1e-13)
+                    if float(np.abs(res).max()) <= goal:
+                        continue
                 beta0 = float(np.linalg.norm(res))
                 V = [res / beta0]
                 H = np.zeros((limit - steps + 1, limit - steps))
@@ -717,7 +747,7 @@ class Warper:
                     y, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], e1, rcond=None)
                     est = float(np.linalg.norm(e1 - H[: j + 2, : j + 1] @ y))
                     j += 1
-                    if est <= 0.1 * tol or H[j, j - 1] <= 1e-300:
+                    if est <= 0.1 * goal or H[j, j - 1] <= 1e-300:
                         break
                     V.append(w / H[j, j - 1])
                 for yi, (dlam, dd) in zip(y, dirs):
@@ -726,6 +756,28 @@ class Warper:
                 final_miss = row_residual(delta)
 
         refine(REFINE_STEPS)
+        if len(sol.dropped) and shift == 0.0:
+            # A row the Gram rank called dependent (within sqrt(m eps) of the others' span: the
+            # Gram matrix squares distances) may still be independent in double precision; then
+            # meeting the kept rows leaves it missing by (its distance) x (how far the warp moves),
+            # 1e-4 px on consistent facades.  Such a row is promoted and the solve redone; a row
+            # within rounding of the others' span (a point pinned twice) stays dependent.
+            missing = sol.dropped[(np.abs(final_miss[sol.dropped]) > tol) & (sol.dropped < mc)]
+            promote = self._independent_rows(c_rows, sol.kept, missing, mc) if len(missing) else missing
+            if len(promote):
+                first = (sol, lam, delta, final_miss, kept)
+                sol = self._saddle(full_A, A_cols, B, r, None, shift, c_rows, mc, force=promote)
+                lam = sol.lam
+                kept = np.zeros(m, dtype=bool)
+                kept[sol.kept] = True
+                delta = back_substitute(lam, sol.a)
+                final_miss = row_residual(delta)
+                refine(REFINE_STEPS)
+                if not (kept.any() and float(np.abs(system_residual()[kept]).max()) <= tol) or self._too_far(delta):
+                    # the enlarged factor could not hold them, or only by a meaningless stretch
+                    sol, lam, delta, final_miss, kept = first
+                else:
+                    self._drag = None  # the drag's factor has the old split
         if len(sol.dropped):
             # The dependent rows' misses once the kept ones hold, measured on the refined solve
             # (W itself carries the factor's rounding).  Beyond rounding they contradict: share.
@@ -834,7 +886,7 @@ class Warper:
         A22 = Tk @ a0_full[sk, sk] @ Tk.T + shift * np.eye(len(rows_k))
         return rows_k, coupling, A22, dc["diag_max"]
 
-    def _factor_rows(self, full_A, shift, drag=None, c_rows=None):
+    def _factor_rows(self, full_A, shift, drag=None, c_rows=None, force=None):
         """Rank-revealing factor of ``A`` (+ ``shift I``): kept rows, dependent rows, a solver.
 
         ``drag`` (see :meth:`_drag_factor`) reuses the factor of every row but those of the
@@ -858,8 +910,27 @@ class Warper:
             m = A.shape[0]
             # (a pivot of G is a squared distance of a row from the span of the rows before it)
             _, kg, dg = _pivoted_cholesky(G, rtol=None if self._gap is None else self._gap**2 / max(1, G.shape[0]))
+            if force is not None:  # rows shown independent after all (see _independent_rows)
+                kg, dg = np.r_[kg, force], dg[~np.isin(dg, force)]
             rows = np.sort(np.r_[kg, np.arange(C.shape[0], m)])  # a gauge row is independent
-            U, ka, da = _pivoted_cholesky(A[np.ix_(rows, rows)], rtol=RANK_RTOL**2)
+            Ar = A[np.ix_(rows, rows)]
+            U, ka, da = _pivoted_cholesky(Ar, rtol=RANK_RTOL**2)
+            self._a_unresolved = bool(len(da) and len(ka))
+            if len(da) and len(ka) and self._keep_unresolved and self._gap is None:
+                # The rows are independent (the Gram rank says so, in px) but A, built from
+                # Gamma with the sparse factor's rounding, cannot resolve them: a pivot of A
+                # came out at or below its rounding (a row 6e-6 px from the others' span, beta
+                # 10).  Dropping it left it missing by 7e-5 px.  Keep every row and factor A
+                # shifted by its rounding: the factor is then only the preconditioner of the
+                # refinement, which applies the true C K^-1 C^T through the sparse factor.
+                # (A's own rounding can make it indefinite by more than eps: grow the shift)
+                mu = RANK_RTOL * len(rows) * float(np.max(np.diag(Ar)))
+                for _ in range(6):
+                    U2, ka2, da2 = _pivoted_cholesky(Ar + mu * np.eye(len(rows)), rtol=RANK_RTOL**2)
+                    if not len(da2):
+                        U, ka, da = U2, ka2, da2
+                        break
+                    mu *= 100.0
             kept, dropped = rows[ka], np.r_[dg, rows[da]].astype(np.int64)
 
         def a_solve(rhs):
@@ -899,6 +970,32 @@ class Warper:
         return order_kept, dropped, a_solve
 
     @staticmethod
+    def _independent_rows(c_rows, kept, rows, mc):
+        """Those of ``rows`` farther than rounding (``PROMOTE_RTOL`` of their norm) from the span
+        of the kept constraint rows that share a coordinate with them (least squares, px metric)."""
+        C = c_rows()
+        out = []
+        kc = kept[kept < mc]
+        for i in rows:
+            cd = C[int(i)]
+            cols = cd.indices
+            if not len(cols):
+                continue
+            touch = kc[np.asarray(abs(C[kc][:, cols]).sum(axis=1)).ravel() > 0]
+            norm = float(np.linalg.norm(cd.data))
+            if not len(touch):
+                out.append(int(i))
+                continue
+            Ck = C[touch]
+            used = np.unique(np.r_[Ck.indices, cols])
+            Ak = Ck[:, used].toarray().T
+            ad = cd[:, used].toarray().ravel()
+            w, *_ = np.linalg.lstsq(Ak, ad, rcond=None)
+            if float(np.linalg.norm(Ak @ w - ad)) > PROMOTE_RTOL * norm:
+                out.append(int(i))
+        return np.asarray(out, dtype=np.int64)
+
+    @staticmethod
     def _dependency(c_rows, kept, dropped, mc):
         """``W^T`` with ``C_d = W C_k``, from the rows themselves (px metric), or None.
 
@@ -927,7 +1024,7 @@ class Warper:
         Wt[local] = Wl
         return Wt
 
-    def _saddle(self, full_A, A_cols, B, r, drag=None, shift=0.0, c_rows=None, mc=None):
+    def _saddle(self, full_A, A_cols, B, r, drag=None, shift=0.0, c_rows=None, mc=None, force=None):
         """Solve ``[[A, B], [B^T, 0]] [lam; a] = [t; 0]`` on the independent rows.
 
         The rank-revealing factor splits the rows into independent (kept) and dependent ones
@@ -941,7 +1038,7 @@ class Warper:
         if m == 0:
             return _Saddle(np.zeros(0), np.zeros(nnull), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
                            None, np.eye(nnull), r.copy(), None)
-        order_kept, dropped, a_solve = self._factor_rows(full_A, shift, drag, c_rows)
+        order_kept, dropped, a_solve = self._factor_rows(full_A, shift, drag, c_rows, force)
 
         Bk = B[order_kept]
         if nnull and len(Bk):
@@ -994,6 +1091,11 @@ class Warper:
         G = (C @ C.T).toarray()
         _, kg, _ = _pivoted_cholesky(G, rtol=DEPENDENT_GAP**2 / max(1, G.shape[0]))
         return len(kg) < rank
+
+    def _too_far(self, delta) -> bool:
+        """Whether a displacement is not finite or moves a vertex over ``MAX_EXTENT`` photo sizes."""
+        x0, y0, x1, y1 = self.grid.extent
+        return not (np.all(np.isfinite(delta)) and float(np.abs(delta).max()) <= MAX_EXTENT * max(x1 - x0, y1 - y0))
 
     def _check_meaningful(self, vertices, held, conflicts, compiled, sol, owners, c_rows=None):
         """Raise :class:`UnstableSolve` when the result is numerically meaningless.
