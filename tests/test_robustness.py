@@ -127,9 +127,7 @@ def test_converging_verticals_with_a_free_border_keep_the_photo(beta):
     seed=st.integers(0, 2**32 - 1),
     kind=st.sampled_from(["box", "facade", "junctions", "border"]),
     cells=st.integers(10, 60),
-    # beta up to 3 here: at beta 10 a crowded facade can miss by 6e-4 px (A's conditioning;
-    # no false conflict), a limitation reported by `python -m asapcore.experiments.robustness`
-    log_beta=st.floats(-4, math.log10(3.0)),
+    log_beta=st.floats(-4, 1),  # the beta 1e-4..10
 )
 def test_consistent_scenes_solve_exactly(seed, kind, cells, log_beta):
     rng = np.random.default_rng(seed)
