@@ -39,6 +39,7 @@ from ..model.model import Selection, SessionModel
 from ..model.solving import SolveResult
 from .canvas import pair_colour
 from .commands import Commit
+from .subscriptions import Subscriptions
 
 __all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
 
@@ -89,16 +90,15 @@ class PairTable(QTableWidget):
         self._syncing = False
         self.itemSelectionChanged.connect(self._on_row_selected)
         self.itemChanged.connect(self._on_item_changed)
-        model.events.session.connect(self._on_session)
-        model.events.result.connect(self._on_result)
-        model.events.selection.connect(self._on_selection)
-        model.events.agreement.connect(self._on_result)
+        self._subscriptions = Subscriptions(
+            (model.events.session, self._on_session),
+            (model.events.result, self._on_result),
+            (model.events.selection, self._on_selection),
+            (model.events.agreement, self._on_result),
+        )
 
     def disconnect_model(self) -> None:
-        self.session_model.events.agreement.disconnect(self._on_result)
-        self.session_model.events.session.disconnect(self._on_session)
-        self.session_model.events.result.disconnect(self._on_result)
-        self.session_model.events.selection.disconnect(self._on_selection)
+        self._subscriptions.disconnect()
 
     def row_of(self, pair_id: object) -> int:
         return self._ids.index(pair_id) if pair_id in self._ids else -1
@@ -155,7 +155,11 @@ class PairTable(QTableWidget):
                 value = warp.residuals.get(pid) if warp is not None else None
                 text, tip, colour = agreement_text(self.session_model.agreement.get(pid), value)
                 if pid in bad:
-                    text, tip, colour = "conflict", "This pair contradicts others: the warp cannot hold it.", QColor("red")
+                    miss = dict(getattr(warp, "conflicts", {}) or {}).get(pid) if warp is not None else None
+                    text = "conflict" if miss is None else f"conflict {miss:.2g} px"
+                    tip = ("This pair contradicts others: the warp cannot hold it"
+                           + ("." if miss is None else f"; it misses by {miss:.2g} px."))
+                    colour = QColor("red")
                 item.setText(text)
                 item.setToolTip(tip)
                 item.setForeground(colour or self.palette().text().color())
@@ -269,7 +273,6 @@ class MethodPanel(QWidget):
         self.auto_choice = QLabel()
         self.auto_choice.setObjectName("auto_choice")
         form.addRow("Chosen", self.auto_choice)
-        model.events.result.connect(self._on_result)
         self._form = form
         self._param_widgets: dict[str, tuple[Param, ParamWidget]] = {}
         self._param_rows: list[ParamWidget] = []
@@ -307,16 +310,18 @@ class MethodPanel(QWidget):
         self.cells.valueChanged.connect(lambda v: self._set("cells", int(v), f"Grid cells {v}"))
         self.samples.valueChanged.connect(lambda v: self._set("samples_per_cell", float(v), f"Samples per cell {v}"))
         self.border.currentTextChanged.connect(lambda v: self._set("border", v, f"Border {v}"))
-        model.events.session.connect(self._on_session)
+        self._subscriptions = Subscriptions((model.events.result, self._on_result), (model.events.session, self._on_session))
         self.show_method(Method())
         self.setEnabled(False)
 
     def disconnect_model(self) -> None:
-        self.model.events.session.disconnect(self._on_session)
-        self.model.events.result.disconnect(self._on_result)
+        self._subscriptions.disconnect()
 
     def _on_result(self, result: SolveResult | None) -> None:
         report = getattr(getattr(result, "warp", None), "info", {}).get("auto") if result is not None else None
+        if report and self._choosing and report.get("reason") == "kept from the last settled edit":
+            return  # a drag frame's result: the settled edit's choice is still being made
+        self._choosing = False
         if not report:
             self.auto_choice.setText("" if self._shown is None or self._shown.name != "auto" else "-")
             self.auto_choice.setToolTip("")
@@ -325,10 +330,19 @@ class MethodPanel(QWidget):
         scores = "; ".join(f"{k} {v:.2f} px" for k, v in report["loo_rms_px"].items())
         self.auto_choice.setToolTip(f"{report['reason']} ({report['lines']} lines)" + (f": {scores}" if scores else ""))
 
+    _choosing = False
+
     def _on_session(self, session: Session | None, phase: str) -> None:
         self.setEnabled(session is not None)
         if session is not None:
             self.show_method(session.method)
+            if session.method.name == "auto" and phase == "changed":
+                # a settled edit: auto chooses again on the worker (leave-one-line-out over its
+                # candidates, up to a few seconds on a session's first solve): say so until it is done
+                self._choosing = True
+                self.auto_choice.setText("choosing\u2026")
+                self.auto_choice.setToolTip("Leave-one-line-out over the candidates: each line is left out in "
+                                            "turn and predicted by the others")
 
     def show_method(self, m: Method) -> None:
         """Put the values of a Method into the widgets (no edit results)."""

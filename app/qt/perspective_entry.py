@@ -16,10 +16,11 @@ from PySide6.QtWidgets import QPushButton
 from asapcore.perspective import correct as P
 
 from ..model import core
+from . import filedialogs, perspective_autosave
 
 __all__ = ["install", "route", "new_perspective", "open_any", "open_window", "perspective_demo_path"]
 
-PHOTO_FILTER = "Photos (*.png *.jpg *.jpeg *.tif *.tiff *.ppm *.pgm *.pnm)"
+PHOTO_FILTER = filedialogs.PHOTO_FILTER  # asapcore.io.formats: the readers' list
 
 
 def perspective_demo_path() -> Path:
@@ -68,6 +69,7 @@ def open_window(main, session, path: str | None, as_template: bool = False):
     settings = getattr(main, "settings", None)
     win = PerspectiveWindow(session, None if as_template else path, settings=settings)
     win.parent_main = main
+    perspective_autosave.install(win)  # a recovery file shortly after edits, offered back after a crash
     if main is not None:
         main.perspective_windows.append(win)
         win.closed.connect(lambda w: main.perspective_windows.remove(w) if w in main.perspective_windows else None)
@@ -101,8 +103,8 @@ def new_perspective(main, parent=None, photo: str | None = None):
     except Exception as exc:
         asker.show_error("Cannot open the photo", f"{photo} could not be read:\n\n{exc}")
         return None
-    if main is not None and hasattr(main, "_remember_folder"):
-        main._remember_folder(photo)
+    if main is not None and hasattr(main, "remember_folder"):
+        main.remember_folder(photo)
     return open_window(main, P.new_session(os.path.abspath(photo)), None)
 
 

@@ -9,6 +9,7 @@ from PySide6.QtCore import QPointF, Qt
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QTableWidget
 
+from app.model import edits
 from asapcore import LinePair, PointPair
 
 pytestmark = pytest.mark.gui
@@ -126,8 +127,8 @@ def test_snap_to_a_nearby_endpoint_makes_a_common_vertex(qtbot, aligned):
 
 def test_ctrl_snaps_to_a_detected_line_segment(qtbot, aligned):
     win = aligned
-    qtbot.waitUntil(lambda: win._detected["moving"] is not None, timeout=SLOW_MS)
-    segs = win._detected["moving"]
+    qtbot.waitUntil(lambda: win.document.detected("moving") is not None, timeout=SLOW_MS)
+    segs = win.document.detected("moving")
     assert len(segs) > 5
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     x0, y0, x1, y1 = segs[int(np.argmax(lengths))]
@@ -288,14 +289,14 @@ def test_status_bar_folds_and_conflicts(qtbot, aligned):
     table = win.findChild(QTableWidget)
     if table is not None:
         texts = [table.item(r, 2).text() for r in range(table.rowCount()) if table.item(r, 2) is not None]
-        assert texts.count("conflict") == 2
+        assert sum(t.startswith("conflict ") and t.endswith(" px") for t in texts) == 2  # with its miss
     assert good is not None
     win.undo()
     wait_for_state(qtbot, win)
     assert win.error_label.text() == ""
     # a pair pulled across another folds cells over: the warning shows
     s = win.model.session
-    folded = s.with_line(LinePair(moving=s.find(1).moving, reference=((440, 300), (40, 300)), id=1))
+    folded = edits.put_pair(s, LinePair(moving=s.find(1).moving, reference=((440, 300), (40, 300)), id=1))
     win.commit(s, folded, "fold")
     wait_for_state(qtbot, win)
     assert win.model.good_result.folded > 0
