@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -56,9 +57,8 @@ def photo_path(tmp_path, leaning):
 
 @pytest.fixture
 def saved_session(photo_path):
-    s = P.new_session(str(photo_path))
-    for k, seg in enumerate(VERTICALS, 1):
-        s = s.with_line(LinePair(seg, kind="vertical", id=k))
+    s = replace(P.new_session(str(photo_path)),
+                line_pairs=tuple(LinePair(seg, kind="vertical", id=k) for k, seg in enumerate(VERTICALS, 1)))
     path = photo_path.parent / "leaning-perspective.rephoto.json"
     core.save_session(s, path)
     return path
