@@ -8,17 +8,19 @@ and ``wait()``.  Results leave the thread only through signals; receivers connec
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import traceback
 import weakref
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from PySide6.QtCore import QThread, Signal
 from PySide6.QtGui import QImage
 
 from ..model.solving import Solver, SolveRequest
 
-__all__ = ["SolverWorker", "Job", "running_threads", "stop_all"]
+__all__ = ["SolverWorker", "Job", "running_threads", "stop_all", "LivePath", "LIVE_PATHS", "use_live_path", "live_path"]
 
 _log = logging.getLogger(__name__)
 _started: weakref.WeakSet[QThread] = weakref.WeakSet()
@@ -27,6 +29,56 @@ _started: weakref.WeakSet[QThread] = weakref.WeakSet()
 #: delete the QThread while it is still running, and Qt aborts the process ("QThread:
 #: Destroyed while thread is still running", the compare view's crash)
 _alive: set[QThread] = set()
+
+
+@dataclass(frozen=True)
+class LivePath:
+    """How the live loop shares the interpreter between the GUI thread and the solver thread.
+
+    Attributes
+    ----------
+    lattice : how the preview finds its lattice (:data:`asapcore.rendering.preview.LATTICES`).
+    switch_interval : seconds a thread running Python keeps the GIL while another waits
+        (``sys.setswitchinterval``).  Python's 5 ms default lets the solver's Python hold a
+        mouse event, a paint or a result's delivery on the GUI thread for up to 5 ms at each
+        hand-over; the live loop hands it over every 0.5 ms.
+    reuse_settled : a settled request for the state the last drag frame drew (a mouse release)
+        is answered from that frame instead of a second solve and render
+        (:attr:`app.model.solving.Solver.reuse_settled`, set on each worker's solver).
+    """
+
+    lattice: str
+    switch_interval: float
+    reuse_settled: bool
+
+
+#: "before": the loop as it was before issue 9 (for ``python -m app.qt.bench --compare``);
+#: "after": what the app uses
+LIVE_PATHS = {
+    "before": LivePath(lattice="scan", switch_interval=0.005, reuse_settled=False),
+    "after": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True),
+}
+_live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
+
+
+def use_live_path(name: str, *solvers) -> None:
+    """Set the process-wide live path (:data:`LIVE_PATHS`; the app starts on "after") and the
+    release reuse of the given solvers (:class:`app.model.solving.Solver`)."""
+    global _live_path
+    from asapcore.rendering import preview
+
+    path = LIVE_PATHS[name]
+    preview.set_lattice(path.lattice)
+    sys.setswitchinterval(path.switch_interval)
+    for solver in solvers:
+        if hasattr(solver, "reuse_settled"):
+            solver.reuse_settled = path.reuse_settled
+    _live_path = name
+
+
+def live_path() -> str | None:
+    """The name of the live path in use (see :func:`use_live_path`); None before any was set."""
+    return _live_path
 
 
 def _keep(thread: QThread) -> None:
@@ -83,6 +135,8 @@ class SolverWorker(QThread):
         #: touched only by run() once the thread started; anything with ``run(request, skipped,
         #: cancel)`` (the perspective window gives its PerspectiveSolver)
         self.solver = solver if solver is not None else Solver()
+        if _live_path is None:
+            use_live_path("after")
         self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
 
     def start(self, *args) -> None:
