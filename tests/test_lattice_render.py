@@ -8,6 +8,8 @@ says where the renderer sampled, and ``t`` of that place must be the output pixe
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -17,13 +19,12 @@ from asapcore.io.photos import image_size
 from asapcore.methods.lattice import EXPORT_BOUND_NEAR_END_PX, EXPORT_BOUND_PX, NEAR_END_SPACINGS
 from asapcore.rendering.render import render
 
+DEMO = Path(__file__).resolve().parents[1] / "resources" / "demo"  # not from conftest: tests/gui has one too
 LATTICE_METHODS = ("mls-affine", "mls-rigid", "apap")  # similarity lies between the two MLS kinds
 
 
 @pytest.fixture(scope="module")
 def demo_solved():
-    from conftest import DEMO
-
     s = sessions.load(DEMO / "demo.rephoto.json")
     size = image_size(s.moving_path)
     out = image_size(s.reference_path)
