@@ -19,15 +19,13 @@ from asapcore.io.photos import image_size
 from asapcore.methods.lattice import EXPORT_BOUND_NEAR_END_PX, EXPORT_BOUND_PX, NEAR_END_SPACINGS
 from asapcore.rendering.render import render
 
+DEMO = Path(__file__).resolve().parents[1] / "resources" / "demo"  # not from conftest: tests/gui has one too
 LATTICE_METHODS = ("mls-affine", "mls-rigid", "apap")  # similarity lies between the two MLS kinds
 
 
 @pytest.fixture(scope="module")
 def demo_solved():
-    # the bundled demo, read in place (``from conftest import`` would find tests/gui's conftest
-    # when the GUI tests are collected first)
-    demo = Path(__file__).resolve().parents[1] / "resources" / "demo"
-    s = sessions.load(demo / "demo.rephoto.json")
+    s = sessions.load(DEMO / "demo.rephoto.json")
     size = image_size(s.moving_path)
     out = image_size(s.reference_path)
     return s, size, out

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -18,7 +19,7 @@ from PySide6.QtCore import QPoint, Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
 
-from app.model import core, edits
+from app.model import core
 from app.model.recovery import RecoveryStore
 from asapcore import LinePair
 from asapcore.perspective import correct as P
@@ -56,9 +57,8 @@ def photo_path(tmp_path, leaning):
 
 @pytest.fixture
 def saved_session(photo_path):
-    s = P.new_session(str(photo_path))
-    for k, seg in enumerate(VERTICALS, 1):
-        s = edits.add_pair(s, LinePair(seg, kind="vertical", id=k))
+    s = replace(P.new_session(str(photo_path)),
+                line_pairs=tuple(LinePair(seg, kind="vertical", id=k) for k, seg in enumerate(VERTICALS, 1)))
     path = photo_path.parent / "leaning-perspective.rephoto.json"
     core.save_session(s, path)
     return path
