@@ -55,6 +55,9 @@ class PerspectiveRequest:
     preview: np.ndarray
     preview_factor: float
     compare: bool = False  # also solve the global homography, for a view beside the grid warp
+    #: the shared worker (app.qt.worker.SolverWorker) measures settled requests' extras and may
+    #: answer them from its last result; the perspective mode has neither
+    settled: bool = False
 
 
 @dataclass(frozen=True, eq=False)
