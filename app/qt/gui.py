@@ -49,9 +49,9 @@ def make_application(argv=None):
     """The QApplication (created once), with names for QSettings and the dark Fusion look."""
     from PySide6.QtWidgets import QApplication
 
-    from asapcore.io import photos as photo_io
+    from asapcore.io import decode as photo_decode
 
-    photo_io.capture_library_messages = False  # fd 2 is shared with Qt and the app's threads
+    photo_decode.capture_library_messages = False  # fd 2 is shared with Qt and the app's threads
     app = QApplication.instance()
     if app is None:
         app = QApplication(list(argv) if argv is not None else [sys.argv[0]])
@@ -84,6 +84,8 @@ def _install_excepthook(window) -> None:
     def hook(exc_type, exc, tb):
         logging.getLogger("rephoto").error("".join(traceback.format_exception(exc_type, exc, tb)))
         saved = ""
+        for other in getattr(window, "perspective_windows", ()):
+            other.autosave.write_now()  # each perspective window's own recovery file
         autosave = getattr(window, "autosave", None)
         if autosave is not None and window.model.dirty:
             # the window's own recovery file: offered back at the next start if this one dies
@@ -115,6 +117,8 @@ def _quit_on_sigint(app, window) -> None:
     from PySide6.QtCore import QTimer
 
     def quit_now() -> None:
+        for other in getattr(window, "perspective_windows", ()):  # their work is offered back too
+            other.autosave.write_now(keep=True)
         if window.model.dirty:
             # the window's recovery file, kept on this close and offered back at the next start
             if window.autosave.write_now(keep=True):

@@ -7,14 +7,15 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QFileDialog, QMessageBox
 
+from asapcore.io.export import write_warped
 from asapcore.perspective import correct as P
 
 from ..model import core
 from ..model.perspective_state import PerspectiveState
+from . import filedialogs
 from .window_part import WindowPart
 from .worker import Job
 
@@ -85,6 +86,7 @@ class PerspectiveFiles(WindowPart):
         self.saved_state = self.state
         self._update_title()
         self.statusBar().showMessage(f"Saved {path}", 6000)
+        self.saved.emit(path)  # the window's autosave: the recovery file goes
         main = self.parent_main
         if main is not None and hasattr(main, "add_recent"):
             main.add_recent(os.path.abspath(path))  # the welcome page lists it with the others
@@ -104,7 +106,7 @@ class PerspectiveFiles(WindowPart):
             return None
         if path is None:
             path = self.ask_path("save", "Export corrected photo", default_export_path(self.state.session),
-                                 "Images (*.png *.jpg *.jpeg *.tif *.tiff)")
+                                 filedialogs.IMAGE_FILTER)
         if not path:
             return None
         from asapcore.io.outputs import OutputError, check_output
@@ -117,19 +119,15 @@ class PerspectiveFiles(WindowPart):
         session = self.state.session
         photo = self.photo
         method = self.method
+        session_path = self.path
 
         def work(progress, cancelled):
             transform, warper = P.solve_session(session, method=method)
             grid = warper.grid if warper is not None else None
             result = P.correct(photo.pixels, transform, session.framing, grid=grid, progress=lambda f: progress(0.9 * f))
-            image, mask = result.image, result.mask
-            if path.lower().endswith((".jpg", ".jpeg")):
-                image = core.photo_io.to_uint8(image[:, :, :3] if image.ndim == 3 else image)
-            elif image.ndim == 3 and image.shape[2] == 3:
-                alpha = np.where(mask, np.iinfo(image.dtype).max, 0).astype(image.dtype)
-                image = np.concatenate([image, alpha[..., None]], axis=2)
-            core.write_image(path, image, icc_profile=photo.icc_profile, exif=photo.exif,
-                             protected=(session.moving_path,))
+            # the core's one export path (as `rephoto warp` of this session); the guard again just before
+            write_warped(path, result.image, result.mask, photo, transparent=True, overwrite=True,
+                         protected=(session.moving_path, session_path))
             progress(1.0)
             return path
 
