@@ -97,7 +97,7 @@ def test_auto_marks_pairs_that_contradict_and_says_it_is_choosing(qtbot, window,
     mouse(view, "release", (250, 290))
     assert win.method_panel.auto_choice.text() == "choosing\u2026"  # set by the release, before any result
     qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.request_id == win.last_request_id,
-                    timeout=20000)
+                    timeout=SLOW_MS)
     result = win.model.result
     assert win.model.session.find(8).reference[1] == pytest.approx((250, 290), abs=1.0)
     assert result.warp.info["auto"]["reason"] == "leave-one-line-out"

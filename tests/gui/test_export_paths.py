@@ -11,7 +11,7 @@ import os
 import numpy as np
 import pytest
 from data_gen.sessions import MOVING_MAKE, REFERENCE_MAKE, make_session
-from gui_helpers import wait_for_state
+from gui_helpers import SLOW_MS, wait_for_state
 from journey_helpers import fill_file_dialog, menu_action, on_next_modal, press_button
 from PIL import Image
 from PySide6.QtCore import QTimer
@@ -32,10 +32,10 @@ def _make(exif):
 def _open_from_the_menu(qtbot, win, path):
     state = on_next_modal(lambda dlg: fill_file_dialog(dlg, path))
     menu_action(win, "File", "Open Session").trigger()
-    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=10000)
+    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=SLOW_MS)
     if state["error"]:
         raise state["error"]
-    qtbot.waitUntil(lambda: win.model.ready and win.model.path == os.path.abspath(path), timeout=15000)
+    qtbot.waitUntil(lambda: win.model.ready and win.model.path == os.path.abspath(path), timeout=SLOW_MS)
     wait_for_state(qtbot, win)  # its warp on screen: the export actions are enabled
     assert win.act_export.isEnabled()
 
@@ -58,7 +58,7 @@ def _export_from_the_menu(qtbot, win, entry, out, fmt, kind=None):
     win.export_relay = None  # the export about to start makes a new relay: only its outcome counts
     state = on_next_modal(fill)
     menu_action(win, "File", entry).trigger()
-    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=10000)
+    qtbot.waitUntil(lambda: state["seen"] is not None, timeout=SLOW_MS)
     if state["error"]:
         raise state["error"]
     qtbot.waitUntil(lambda: win.export_relay is not None and win.export_relay.outcome is not None, timeout=60000)
@@ -130,7 +130,7 @@ def _filters_of_a_browse(qtbot, win, entry, find_browse):
 
     state = on_next_modal(outer)
     menu_action(win, "File", entry).trigger()
-    qtbot.waitUntil(lambda: state["seen"] is not None and "filters" in seen, timeout=15000)
+    qtbot.waitUntil(lambda: state["seen"] is not None and "filters" in seen, timeout=SLOW_MS)
     for s in (state, seen["inner"]):
         if s["error"]:
             raise s["error"]

@@ -7,7 +7,7 @@ from dataclasses import replace
 
 import pytest
 from conftest import moving_point
-from gui_helpers import line, mouse, open_new_session, wait_for_state
+from gui_helpers import SLOW_MS, line, mouse, open_new_session, wait_for_state
 
 from app.qt.worker import LIVE_PATHS, live_path
 from asapcore import LinePair
@@ -33,7 +33,7 @@ def _drag_endpoint_and_hold(qtbot, window):
     assert moved_to != start  # the drag moved the endpoint
     # only the answer to the latest request (the last move) satisfies this
     qtbot.waitUntil(lambda: window.model.result is not None
-                    and window.model.result.request_id == window.last_request_id, timeout=30000)
+                    and window.model.result.request_id == window.last_request_id, timeout=SLOW_MS)
     assert window.model.phase == "changing"
     return window.model.result, points[-1]
 
@@ -42,7 +42,7 @@ def _drag_endpoint_and_hold(qtbot, window):
 def test_a_release_shows_the_drags_last_result_without_solving_it_again(qtbot, window, photos, method):
     session = open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     window.model.set_session(replace(session, method=replace(session.method, name=method)), "changed")
-    wait_for_state(qtbot, window, timeout=30000)
+    wait_for_state(qtbot, window, timeout=SLOW_MS)
     drag_result, end = _drag_endpoint_and_hold(qtbot, window)
     solver = window.worker.solver
     solves0, renders0 = solver.solves, solver.renders
@@ -52,7 +52,7 @@ def test_a_release_shows_the_drags_last_result_without_solving_it_again(qtbot, w
     mouse(window.reference_view, "release", end)
     assert window.model.phase == "changed"
     assert window.last_request_id > drag_result.request_id  # the release asked again, settled
-    wait_for_state(qtbot, window, timeout=30000)
+    wait_for_state(qtbot, window, timeout=SLOW_MS)
     final = window.model.result
     assert final.request_id == window.last_request_id and final.session is window.model.session
     if method == "auto":
@@ -64,20 +64,20 @@ def test_a_release_shows_the_drags_last_result_without_solving_it_again(qtbot, w
         assert final.warp is drag_result.warp and final.overlay is drag_result.overlay
         assert window.reference_view.overlay_item.drawn_request_id == final.request_id
     # the settled-only work still runs for the settled state: its edge offsets arrive
-    qtbot.waitUntil(lambda: bool(agreements), timeout=30000)
+    qtbot.waitUntil(lambda: bool(agreements), timeout=SLOW_MS)
     assert set(agreements[-1]) == {p.id for p in window.model.session.line_pairs}
 
 
 def test_an_edit_after_the_release_is_solved(qtbot, window, photos):
     session = open_new_session(qtbot, window, *photos, line_pairs=_pairs())
     window.model.set_session(replace(session, method=replace(session.method, name="aaap")), "changed")
-    wait_for_state(qtbot, window, timeout=30000)
+    wait_for_state(qtbot, window, timeout=SLOW_MS)
     drag_result, end = _drag_endpoint_and_hold(qtbot, window)
     mouse(window.reference_view, "release", end)
-    wait_for_state(qtbot, window, timeout=30000)
+    wait_for_state(qtbot, window, timeout=SLOW_MS)
     solves0 = window.worker.solver.solves
     window.undo_stack.undo()  # a settled state other than the one shown: solved, not reused
-    wait_for_state(qtbot, window, timeout=30000)
+    wait_for_state(qtbot, window, timeout=SLOW_MS)
     assert window.worker.solver.solves == solves0 + 1 and not window.model.result.reused
     assert window.model.result.warp is not drag_result.warp
     assert window.model.session.find(1).reference[1] != drag_result.session.find(1).reference[1]

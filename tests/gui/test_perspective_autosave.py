@@ -14,6 +14,7 @@ from pathlib import Path
 
 import cv2
 import pytest
+from gui_helpers import SLOW_MS
 from PySide6.QtCore import QPoint, Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
@@ -65,9 +66,9 @@ def saved_session(photo_path):
 
 
 def activate(qtbot, win):
-    qtbot.waitUntil(lambda: QApplication.activePopupWidget() is None, timeout=3000)
+    qtbot.waitUntil(lambda: QApplication.activePopupWidget() is None, timeout=SLOW_MS)
     win.windowHandle().requestActivate()
-    qtbot.waitUntil(lambda: QApplication.activeWindow() is win, timeout=3000)
+    qtbot.waitUntil(lambda: QApplication.activeWindow() is win, timeout=SLOW_MS)
 
 
 def open_perspective(qtbot, window, path):
@@ -114,7 +115,7 @@ def test_a_drawn_line_is_autosaved_beside_the_session_and_saving_removes_it(qtbo
         assert s.mode == "perspective" and [ln.kind for ln in s.line_pairs][-1] == "horizontal"
         assert len(s.line_pairs) == 4
 
-    qtbot.waitUntil(holds_the_line, timeout=10000)
+    qtbot.waitUntil(holds_the_line, timeout=SLOW_MS)
     data = json.loads(recovery.read_text())
     assert data["edits"] == 1 and data["mode"] == "perspective" and data["session_path"] == str(saved_session)
     assert sha(saved_session) == before  # the session itself is untouched until the user saves
@@ -123,7 +124,7 @@ def test_a_drawn_line_is_autosaved_beside_the_session_and_saving_removes_it(qtbo
     assert not win.dirty and not recovery.exists()
     # Ctrl+Shift+Z, written again; then Ctrl+S: the work is in the session, the recovery file goes
     QTest.keyClick(win.canvas, Qt.Key.Key_Z, CTRL | Qt.KeyboardModifier.ShiftModifier)
-    qtbot.waitUntil(holds_the_line, timeout=10000)
+    qtbot.waitUntil(holds_the_line, timeout=SLOW_MS)
     QTest.keyClick(win.canvas, Qt.Key.Key_S, CTRL)
     assert not win.dirty and not recovery.exists()
     assert len(core.load_session(saved_session).line_pairs) == 4
@@ -134,7 +135,7 @@ def test_untitled_perspective_work_goes_to_the_app_data_folder(qtbot, window, ph
     window.ask_path = lambda *a, **k: str(photo_path)
     button = window.welcome.new_perspective_button
     QTest.mouseClick(button, LEFT, pos=button.rect().center())
-    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=5000)
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=SLOW_MS)
     win = window.perspective_windows[0]
     prepare(qtbot, win)
     recovery = win.autosave.store.recovery_path
@@ -146,7 +147,7 @@ def test_untitled_perspective_work_goes_to_the_app_data_folder(qtbot, window, ph
         assert recovery.exists()
         assert [ln.kind for ln in read_recovery(recovery).line_pairs] == ["vertical"]
 
-    qtbot.waitUntil(holds_the_line, timeout=10000)
+    qtbot.waitUntil(holds_the_line, timeout=SLOW_MS)
     assert [p.name for p in photo_path.parent.iterdir() if "recovery" in p.name] == []  # nothing beside the photo
     store = win.autosave.store
     win.close()  # discarded on purpose (ask_unsaved answers "discard"): file and lock go
