@@ -19,7 +19,7 @@ from PySide6.QtCore import QPoint, Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
 
-from app.model import core
+from app.model import core, edits
 from app.model.recovery import RecoveryStore
 from asapcore import LinePair
 from asapcore.perspective import correct as P
@@ -59,7 +59,7 @@ def photo_path(tmp_path, leaning):
 def saved_session(photo_path):
     s = P.new_session(str(photo_path))
     for k, seg in enumerate(VERTICALS, 1):
-        s = s.with_line(LinePair(seg, kind="vertical", id=k))
+        s = edits.put_pair(s, LinePair(seg, kind="vertical", id=k))  # the one edit API (Session.with_* are gone)
     path = photo_path.parent / "leaning-perspective.rephoto.json"
     core.save_session(s, path)
     return path
