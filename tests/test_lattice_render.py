@@ -8,6 +8,8 @@ says where the renderer sampled, and ``t`` of that place must be the output pixe
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -22,9 +24,10 @@ LATTICE_METHODS = ("mls-affine", "mls-rigid", "apap")  # similarity lies between
 
 @pytest.fixture(scope="module")
 def demo_solved():
-    from conftest import DEMO
-
-    s = sessions.load(DEMO / "demo.rephoto.json")
+    # the path from this file, not `from conftest import DEMO`: which conftest that names depends
+    # on what else was collected (tests/gui/conftest.py has no DEMO; a full run errored here)
+    demo = Path(__file__).resolve().parents[1] / "resources" / "demo"
+    s = sessions.load(demo / "demo.rephoto.json")
     size = image_size(s.moving_path)
     out = image_size(s.reference_path)
     return s, size, out
