@@ -18,7 +18,7 @@ from PySide6.QtWidgets import QMessageBox
 
 from ..model.recovery import Orphan, RecoveryStore
 
-__all__ = ["Autosaver", "IDLE_S", "MAX_WAIT_S"]
+__all__ = ["Autosaver", "RecoveryWriter", "IDLE_S", "MAX_WAIT_S"]
 
 _log = logging.getLogger(__name__)
 
@@ -35,28 +35,79 @@ def _env_seconds(name: str, default: float) -> float:
         return default
 
 
-class Autosaver(QObject):
-    """Keeps a recovery file of ``window``'s unsaved session and offers it back after a crash."""
+class RecoveryWriter(QObject):
+    """What the two windows' autosavers share: when to write, and a write that never breaks editing.
+
+    A subclass says what its window's work is (:meth:`write_now`) and where its session lives
+    (:meth:`session_path`); :meth:`_schedule` after each edit, :meth:`_forget` once nothing is left
+    to recover.
+    """
 
     def __init__(self, window, store: RecoveryStore | None = None):
         super().__init__(window)
         self.window = window
-        self.model = window.model
         self.store = store if store is not None else RecoveryStore()
         self.idle_s = _env_seconds("REPHOTO_AUTOSAVE_IDLE_S", IDLE_S)
         self.max_wait_s = _env_seconds("REPHOTO_AUTOSAVE_MAX_S", MAX_WAIT_S)
-        self._base_edits = 0  # edits restored from a recovery file
         self.writes = 0
         self.last_error: str | None = None
         self._first_unsaved: float | None = None
+        self._keep = False  # set when the work must outlive this close (Ctrl+C in the terminal)
         self._timer = QTimer(self)
         self._timer.setSingleShot(True)
         self._timer.timeout.connect(self.write_now)
+
+    def write_now(self, keep: bool = False) -> bool:
+        raise NotImplementedError
+
+    def session_path(self):
+        raise NotImplementedError
+
+    def _schedule(self) -> None:
+        """An unsaved edit: write ``idle_s`` after it, or sooner if the first unsaved one is
+        ``max_wait_s`` old."""
+        now = time.monotonic()
+        if self._first_unsaved is None:
+            self._first_unsaved = now
+        due = min(self.idle_s, self._first_unsaved + self.max_wait_s - now)
+        self._timer.start(max(0, int(due * 1000)))
+
+    def _forget(self) -> None:
+        """Nothing to recover any more (saved, or undone back to the saved state)."""
+        self._timer.stop()
+        self._first_unsaved = None
+        self.store.remove_recovery()
+
+    def _write(self, session, edits: int) -> bool:
+        try:
+            if self.store.recovery_path is None:
+                self.store.attach(self.session_path())
+            self.store.write(session, edits)
+        except Exception as exc:  # never let autosave break editing; say it in the status bar
+            self.last_error = str(exc)
+            _log.warning("autosave failed: %s", exc)
+            self.window.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
+            self._timer.start(int(max(self.idle_s, 1.0) * 1000) * 5)  # try again later
+            return False
+        self._first_unsaved = None
+        self.writes += 1
+        return True
+
+
+class Autosaver(RecoveryWriter):
+    """Keeps a recovery file of ``window``'s unsaved session and offers it back after a crash."""
+
+    def __init__(self, window, store: RecoveryStore | None = None):
+        super().__init__(window, store)
+        self.model = window.model
+        self._base_edits = 0  # edits restored from a recovery file
         self.model.events.session.connect(self._on_session)
         self.model.events.path.connect(self._on_path)
         self.model.events.dirty.connect(self._on_dirty)
         self._opening = False
-        self._keep = False  # set when the work must outlive this close (Ctrl+C in the terminal)
+
+    def session_path(self):
+        return self.model.path
 
     # --- following the model -----------------------------------------------------------------
     def _on_path(self, path) -> None:
@@ -66,24 +117,15 @@ class Autosaver(QObject):
 
     def _on_session(self, session, phase) -> None:
         if session is None:
-            self._timer.stop()
-            self._first_unsaved = None
-            self.store.remove_recovery()
+            self._forget()
             return
-        if not self.model.dirty:
-            return
-        now = time.monotonic()
-        if self._first_unsaved is None:
-            self._first_unsaved = now
-        due = min(self.idle_s, self._first_unsaved + self.max_wait_s - now)
-        self._timer.start(max(0, int(due * 1000)))
+        if self.model.dirty:
+            self._schedule()
 
     def _on_dirty(self, dirty: bool) -> None:
         if not dirty and not self._opening:  # saved (or back to the saved state): nothing to recover
-            self._timer.stop()
-            self._first_unsaved = None
             self._base_edits = 0
-            self.store.remove_recovery()
+            self._forget()
 
     @property
     def edits(self) -> int:
@@ -105,19 +147,7 @@ class Autosaver(QObject):
         session = self.model.session
         if session is None or not self.model.dirty:
             return False
-        try:
-            if self.store.recovery_path is None:
-                self.store.attach(self.model.path)
-            self.store.write(session, self.edits)
-        except Exception as exc:  # never let autosave break editing; say it in the status bar
-            self.last_error = str(exc)
-            _log.warning("autosave failed: %s", exc)
-            self.window.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
-            self._timer.start(int(max(self.idle_s, 1.0) * 1000) * 5)  # try again later
-            return False
-        self._first_unsaved = None
-        self.writes += 1
-        return True
+        return self._write(session, self.edits)
 
     def close(self) -> None:
         """The window closes cleanly: recovery file and lock are removed (unless kept)."""

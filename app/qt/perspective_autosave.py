@@ -13,37 +13,23 @@ records the session's mode); :func:`restore` reopens it in a perspective window,
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import replace
 
-from PySide6.QtCore import QObject, QTimer
-
 from ..model.recovery import Orphan, RecoveryStore
-from .autosave import IDLE_S, MAX_WAIT_S, _env_seconds
+from .autosave import RecoveryWriter
 
 __all__ = ["PerspectiveAutosaver", "install", "restore"]
 
 _log = logging.getLogger(__name__)
 
 
-class PerspectiveAutosaver(QObject):
+class PerspectiveAutosaver(RecoveryWriter):
     """Keeps a recovery file of ``window``'s unsaved perspective correction."""
 
     def __init__(self, window, store: RecoveryStore | None = None):
-        super().__init__(window)
-        self.window = window
-        self.store = store if store is not None else RecoveryStore()
-        self.idle_s = _env_seconds("REPHOTO_AUTOSAVE_IDLE_S", IDLE_S)
-        self.max_wait_s = _env_seconds("REPHOTO_AUTOSAVE_MAX_S", MAX_WAIT_S)
+        super().__init__(window, store)
         self.base_edits = 0  # edits restored from a recovery file
-        self.writes = 0
-        self.last_error: str | None = None
         self._saved_index = window.undo_stack.index()
-        self._first_unsaved: float | None = None
-        self._keep = False
-        self._timer = QTimer(self)
-        self._timer.setSingleShot(True)
-        self._timer.timeout.connect(self.write_now)
         self.store.attach(window.path)
         window.undo_stack.indexChanged.connect(self._on_edit)
         window.saved.connect(self._on_saved)
@@ -56,24 +42,19 @@ class PerspectiveAutosaver(QObject):
         return bool(w.dirty and (w.path or w.state.session.pairs))
 
     def _on_edit(self, *_) -> None:
-        if not self.has_work():  # undone back to the saved state
-            self._timer.stop()
-            self._first_unsaved = None
-            self.store.remove_recovery()
-            return
-        now = time.monotonic()
-        if self._first_unsaved is None:
-            self._first_unsaved = now
-        due = min(self.idle_s, self._first_unsaved + self.max_wait_s - now)
-        self._timer.start(max(0, int(due * 1000)))
+        if self.has_work():
+            self._schedule()
+        else:  # undone back to the saved state
+            self._forget()
+
+    def session_path(self):
+        return self.window.path
 
     def _on_saved(self, path: str) -> None:
-        self._timer.stop()
-        self._first_unsaved = None
         self.base_edits = 0
         self._saved_index = self.window.undo_stack.index()
         self.store.attach(path)  # a Save As moves the recovery file beside the new name
-        self.store.remove_recovery()
+        self._forget()
 
     def _on_closed(self, *_) -> None:
         self._timer.stop()
@@ -95,17 +76,7 @@ class PerspectiveAutosaver(QObject):
         view = dict(w.state.session.view)
         view["perspective_method"] = w.method  # what saving records, so that a restore shows the same
         session = replace(w.state.session, view=view)
-        try:
-            self.store.write(session, self.edits)
-        except Exception as exc:  # never let autosave break editing; say it in the status bar
-            self.last_error = str(exc)
-            _log.warning("autosave failed: %s", exc)
-            w.statusBar().showMessage(f"Autosave failed: {exc}", 8000)
-            self._timer.start(int(max(self.idle_s, 1.0) * 1000) * 5)
-            return False
-        self._first_unsaved = None
-        self.writes += 1
-        return True
+        return self._write(session, self.edits)
 
 
 def install(window) -> PerspectiveAutosaver:
