@@ -78,6 +78,19 @@ class RecoveryWriter(QObject):
         self._first_unsaved = None
         self.store.remove_recovery()
 
+    def take_over(self, orphan: Orphan) -> None:
+        """Hold a crashed instance's restored work: once written as ours, its files can go."""
+        if self.write_now():
+            if orphan.recovery != self.store.recovery_path:
+                self.store.discard(orphan)
+            else:
+                try:
+                    orphan.lock.unlink()
+                except OSError:
+                    pass
+        edits = f"{orphan.edits} unsaved edit{'s' if orphan.edits != 1 else ''}"
+        self.window.statusBar().showMessage(f"Restored {edits} of {orphan.name}", 8000)
+
     def _write(self, session, edits: int) -> bool:
         try:
             if self.store.recovery_path is None:
@@ -214,16 +227,7 @@ class Autosaver(RecoveryWriter):
             self._opening = False
         self.store.attach(orphan.session_path)
         self._base_edits = orphan.edits
-        if self.write_now():  # ours now holds the work: the crashed instance's files can go
-            if orphan.recovery != self.store.recovery_path:
-                self.store.discard(orphan)
-            else:
-                try:
-                    orphan.lock.unlink()
-                except OSError:
-                    pass
-        edits = f"{orphan.edits} unsaved edit{'s' if orphan.edits != 1 else ''}"
-        self.window.statusBar().showMessage(f"Restored {edits} of {orphan.name}", 8000)
+        self.take_over(orphan)
         return True
 
     def warn_if_open_elsewhere(self, path: str) -> None:

@@ -92,16 +92,6 @@ def restore(main, orphan: Orphan, session) -> bool:
     win = open_window(main, session, orphan.session_path)
     win.saved_state = None  # the work is not in the session file: closing asks, Save writes it
     win._update_title()
-    saver = win.autosave
-    saver.base_edits = orphan.edits
-    if saver.write_now():  # this window holds the work now: the crashed instance's files can go
-        if orphan.recovery != saver.store.recovery_path:
-            RecoveryStore.discard(orphan)
-        else:
-            try:
-                orphan.lock.unlink()
-            except OSError:
-                pass
-    edits = f"{orphan.edits} unsaved edit{'s' if orphan.edits != 1 else ''}"
-    win.statusBar().showMessage(f"Restored {edits} of {orphan.name}", 8000)
+    win.autosave.base_edits = orphan.edits
+    win.autosave.take_over(orphan)
     return True
