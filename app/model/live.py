@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 from .model import SessionModel
+from .overlay_frame import OverlayFrame
 from .solving import PREVIEW_PIXELS, SolveRequest
 
 __all__ = ["LiveSolve", "snapshot"]
@@ -65,8 +66,9 @@ class LiveSolve:
 
 
 def snapshot(model: SessionModel, request_id: int, generation: int,
-             preview_pixels: int = PREVIEW_PIXELS) -> SolveRequest:
-    """The frozen request for the model's session and photos (both loaded)."""
+             preview_pixels: int = PREVIEW_PIXELS, frame: OverlayFrame | None = None) -> SolveRequest:
+    """The frozen request for the model's session and photos (both loaded); ``frame``: where the
+    overlay is to be rendered (the reference view's pixels; None: the whole photo)."""
     ref, mov = model.photos["reference"], model.photos["moving"]
     assert ref is not None and mov is not None
     return SolveRequest(
@@ -74,5 +76,5 @@ def snapshot(model: SessionModel, request_id: int, generation: int,
         moving_size=(mov.width, mov.height), reference_size=(ref.width, ref.height),
         moving_display=mov.bgra if mov.bgra is not None else mov.display, preview_pixels=preview_pixels,
         moving_factor=mov.bgra_factor if mov.bgra is not None else 1.0,
-        reference_display=ref.display, moving_full=mov.display, settled=model.phase == "changed",
+        reference_display=ref.display, moving_full=mov.display, settled=model.phase == "changed", frame=frame,
     )

@@ -24,18 +24,12 @@ from asapcore.methods.for_session import registry_call
 from asapcore.methods.transform import ScaledTransform
 
 from . import core
+from .overlay_frame import PREVIEW_PIXELS, OverlayFrame, preview_scale, shifted, whole_photo
 
 __all__ = ["SolveRequest", "SolveResult", "Solver", "preview_scale", "PREVIEW_PIXELS"]
 
 _log = logging.getLogger(__name__)
 
-#: pixel budget of the live overlay
-PREVIEW_PIXELS = 1_000_000
-
-
-def preview_scale(width: int, height: int, pixels: int = PREVIEW_PIXELS) -> float:
-    """Scale factor (at most 1) that brings a width x height frame to about ``pixels`` pixels."""
-    return min(1.0, math.sqrt(pixels / max(1, width * height)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +51,9 @@ class SolveRequest:
     reference_display, moving_full : the two photos' display copies (h, w, 3) uint8, read-only, for
         the image-agreement figure (None: not measured).
     settled : the session is not in the middle of a drag (only settled states are measured).
+    frame : where the overlay's pixels lie (:class:`~app.model.overlay_frame.OverlayFrame`: the
+        part of the reference a view shows, at its scale); None: the whole reference photo
+        within ``preview_pixels``.
     """
 
     request_id: int
@@ -71,6 +68,12 @@ class SolveRequest:
     reference_display: np.ndarray | None = None
     moving_full: np.ndarray | None = None
     settled: bool = False
+    frame: OverlayFrame | None = None
+
+    @property
+    def overlay_frame(self) -> OverlayFrame:
+        """The frame the overlay is rendered in."""
+        return self.frame if self.frame is not None else whole_photo(self.reference_size, self.preview_pixels)
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,6 +86,7 @@ class SolveResult:
     overlay : ndarray of shape (h, w, 4), uint8, premultiplied B, G, R, A (Qt's
         ARGB32_Premultiplied byte order); alpha 0 where the warped photo does not reach.
     overlay_scale : overlay pixels per reference pixel.
+    frame : where the overlay's pixels lie in the reference frame (None without an overlay).
     skipped : requests superseded (never solved) since the previous result.
     error, error_ids : a plain-words message and the ids of the pairs involved.
     """
@@ -93,6 +97,7 @@ class SolveResult:
     warp: Any = None
     overlay: np.ndarray | None = None
     overlay_scale: float = 1.0
+    frame: OverlayFrame | None = None
     solve_ms: float = math.nan
     render_ms: float = math.nan
     rebuilt: bool = False
@@ -101,9 +106,21 @@ class SolveResult:
     error: str | None = None
     error_ids: tuple = ()
     submitted_at: float = 0.0
-    finished_at: float = 0.0
+    picked_at: float = 0.0  # the worker took the request (perf_counter; set by the worker)
+    solved_at: float = 0.0  # the solve finished, the render starts
+    finished_at: float = 0.0  # the render finished
+    emitted_at: float = 0.0  # the worker sent it to the GUI thread (set by the worker)
     image: Any = None  # a QImage over ``overlay``, attached by the worker
     reused: bool = False  # the settled answer to the state the last drag frame solved and drew
+    redrawn: bool = False  # the warp on screen rendered into another frame (a zoom or a pan): no solve
+
+    @property
+    def overlay_rect(self) -> tuple[float, float, float, float]:
+        """(x, y, width, height) of the overlay in reference-frame coordinates."""
+        if self.frame is not None:
+            return self.frame.rect
+        h, w = self.overlay.shape[:2] if self.overlay is not None else (0, 0)
+        return -0.5, -0.5, w / self.overlay_scale, h / self.overlay_scale
 
     @property
     def ok(self) -> bool:
@@ -160,6 +177,16 @@ def to_premultiplied_bgra(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return bgra
 
 
+def load_key(session, grid) -> tuple:
+    """Everything :meth:`Session.check_limits` reads with ``photos=False``
+    (:func:`asapcore.limits.check_load`): the enabled pairs in order, each with its kind of
+    pair, its moving side and its own sampling density; the grid; the method's sampling
+    density.  Compared with ``==`` only (the values need not be hashable)."""
+    pairs = [*(p for p in session.line_pairs if p.enabled), *(p for p in session.point_pairs if p.enabled)]
+    return (tuple((type(p), p.moving, getattr(p, "samples_per_cell", None)) for p in pairs),
+            (grid.nx, grid.ny, grid.cell_size, tuple(grid.origin)), session.method.samples_per_cell)
+
+
 def prepared_key(session, moving_size) -> tuple:
     """When the solver's prepared method can be reused: the core's :func:`warper_key` for the
     engine's own presets (one rule, shared with :meth:`Session.warper`), the registry name and
@@ -178,16 +205,21 @@ class _Shown:
     request: SolveRequest
     warp: Any
     overlay: np.ndarray | None
-    overlay_scale: float
+    frame: OverlayFrame
     solve_ms: float
     render_ms: float
 
 
+def _same_warp(a: SolveRequest, b: SolveRequest) -> bool:
+    """True when ``b`` asks for the very warp ``a`` got, and of the same photo (only ``settled``
+    and the overlay's frame may differ)."""
+    return (a.session == b.session and a.moving_size == b.moving_size and a.reference_size == b.reference_size
+            and a.moving_display is b.moving_display and a.moving_factor == b.moving_factor)
+
+
 def _same_state(a: SolveRequest, b: SolveRequest) -> bool:
     """True when ``b`` asks for the very solve and picture ``a`` got (only ``settled`` may differ)."""
-    return (a.session == b.session and a.moving_size == b.moving_size and a.reference_size == b.reference_size
-            and a.moving_display is b.moving_display and a.moving_factor == b.moving_factor
-            and a.preview_pixels == b.preview_pixels)
+    return _same_warp(a, b) and a.overlay_frame == b.overlay_frame
 
 
 class Solver:
@@ -210,6 +242,13 @@ class Solver:
         self.renders = 0
         self._shown: _Shown | None = None
         self.reuse_settled = True
+        #: render the overlay into the request's frame (the view's pixels) and redraw the warp
+        #: on screen for a new frame without solving; False: the whole photo in the pixel
+        #: budget, every request solved (the loop before; for the bench)
+        self.display_frames = True
+        #: skip the per-frame load check while what it reads is unchanged (see _check_load)
+        self.skip_unchanged_limits = True
+        self._load_checked: tuple | None = None
         #: ``auto``'s candidate chosen at the last settled edit, kept during a drag (choosing
         #: costs 0.1-0.9 s, a drag frame must not)
         self.auto_choice: int | None = None
@@ -235,7 +274,7 @@ class Solver:
         self.solves += 1
         grid = getattr(self._warper, "grid", None)
         if grid is not None:
-            session.check_limits(grid, photos=False)  # memory of the solve, before it
+            self._check_load(session, grid)  # memory of the solve, before it
         # not strict (issue 8): contradicting pairs are met in least squares and that warp is
         # shown, never a blank one; warp.conflicts marks them in red and the status bar says so
         if key[0] == "engine" or key[2] != "auto":
@@ -244,6 +283,22 @@ class Solver:
         warp = self._warper.solve(pairs, choice=self.auto_choice if keep else None)
         self.auto_choice = warp.info["auto"]["index"]
         return warp, rebuilt
+
+    def _check_load(self, session, grid) -> None:
+        """The session's load check (:meth:`Session.check_limits` without the photos), skipped
+        when what it reads is what it last passed.
+
+        Safe because the check is a pure function of :func:`load_key` (it reads nothing else),
+        so the same key passes again; a drag of a *reference* endpoint, or a point or line
+        edited on the reference side, leaves the key as it was (1.65 ms a frame saved on the
+        demo).  A refused key is never kept, so a refusal is raised on every frame.
+        """
+        key = load_key(session, grid)
+        if self.skip_unchanged_limits and key == self._load_checked:
+            return
+        self._load_checked = None
+        session.check_limits(grid, photos=False)
+        self._load_checked = key
 
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
         """The kept engine Warper for ``session`` (prepared anew when its key changed)."""
@@ -274,8 +329,8 @@ class Solver:
             if getattr(warp, "info", {}).get("auto", {}).get("index") != \
                     getattr(shown.warp, "info", {}).get("auto", {}).get("index"):
                 return None  # another candidate: solve and draw it in full
-        return SolveResult(**base, warp=warp, overlay=shown.overlay, overlay_scale=shown.overlay_scale,
-                           solve_ms=solve_ms, render_ms=shown.render_ms, reused=True, finished_at=time.perf_counter())
+        return SolveResult(**base, warp=warp, overlay=shown.overlay, overlay_scale=shown.frame.scale,
+                           frame=shown.frame, solve_ms=solve_ms, render_ms=shown.render_ms, reused=True, finished_at=time.perf_counter())
 
     def run(self, request: SolveRequest, skipped: int = 0, cancel: Callable[[], bool] | None = None) -> SolveResult:
         base = dict(request_id=request.request_id, generation=request.generation, session=request.session,
@@ -287,8 +342,11 @@ class Solver:
             return settled
         session = request.session
         t0, c0 = time.perf_counter(), time.thread_time()
+        warp, rebuilt = self._redraw(request), False
+        redrawn = warp is not None
         try:
-            warp, rebuilt = self.solve(session, request.moving_size, settled=request.settled)
+            if warp is None:
+                warp, rebuilt = self.solve(session, request.moving_size, settled=request.settled)
         except MemoryError:
             return SolveResult(**base, error="Not enough memory to solve these lines; use fewer cells or lines.",
                                solve_ms=(time.perf_counter() - t0) * 1e3, finished_at=time.perf_counter())
@@ -302,15 +360,14 @@ class Solver:
             _log.error("solve failed:\n%s", traceback.format_exc())
             return SolveResult(**base, error=f"internal error while solving: {exc!r}", finished_at=time.perf_counter())
         t1, c1 = time.perf_counter(), time.thread_time()
-        overlay, scale = None, 1.0
+        overlay = None
+        frame = self._frame(request)
         if request.moving_display is not None:
-            rw, rh = request.reference_size
-            scale = preview_scale(rw, rh, request.preview_pixels)
-            out_shape = (max(1, round(rh * scale)), max(1, round(rw * scale)))
             self.renders += 1
             try:
-                image, mask = core.render(request.moving_display, scaled_warp(warp, request.moving_factor),
-                                          out_shape, quality="preview", scale=scale, cancel=cancel)
+                image, mask = core.render(request.moving_display,
+                                          shifted(scaled_warp(warp, request.moving_factor), frame.shift),
+                                          frame.shape, quality="preview", scale=frame.scale, cancel=cancel)
             except RephotoError as exc:
                 if core.RenderCancelled is not None and isinstance(exc, core.RenderCancelled):
                     image = None  # shutting down
@@ -328,8 +385,28 @@ class Solver:
                     overlay = to_premultiplied_bgra(image, mask)
         t2, c2 = time.perf_counter(), time.thread_time()
         self._shown = None if overlay is None else _Shown(
-            request, warp, overlay, scale, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
-        return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=scale, solve_ms=(t1 - t0) * 1e3,
+            request, warp, overlay, frame, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+        return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=frame.scale,
+                           frame=frame if overlay is not None else None, solve_ms=(t1 - t0) * 1e3,
                            render_ms=(t2 - t1) * 1e3 if request.moving_display is not None else math.nan,
-                           cpu_ms=((c1 - c0) * 1e3, (c2 - c1) * 1e3),
-                           rebuilt=rebuilt, finished_at=t2)
+                           cpu_ms=((c1 - c0) * 1e3, (c2 - c1) * 1e3), redrawn=redrawn,
+                           rebuilt=rebuilt, solved_at=t1, finished_at=t2)
+
+    def _frame(self, request: SolveRequest) -> OverlayFrame:
+        """Where this request's overlay is rendered: the view's frame, or (``display_frames``
+        off, the loop before) the whole photo within the pixel budget."""
+        if self.display_frames and request.frame is not None:
+            return request.frame
+        return whole_photo(request.reference_size, request.preview_pixels)
+
+    def _redraw(self, request: SolveRequest):
+        """The warp on screen when ``request`` asks for it again only in another frame (a zoom
+        or a pan of the view): it is rendered, not solved.  None: solve (a settled ``auto``
+        request after a drag frame makes its settled choice)."""
+        shown = self._shown
+        if shown is None or not self.display_frames or not _same_warp(shown.request, request) \
+                or shown.frame == self._frame(request):
+            return None  # (the same state in the same frame is solved, or reused on release)
+        if request.settled and not shown.request.settled and request.session.method.name == "auto":
+            return None
+        return shown.warp

@@ -54,7 +54,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
     from PySide6.QtWidgets import QApplication
 
     from ..model import edits
-    from ..model.solving import PREVIEW_PIXELS, preview_scale
+    from ..model.solving import PREVIEW_PIXELS
     from .gui import make_application
     from .main_window import MainWindow, demo_session_path
     from .worker import LIVE_PATHS, live_path, use_live_path
@@ -121,8 +121,6 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             raise RuntimeError("the session has no pair with a reference endpoint to drag")
         pid, start = target
         ref = win.model.photos["reference"]
-        s = preview_scale(ref.width, ref.height, win.preview_pixels)
-        preview = (round(ref.width * s), round(ref.height * s))
         vp = view.viewport()
 
         def send(kind, xy):
@@ -166,6 +164,18 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 received[r.request_id] = time.perf_counter()
 
             win.resultShown.connect(on_shown)
+            # the GUI thread's side of each result: when the slot got it, and when the model's
+            # subscribers (overlay, status bar, panels) were done with it
+            model_set = {}
+            set_result = win.model.set_result
+
+            def timed_set_result(result):
+                t = time.perf_counter()
+                set_result(result)
+                if result is not None:
+                    model_set[result.request_id] = (t, time.perf_counter())
+
+            win.model.set_result = timed_set_result
 
             send("press", start)
             app.processEvents()
@@ -204,6 +214,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             release_ms = (received.get(final_id, math.nan) - t_release) * 1e3
             view.painted.disconnect(on_paint)
             win.resultShown.disconnect(on_shown)
+            win.model.set_result = set_result
             pump_until(lambda: False, 0.3)  # the settled solve's edge offsets, before the next drag
 
             latencies = []
@@ -215,10 +226,15 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 else:
                     latencies.append((t_show - t_ev) * 1e3)
             in_drag = [r for r in shown if r.request_id <= last_id]
+            drawn = [r for r in in_drag if r.overlay is not None]
+            preview = (drawn[-1].overlay.shape[1], drawn[-1].overlay.shape[0]) if drawn else (0, 0)
+            overlay_scale = drawn[-1].overlay_scale if drawn else math.nan
             ids_shown = {r.request_id for r in in_drag}
             requested = {rid for _, rid in events}
             stages = [((r.finished_at - r.submitted_at) * 1e3, (received[r.request_id] - r.finished_at) * 1e3)
                       for r in in_drag if r.request_id in received]
+            event_at = {rid: t for t, rid in events}
+            frames = _frame_stages(in_drag, event_at, model_set, paints, paint_ms)
             figures = {
                 "submit_to_finish_median_ms": statistics.median([a for a, _ in stages]) if stages else math.nan,
                 "finish_to_gui_median_ms": statistics.median([b for _, b in stages]) if stages else math.nan,
@@ -226,6 +242,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 "reference_size": (ref.width, ref.height),
                 "preview_size": preview,
                 "preview_mp": preview[0] * preview[1] / 1e6,
+                "preview_scale": overlay_scale,
                 "moves": len(events),
                 "interval_ms": interval_ms,
                 "latency_median_ms": statistics.median(latencies) if latencies else math.nan,
@@ -249,7 +266,9 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan,
                 "cpus": os.cpu_count(),
                 "errors": errors + ([win.error_label.text()] if win.error_label.text() else []),
+                "stages": frames,
             }
+            figures.update({f"stage_{k}_ms": v for k, v in frames.items()})
             return figures
 
         drags = []
@@ -274,6 +293,47 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         win.shutdown()
         app.processEvents()
         tmp.cleanup()
+
+
+#: the stages of one drag frame's path, in order: (name, from stamp, to stamp); the stamps are
+#: named in :func:`_frame_stages`
+STAGES = (
+    ("event -> request", "event", "submitted"),
+    ("request -> worker picks up", "submitted", "picked"),
+    ("solve", "picked", "solved"),
+    ("render", "solved", "rendered"),
+    ("QImage + emit", "rendered", "emitted"),
+    ("emit -> GUI slot", "emitted", "received"),
+    ("model update (subscribers)", "received", "updated"),
+    ("updated -> paint starts", "updated", "paint_start"),
+    ("paint", "paint_start", "paint_end"),
+    ("event -> paint done", "event", "paint_end"),
+)
+
+
+def _frame_stages(results, event_at: dict, model_set: dict, paints: list, paint_ms: list) -> dict:
+    """Median duration (ms) of each of :data:`STAGES` over the drag frames that were drawn.
+
+    ``results``: the SolveResults shown; ``event_at``: request id -> time of the mouse event
+    that made it; ``model_set``: request id -> (slot entered, model subscribers done);
+    ``paints``: (end of paint, request id drawn) with ``paint_ms`` their durations.
+    """
+    rows = []
+    for r in results:
+        rid = r.request_id
+        if rid not in event_at or rid not in model_set:
+            continue
+        k = next((i for i, (t, drawn) in enumerate(paints) if drawn >= rid and t >= model_set[rid][1]), None)
+        if k is None:
+            continue
+        stamps = {"event": event_at[rid], "submitted": r.submitted_at, "picked": r.picked_at, "solved": r.solved_at,
+                  "rendered": r.finished_at, "emitted": r.emitted_at, "received": model_set[rid][0],
+                  "updated": model_set[rid][1], "paint_end": paints[k][0],
+                  "paint_start": paints[k][0] - paint_ms[k] / 1e3}
+        if not all(stamps.values()):
+            continue
+        rows.append({name: (stamps[b] - stamps[a]) * 1e3 for name, a, b in STAGES})
+    return {name: statistics.median(row[name] for row in rows) if rows else math.nan for name, _, _ in STAGES}
 
 
 def worker_steps(session_path: str | None = None, frames: int = 60, rounds: int = 5,
@@ -362,7 +422,8 @@ def main(argv=None) -> int:
     ok = lambda good: "ok" if good else "MISSED"  # noqa: E731
     print(f"Rephoto GUI bench: {f['session']}")
     print(f"  reference {f['reference_size'][0]}x{f['reference_size'][1]}, live preview "
-          f"{f['preview_size'][0]}x{f['preview_size'][1]} ({f['preview_mp']:.2f} MP)")
+          f"{f['preview_size'][0]}x{f['preview_size'][1]} ({f['preview_mp']:.2f} MP, "
+          f"{f['preview_scale']:.2f} px per reference px)")
     print(f"  {f['moves']} mouse moves, one every {f['interval_ms']:g} ms, dragging a reference endpoint")
     print(f"  latency event -> overlay on screen: median {f['latency_median_ms']:.1f} ms "
           f"[{ok(f['latency_median_ms'] <= 16)} <= 16], p95 {f['latency_p95_ms']:.1f} ms "
@@ -377,6 +438,9 @@ def main(argv=None) -> int:
           f"(thread CPU time {f['solve_cpu_median_ms']:.1f} + {f['render_cpu_median_ms']:.1f} ms)")
     print(f"  machine: {f['cpus']} CPUs, load average {f['load_average']:.2f} during the run"
           + ("  -- other processes were busy: figures are pessimistic" if f['load_average'] > 1.2 else ""))
+    print("  one drag frame, medians over the frames drawn (ms):")
+    for name, _, _ in STAGES:
+        print(f"    {name:30s}{f['stages'][name]:7.1f}")
     if f["errors"]:
         print(f"  errors: {f['errors']}")
     if len(paths) > 1:

@@ -136,6 +136,8 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
         self.reference_view = PhotoView(self.model, self.options, "reference", self.commit, self.document.detected)
         self.moving_view = PhotoView(self.model, self.options, "moving", self.commit, self.document.detected)
         self.views = {"reference": self.reference_view, "moving": self.moving_view}
+        self.reference_view.overlay_item.pixels = self.preview_pixels
+        self.reference_view.overlay_item.frame_changed = self.request_solve  # a zoom or pan: render anew
         self.splitter = QSplitter(Qt.Orientation.Horizontal)
         self.splitter.setObjectName("views_splitter")
         for side, title in (("reference", "Reference (vintage) \u2014 with the warped overlay"),
@@ -318,7 +320,8 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
         """Hand a frozen snapshot of the session to the worker; returns the request id."""
         if not self.model.ready:
             return None
-        return self.live.submit(lambda rid, gen: snapshot(self.model, rid, gen, self.preview_pixels))
+        frame = self.reference_view.overlay_item.frame()  # the overlay at the view's own pixels
+        return self.live.submit(lambda rid, gen: snapshot(self.model, rid, gen, self.preview_pixels, frame))
 
     @property
     def last_request_id(self) -> int:

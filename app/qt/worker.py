@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import sys
 import threading
+import time
 import traceback
 import weakref
 from collections.abc import Callable
@@ -45,18 +46,28 @@ class LivePath:
     reuse_settled : a settled request for the state the last drag frame drew (a mouse release)
         is answered from that frame instead of a second solve and render
         (:attr:`app.model.solving.Solver.reuse_settled`, set on each worker's solver).
+    display_frames : the overlay is rendered at the view's display scale over the part of the
+        photo in view, and a zoom or pan redraws the warp on screen without a solve
+        (:attr:`app.model.solving.Solver.display_frames`); else the whole photo within the
+        pixel budget.
+    skip_unchanged_limits : the per-frame load check is skipped while nothing it reads changed
+        (:attr:`app.model.solving.Solver.skip_unchanged_limits`).
     """
 
     lattice: str
     switch_interval: float
     reuse_settled: bool
+    display_frames: bool = False
+    skip_unchanged_limits: bool = False
 
 
 #: "before": the loop as it was before issue 9 (for ``python -m app.qt.bench --compare``);
-#: "after": what the app uses
+#: "last-stop": as the previous stop of issue 9 left it; "after": what the app uses
 LIVE_PATHS = {
     "before": LivePath(lattice="scan", switch_interval=0.005, reuse_settled=False),
-    "after": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True),
+    "last-stop": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True),
+    "after": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True, display_frames=True,
+                      skip_unchanged_limits=True),
 }
 _live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
 
@@ -71,8 +82,9 @@ def use_live_path(name: str, *solvers) -> None:
     preview.set_lattice(path.lattice)
     sys.setswitchinterval(path.switch_interval)
     for solver in solvers:
-        if hasattr(solver, "reuse_settled"):
-            solver.reuse_settled = path.reuse_settled
+        for flag in ("reuse_settled", "display_frames", "skip_unchanged_limits"):
+            if hasattr(solver, flag):
+                setattr(solver, flag, getattr(path, flag))
     _live_path = name
 
 
@@ -138,6 +150,7 @@ class SolverWorker(QThread):
         if _live_path is None:
             use_live_path("after")
         self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
+        self._agreed_warp = None  # the warp of the last edge offsets sent
 
     def start(self, *args) -> None:
         _keep(self)
@@ -172,8 +185,11 @@ class SolverWorker(QThread):
                     self._cond.wait(0.2)
                 request, skipped = self._pending, self._superseded
                 self._pending, self._superseded = None, 0
+            picked_at = time.perf_counter()
             try:
                 result = self.solver.run(request, skipped, cancel=self.isInterruptionRequested)
+                if hasattr(result, "picked_at"):
+                    object.__setattr__(result, "picked_at", picked_at)
                 if getattr(result, "overlay", None) is not None:
                     ov = result.overlay
                     img = QImage(ov.data, ov.shape[1], ov.shape[0], ov.strides[0], QImage.Format.Format_ARGB32_Premultiplied)
@@ -183,6 +199,8 @@ class SolverWorker(QThread):
                 continue
             if self.isInterruptionRequested():
                 return
+            if hasattr(result, "emitted_at"):
+                object.__setattr__(result, "emitted_at", time.perf_counter())
             self.result_ready.emit(result)
             self._measure_agreement(request, result)
 
@@ -207,6 +225,8 @@ class SolverWorker(QThread):
                 or request.reference_display is None
                 or request.moving_full is None or self._newer_waiting()):
             return
+        if getattr(result, "redrawn", False) and result.warp is self._agreed_warp:
+            return  # a zoom or pan redrew the same warp: its figures are on screen already
         from asapcore.rendering.agreement import pair_agreements
 
         try:
@@ -216,6 +236,7 @@ class SolverWorker(QThread):
             _log.error("edge agreement:\n%s", traceback.format_exc())
             return
         if not self._newer_waiting():
+            self._agreed_warp = result.warp
             self.agreement_ready.emit((request.request_id, request.generation, values))
 
     def stop(self) -> None:

@@ -49,7 +49,7 @@ def test_a_burst_of_200_edits_ends_with_the_overlay_of_the_last_state(qtbot, win
     mov = load_photo(photos[1])
     ref = model.photos["reference"]
     direct = Solver().run(SolveRequest(0, 0, state, (mov.width, mov.height), (ref.width, ref.height), mov.bgra,
-                                       window.preview_pixels))
+                                       window.preview_pixels, frame=final.frame))
     np.testing.assert_array_equal(final.overlay, direct.overlay)
     assert window.reference_view.overlay_item.drawn_request_id == last_id
 

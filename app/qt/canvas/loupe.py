@@ -72,12 +72,14 @@ class Loupe(QWidget):
         result = view.model.good_result
         opts = view.options
         if view.side == "reference" and result is not None and result.image is not None and opts.show_overlay:
-            s = result.overlay_scale
             img = result.image
-            area = source.intersected(QRectF(-0.5, -0.5, img.width() / s, img.height() / s))
+            rect = QRectF(*result.overlay_rect)  # the part of the reference it was rendered for
+            s = img.width() / rect.width()
+            area = source.intersected(rect)
             if not area.isEmpty():
                 painter.setOpacity(opts.opacity if opts.mode == "blend" else 0.5)
-                src = QRectF((area.left() + 0.5) * s, (area.top() + 0.5) * s, area.width() * s, area.height() * s)
+                src = QRectF((area.left() - rect.left()) * s, (area.top() - rect.top()) * s, area.width() * s,
+                             area.height() * s)
                 painter.drawImage(area, img, src)
                 painter.setOpacity(1.0)
         painter.restore()

@@ -1,14 +1,22 @@
-"""The warped moving photo over the reference, drawn per comparison mode."""
+"""The warped moving photo over the reference, drawn per comparison mode.
+
+The overlay is rendered for the view's own pixels (:mod:`app.model.overlay_frame`): the item
+says which frame the view shows (:meth:`OverlayItem.frame`), asks the window for a render when
+the view shows the photo at a scale or place the overlay on screen was not made for (a zoom, a
+pan, a resize), and draws an overlay made for the current view as a plain blit.
+"""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-from PySide6.QtCore import QRectF
-from PySide6.QtGui import QImage, QPainter
+from PySide6.QtCore import QPoint, QRectF, QTimer
+from PySide6.QtGui import QImage, QPainter, QTransform
 from PySide6.QtWidgets import QStyleOptionGraphicsItem, QWidget
 
+from ...model.overlay_frame import PREVIEW_PIXELS, OverlayFrame, photo_in_frame, view_frame
 from ...model.solving import SolveResult
 from .drawing import array_to_qimage
 from .model_item import ModelItem
@@ -16,7 +24,30 @@ from .model_item import ModelItem
 if TYPE_CHECKING:
     from .photo_view import PhotoView
 
-__all__ = ["OverlayItem"]
+__all__ = ["OverlayItem", "draw_image"]
+
+
+def draw_image(painter: QPainter, target: QRectF, img: QImage) -> bool:
+    """Draw ``img`` over ``target`` (item coordinates); returns True when it was a plain blit.
+
+    An image made for the device pixels it lands on (its size is the target's device size, at
+    whole-pixel positions) is drawn without a transform: Qt then copies rows instead of
+    resampling every pixel through the view's scale.
+    """
+    t = painter.deviceTransform()
+    if t.type().value <= QTransform.TransformationType.TxScale.value and painter.device() is not None \
+            and painter.device().devicePixelRatioF() == 1.0:
+        dev = t.mapRect(target)
+        x, y = round(dev.left()), round(dev.top())
+        if (abs(dev.width() - img.width()) < 1e-3 and abs(dev.height() - img.height()) < 1e-3
+                and abs(dev.left() - x) < 1e-3 and abs(dev.top() - y) < 1e-3):
+            painter.save()
+            painter.resetTransform()
+            painter.drawImage(QPoint(x, y), img)
+            painter.restore()
+            return True
+    painter.drawImage(target, img, QRectF(0, 0, img.width(), img.height()))
+    return False
 
 
 class OverlayItem(ModelItem):
@@ -28,8 +59,38 @@ class OverlayItem(ModelItem):
         self._flicker_on = True
         #: the request id of the result last painted (the view reports it after each paint)
         self.drawn_request_id = -1
+        #: whether the last paint drew the overlay as a plain blit (made for the view's pixels)
+        self.blitted = False
         self._derived_key: tuple[int, str] | None = None
         self._derived_image: QImage | None = None
+        #: pixel budget of a frame (a larger visible area is rendered coarser)
+        self.pixels = PREVIEW_PIXELS
+        #: called from the event loop when the view wants another frame than the overlay on
+        #: screen was rendered for (the window asks the worker for one)
+        self.frame_changed: Callable[[], object] | None = None
+        self._asked: OverlayFrame | None = None
+
+    def frame(self) -> OverlayFrame | None:
+        """The frame of the view as it is now: the visible part of the reference photo, one
+        pixel per device pixel (None: no photo, or no part of it in view)."""
+        ref = self.view.model.photos.get("reference")
+        if ref is None:
+            return None
+        vp = self.view.viewport()
+        t = self.view.viewportTransform()
+        if t.type().value > QTransform.TransformationType.TxScale.value or not math.isclose(t.m11(), t.m22()):
+            return None
+        dpr = vp.devicePixelRatioF()
+        return view_frame((ref.width, ref.height), t.m11() * dpr, (t.dx() * dpr, t.dy() * dpr),
+                          (round(vp.width() * dpr), round(vp.height() * dpr)), self.pixels)
+
+    def _check_frame(self, result: SolveResult) -> None:
+        """Ask for a render when the view wants another frame than ``result``'s (once per frame)."""
+        want = self.frame()
+        if want is None or want == result.frame or want == self._asked or self.frame_changed is None:
+            return
+        self._asked = want
+        QTimer.singleShot(0, self.frame_changed)  # not from inside a paint
 
     def _derived(self, result: SolveResult, mode: str) -> QImage | None:
         """The normalised-difference or edge picture of ``result``'s overlay (made once per result)."""
@@ -40,13 +101,12 @@ class OverlayItem(ModelItem):
         ov = result.overlay
         if ref is None or ov is None:
             return None
-        import cv2
-
         from asapcore.rendering.visual_diff import edge_overlay, luminance_difference
 
         h, w = ov.shape[:2]
-        reference = ref.display if ref.display.shape[:2] == (h, w) else cv2.resize(ref.display, (w, h),
-                                                                                 interpolation=cv2.INTER_AREA)
+        x, y, fw, _ = result.overlay_rect
+        frame = result.frame if result.frame is not None else OverlayFrame(x, y, w, h, w / fw)
+        reference = photo_in_frame(ref.display, (ref.width, ref.height), frame)
         mask = ov[..., 3] > 0
         warped = np.ascontiguousarray(ov[..., 2::-1])  # BGRA premultiplied: RGB where covered
         pic = luminance_difference(reference, warped, mask) if mode == "normalised" else edge_overlay(reference, warped, mask)
@@ -68,32 +128,33 @@ class OverlayItem(ModelItem):
         opts = self.view.options
         if result is None or result.image is None or not opts.show_overlay:
             return
+        self._check_frame(result)
         img: QImage = result.image
-        s = result.overlay_scale
-        target = QRectF(-0.5, -0.5, img.width() / s, img.height() / s)
-        source = QRectF(0, 0, img.width(), img.height())
+        target = QRectF(*result.overlay_rect)
         mode = opts.mode
+        blit = False
         painter.save()
         if mode == "blend":
             painter.setOpacity(opts.opacity)
-            painter.drawImage(target, img, source)
+            blit = draw_image(painter, target, img)
         elif mode == "difference":
             painter.setCompositionMode(QPainter.CompositionMode.CompositionMode_Difference)
-            painter.drawImage(target, img, source)
+            blit = draw_image(painter, target, img)
         elif mode == "flicker":
             if self.flicker_on:
-                painter.drawImage(target, img, source)
+                blit = draw_image(painter, target, img)
         elif mode == "swipe":
             x = self.view.swipe_x()
             painter.setClipRect(QRectF(target.left(), target.top(), x - target.left(), target.height()))
-            painter.drawImage(target, img, source)
+            blit = draw_image(painter, target, img)
         elif mode in ("normalised", "edges"):
             picture = self._derived(result, mode)
             if picture is not None:
-                painter.drawImage(target, picture, source)
+                blit = draw_image(painter, target, picture)
         elif mode == "checker":
-            self._paint_checkerboard(painter, option, img, target, s)
+            self._paint_checkerboard(painter, option, img, target, img.width() / target.width())
         painter.restore()
+        self.blitted = blit
         self.drawn_request_id = result.request_id
 
     def _paint_checkerboard(self, painter: QPainter, option: QStyleOptionGraphicsItem | None, img: QImage,
@@ -111,5 +172,6 @@ class OverlayItem(ModelItem):
                 sq = QRectF(i * side - 0.5, j * side - 0.5, side, side).intersected(target)
                 if sq.isEmpty():
                     continue
-                src = QRectF((sq.left() + 0.5) * s, (sq.top() + 0.5) * s, sq.width() * s, sq.height() * s)
+                src = QRectF((sq.left() - target.left()) * s, (sq.top() - target.top()) * s, sq.width() * s,
+                             sq.height() * s)
                 painter.drawImage(sq, img, src)
