@@ -217,11 +217,6 @@ def _same_warp(a: SolveRequest, b: SolveRequest) -> bool:
             and a.moving_display is b.moving_display and a.moving_factor == b.moving_factor)
 
 
-def _same_state(a: SolveRequest, b: SolveRequest) -> bool:
-    """True when ``b`` asks for the very solve and picture ``a`` got (only ``settled`` may differ)."""
-    return _same_warp(a, b) and a.overlay_frame == b.overlay_frame
-
-
 class Solver:
     """Solves requests with a kept Warper and renders the preview overlay.  Not thread-safe.
 
@@ -315,7 +310,8 @@ class Solver:
         """A settled request for the state the last drag frame already solved and drew: the same
         warp and picture (``auto`` makes its settled choice; only a different choice is drawn)."""
         shown = self._shown
-        if not self.reuse_settled or not request.settled or shown is None or not _same_state(shown.request, request):
+        if not self.reuse_settled or not request.settled or shown is None or not _same_warp(shown.request, request) \
+                or shown.frame != self._frame(request):
             return None
         warp = shown.warp
         solve_ms = shown.solve_ms  # the figures of the picture on screen

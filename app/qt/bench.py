@@ -312,7 +312,8 @@ STAGES = (
 
 
 def _frame_stages(results, event_at: dict, model_set: dict, paints: list, paint_ms: list) -> dict:
-    """Median duration (ms) of each of :data:`STAGES` over the drag frames that were drawn.
+    """Median duration (ms) of each of :data:`STAGES` over the drag frames that were drawn, and
+    the mean (key ``"<stage> (mean)"``: the means of the steps add up to the whole).
 
     ``results``: the SolveResults shown; ``event_at``: request id -> time of the mouse event
     that made it; ``model_set``: request id -> (slot entered, model subscribers done);
@@ -333,20 +334,29 @@ def _frame_stages(results, event_at: dict, model_set: dict, paints: list, paint_
         if not all(stamps.values()):
             continue
         rows.append({name: (stamps[b] - stamps[a]) * 1e3 for name, a, b in STAGES})
-    return {name: statistics.median(row[name] for row in rows) if rows else math.nan for name, _, _ in STAGES}
+    out = {name: statistics.median(row[name] for row in rows) if rows else math.nan for name, _, _ in STAGES}
+    out.update({f"{name} (mean)": statistics.fmean(row[name] for row in rows) if rows else math.nan
+                for name, _, _ in STAGES})
+    return out
 
 
 def worker_steps(session_path: str | None = None, frames: int = 60, rounds: int = 5,
-                 paths: tuple[str, ...] = ("before", "after"), radius: float = 25.0) -> dict:
+                 paths: tuple[str, ...] = ("before", "last-stop", "after"), radius: float = 25.0,
+                 display_scale: float = 0.74) -> dict:
     """The worker's step alone, without Qt's event loop: ``Solver.run`` on the states of one drag
-    around the circle, ``rounds`` times per path, paths interleaved.
+    around the circle, ``rounds`` times per path, paths interleaved.  Each request carries the
+    frame of a view showing the whole photo at ``display_scale`` (the bench window's 0.74x);
+    the paths without display frames render the whole photo within the pixel budget instead.
 
-    Returns {path: {"solve_ms", "render_ms", "solve_cpu_ms", "render_cpu_ms"}}, medians over
-    every frame (wall time, and CPU time of the thread: the latter is what load does not inflate).
+    Returns {path: {"solve_ms", "render_ms", "solve_cpu_ms", "render_cpu_ms", "step_cpu_ms"}},
+    medians over every frame (wall time, CPU time of the thread, and the process's CPU time of
+    the whole step, which counts OpenCV's own threads: the CPU figures are what load does not
+    inflate).
     """
     from asapcore.io import session as session_io
 
     from ..model import edits
+    from ..model.overlay_frame import OverlayFrame
     from ..model.photos import load_photo
     from ..model.solving import Solver, SolveRequest
     from .main_window import demo_session_path
@@ -364,20 +374,24 @@ def worker_steps(session_path: str | None = None, frames: int = 60, rounds: int 
     before = live_path()
     solver = Solver()
     figures: dict = {name: [] for name in paths}
+    frame = OverlayFrame(-0.5, -0.5, round(ref.width * display_scale), round(ref.height * display_scale),
+                         display_scale)
     try:
         for _ in range(rounds):
             for name in paths:
                 use_live_path(name, solver)
                 for i, state in enumerate(states):
+                    c0 = time.process_time()
                     r = solver.run(SolveRequest(i, 0, state, (mov.width, mov.height), (ref.width, ref.height),
-                                                moving_display=mov.bgra, moving_factor=mov.bgra_factor))
+                                                moving_display=mov.bgra, moving_factor=mov.bgra_factor, frame=frame))
+                    c1 = time.process_time()
                     if r.error:
                         raise RuntimeError(r.error)
-                    figures[name].append((r.solve_ms, r.render_ms, *r.cpu_ms))
+                    figures[name].append((r.solve_ms, r.render_ms, *r.cpu_ms, (c1 - c0) * 1e3))
     finally:
         if before is not None:
             use_live_path(before)
-    keys = ("solve_ms", "render_ms", "solve_cpu_ms", "render_cpu_ms")
+    keys = ("solve_ms", "render_ms", "solve_cpu_ms", "render_cpu_ms", "step_cpu_ms")
     return {name: {k: statistics.median(v[j] for v in rows) for j, k in enumerate(keys)}
             for name, rows in figures.items()}
 
@@ -402,10 +416,11 @@ def main(argv=None) -> int:
         except (FileNotFoundError, RuntimeError) as exc:
             print(f"bench: {exc}", file=sys.stderr)
             return 2
-        print("worker step alone (medians over the frames; thread CPU time in brackets):")
+        print("worker step alone (medians over the frames; thread CPU time in brackets; the step's CPU time "
+              "on all threads):")
         for name, v in steps.items():
-            print(f"  {name:7s} solve {v['solve_ms']:5.1f} ms ({v['solve_cpu_ms']:4.1f}), preview render "
-                  f"{v['render_ms']:5.1f} ms ({v['render_cpu_ms']:4.1f})")
+            print(f"  {name:9s} solve {v['solve_ms']:5.1f} ms ({v['solve_cpu_ms']:4.1f}), preview render "
+                  f"{v['render_ms']:5.1f} ms ({v['render_cpu_ms']:4.1f}), step CPU {v['step_cpu_ms']:5.1f} ms")
         if {"before", "after"} <= set(steps):
             a, b = steps["before"], steps["after"]
             print(f"  after / before: render {b['render_ms'] / a['render_ms']:.2f} "
@@ -438,9 +453,9 @@ def main(argv=None) -> int:
           f"(thread CPU time {f['solve_cpu_median_ms']:.1f} + {f['render_cpu_median_ms']:.1f} ms)")
     print(f"  machine: {f['cpus']} CPUs, load average {f['load_average']:.2f} during the run"
           + ("  -- other processes were busy: figures are pessimistic" if f['load_average'] > 1.2 else ""))
-    print("  one drag frame, medians over the frames drawn (ms):")
+    print("  one drag frame, over the frames drawn (ms):   median    mean")
     for name, _, _ in STAGES:
-        print(f"    {name:30s}{f['stages'][name]:7.1f}")
+        print(f"    {name:40s}{f['stages'][name]:7.1f}{f['stages'][name + ' (mean)']:8.1f}")
     if f["errors"]:
         print(f"  errors: {f['errors']}")
     if len(paths) > 1:
