@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,7 +103,7 @@ def test_an_overlay_at_display_scale_samples_where_the_exact_warp_says(zoom):
 def _session(**method) -> Session:
     pairs = (LinePair(moving=((40.0, 60.0), (440.0, 60.0)), reference=((42.0, 58.0), (437.0, 66.0)), id=1),
              LinePair(moving=((60.0, 80.0), (60.0, 300.0)), reference=((63.0, 80.0), (58.0, 296.0)), id=2))
-    return Session(reference_path="ref.png", moving_path="mov.png", line_pairs=pairs,
+    return Session(reference_path=Path("ref.png"), moving_path=Path("mov.png"), line_pairs=pairs,
                    method=Method(name="aaap", cells=24, **method))
 
 

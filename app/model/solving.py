@@ -193,7 +193,7 @@ def prepared_key(session, moving_size) -> tuple:
     parameters for the other methods."""
     m = session.method
     if uses_engine(m):
-        return ("engine", warper_key(Grid.for_image(*moving_size, cells=m.cells), m))
+        return ("engine", warper_key(Grid.for_image(moving_size[0], moving_size[1], cells=m.cells), m))
     name, params = registry_call(m)
     return ("registry", tuple(moving_size), name, tuple(sorted(params.items())))
 

@@ -144,12 +144,12 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
 
             view.painted.connect(on_paint)
             # heartbeat: the longest gap between two 1 ms timer ticks is the longest GUI-thread block
-            beat = {"last": None, "max": 0.0}
+            beat = {"last": math.nan, "max": 0.0}
             clock = QElapsedTimer()
 
             def tick():
                 now = time.perf_counter()
-                if beat["last"] is not None:
+                if not math.isnan(beat["last"]):
                     beat["max"] = max(beat["max"], now - beat["last"])
                 beat["last"] = now
 
@@ -368,6 +368,7 @@ def worker_steps(session_path: str | None = None, frames: int = 60, rounds: int 
     if pair is None:
         raise RuntimeError("the session has no pair with a reference endpoint to drag")
     pts = edits.pair_points(pair, "reference")
+    assert pts is not None
     states = [edits.replace_pair(session, edits.with_points(pair, "reference", [
         (pts[0][0] + radius * math.sin(2 * math.pi * k / frames),
          pts[0][1] - radius * (1 - math.cos(2 * math.pi * k / frames)) * 0.5), *pts[1:]])) for k in range(frames)]

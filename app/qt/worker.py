@@ -15,6 +15,7 @@ import traceback
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from PySide6.QtCore import QThread, Signal
 from PySide6.QtGui import QImage
@@ -122,7 +123,8 @@ def running_threads() -> list[QThread]:
 
 def stop_all() -> None:
     for t in running_threads():
-        t.stop()
+        if isinstance(t, (SolverWorker, Job)):
+            t.stop()
 
 
 class SolverWorker(QThread):
@@ -270,7 +272,7 @@ class Job(QThread):
         self.tag = tag
         self._fn = fn
         self._cancel = threading.Event()
-        self.outcome = None  # ("ok", value) | ("error", message) | ("cancelled", None)
+        self.outcome: tuple[str, Any] | None = None  # ("ok", value) | ("error", message) | ("cancelled", None)
 
     def start(self, *args) -> None:
         _keep(self)

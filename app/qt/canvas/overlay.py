@@ -12,8 +12,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-from PySide6.QtCore import QPoint, QRectF, QTimer
-from PySide6.QtGui import QImage, QPainter, QTransform
+from PySide6.QtCore import QPoint, QRectF, Qt, QTimer
+from PySide6.QtGui import QImage, QPainter, QPainterPath, QTransform
 from PySide6.QtWidgets import QStyleOptionGraphicsItem, QWidget
 
 from ...model.overlay_frame import PREVIEW_PIXELS, OverlayFrame, photo_in_frame, view_frame
@@ -27,6 +27,11 @@ if TYPE_CHECKING:
 __all__ = ["OverlayItem", "draw_image"]
 
 
+def _area(result: SolveResult) -> float:
+    _, _, w, h = result.overlay_rect
+    return w * h
+
+
 def draw_image(painter: QPainter, target: QRectF, img: QImage) -> bool:
     """Draw ``img`` over ``target`` (item coordinates); returns True when it was a plain blit.
 
@@ -34,7 +39,9 @@ def draw_image(painter: QPainter, target: QRectF, img: QImage) -> bool:
     whole-pixel positions) is drawn without a transform: Qt then copies rows instead of
     resampling every pixel through the view's scale.
     """
-    t = painter.deviceTransform()
+    # the world transform, not the device one: the latter also holds where the viewport sits in
+    # the window's backing store, which resetTransform() keeps (drawing there doubled it)
+    t = painter.worldTransform()
     if t.type().value <= QTransform.TransformationType.TxScale.value and painter.device() is not None \
             and painter.device().devicePixelRatioF() == 1.0:
         dev = t.mapRect(target)
@@ -69,6 +76,7 @@ class OverlayItem(ModelItem):
         #: screen was rendered for (the window asks the worker for one)
         self.frame_changed: Callable[[], object] | None = None
         self._asked: OverlayFrame | None = None
+        self._backdrop: SolveResult | None = None  # see _backdrop_for
 
     def frame(self) -> OverlayFrame | None:
         """The frame of the view as it is now: the visible part of the reference photo, one
@@ -129,6 +137,31 @@ class OverlayItem(ModelItem):
         if result is None or result.image is None or not opts.show_overlay:
             return
         self._check_frame(result)
+        back = self._backdrop_for(result)
+        if back is not None and opts.mode not in ("normalised", "edges"):
+            # a zoom out or a pan shows more of the photo than the overlay was rendered for:
+            # until the new render lands, the rest comes from a larger render of the same warp
+            outside = QPainterPath()
+            outside.addRect(QRectF(*back.overlay_rect))
+            inside = QPainterPath()
+            inside.addRect(QRectF(*result.overlay_rect))
+            painter.save()
+            painter.setClipPath(outside.subtracted(inside))
+            self._draw(painter, option, back)
+            painter.restore()
+        self.blitted = self._draw(painter, option, result)
+        self.drawn_request_id = result.request_id
+
+    def _backdrop_for(self, result: SolveResult) -> SolveResult | None:
+        """The largest render of ``result``'s warp painted so far, when it is not ``result``."""
+        back = self._backdrop
+        if back is None or back.warp is not result.warp or _area(result) >= _area(back):
+            self._backdrop = back = result
+        return None if back is result else back
+
+    def _draw(self, painter: QPainter, option: QStyleOptionGraphicsItem | None, result: SolveResult) -> bool:
+        """Draw ``result``'s overlay in the view's comparison mode; True when it was a plain blit."""
+        opts = self.view.options
         img: QImage = result.image
         target = QRectF(*result.overlay_rect)
         mode = opts.mode
@@ -145,7 +178,8 @@ class OverlayItem(ModelItem):
                 blit = draw_image(painter, target, img)
         elif mode == "swipe":
             x = self.view.swipe_x()
-            painter.setClipRect(QRectF(target.left(), target.top(), x - target.left(), target.height()))
+            painter.setClipRect(QRectF(target.left(), target.top(), x - target.left(), target.height()),
+                                Qt.ClipOperation.IntersectClip)
             blit = draw_image(painter, target, img)
         elif mode in ("normalised", "edges"):
             picture = self._derived(result, mode)
@@ -154,8 +188,7 @@ class OverlayItem(ModelItem):
         elif mode == "checker":
             self._paint_checkerboard(painter, option, img, target, img.width() / target.width())
         painter.restore()
-        self.blitted = blit
-        self.drawn_request_id = result.request_id
+        return blit
 
     def _paint_checkerboard(self, painter: QPainter, option: QStyleOptionGraphicsItem | None, img: QImage,
                             target: QRectF, s: float) -> None:

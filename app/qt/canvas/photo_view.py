@@ -66,6 +66,9 @@ class PhotoView(ZoomPanView):
     refused = Signal(str)
     #: shortest time between two repaints caused by mouse moves alone
     REPAINT_MS = 16.0
+    #: ... and between a repaint and the one that shows a new overlay (a new picture is what
+    #: the person waits for: it goes out 4 ms after the last paint, not at the next 16 ms slot)
+    RESULT_REPAINT_MS = 4.0
 
     def __init__(self, model: SessionModel, options: ViewOptions, side: str, commit: Commit,
                  detected_lines: DetectedLines | None = None, parent: QWidget | None = None):
@@ -164,13 +167,14 @@ class PhotoView(ZoomPanView):
                     return True
         return False
 
-    def request_repaint(self, urgent: bool = True) -> None:
-        """Repaint now, or (not urgent: a mouse move) at most about 60 times a second."""
-        wait = self.REPAINT_MS - (time.perf_counter() - self._last_paint_at) * 1e3
+    def request_repaint(self, urgent: bool = True, gap_ms: float | None = None) -> None:
+        """Repaint now, or (not urgent: a mouse move) at most about 60 times a second (``gap_ms``
+        after the last paint, :attr:`REPAINT_MS` by default)."""
+        wait = (self.REPAINT_MS if gap_ms is None else gap_ms) - (time.perf_counter() - self._last_paint_at) * 1e3
         if urgent or wait <= 0:
             self._repaint_timer.stop()
             self.viewport().update()
-        elif not self._repaint_timer.isActive():
+        elif not self._repaint_timer.isActive() or self._repaint_timer.remainingTime() > wait:
             self._repaint_timer.start(max(1, int(wait)))
 
     def _on_any(self, *args: object) -> None:
@@ -185,9 +189,9 @@ class PhotoView(ZoomPanView):
         if self.side == "reference" or self.options.show_mesh or not (result is None or result.ok) \
                 or self._drawn_error:
             self._drawn_error = result is not None and not result.ok
-            # through the same ~70 Hz limiter as mouse moves: results arrive faster than a
-            # screen refreshes during a drag, and each paint competes with the solver for CPU
-            self.request_repaint(urgent=False)
+            # through a limiter: results can arrive faster than a screen refreshes during a
+            # drag, and each paint competes with the solver for CPU
+            self.request_repaint(urgent=False, gap_ms=self.RESULT_REPAINT_MS)
 
     def _on_photos(self, side: str) -> None:
         self._invalidate_overlay()
