@@ -340,6 +340,8 @@ class Solver:
         t0, c0 = time.perf_counter(), time.thread_time()
         warp, rebuilt = self._redraw(request), False
         redrawn = warp is not None
+        # a redraw shows the solve time of the warp it draws again
+        solved_ms = self._shown.solve_ms if redrawn and self._shown is not None else math.nan
         try:
             if warp is None:
                 warp, rebuilt = self.solve(session, request.moving_size, settled=request.settled)
@@ -380,10 +382,10 @@ class Solver:
                 else:
                     overlay = to_premultiplied_bgra(image, mask)
         t2, c2 = time.perf_counter(), time.thread_time()
-        self._shown = None if overlay is None else _Shown(
-            request, warp, overlay, frame, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+        solve_ms = solved_ms if redrawn else (t1 - t0) * 1e3
+        self._shown = None if overlay is None else _Shown(request, warp, overlay, frame, solve_ms, (t2 - t1) * 1e3)
         return SolveResult(**base, warp=warp, overlay=overlay, overlay_scale=frame.scale,
-                           frame=frame if overlay is not None else None, solve_ms=(t1 - t0) * 1e3,
+                           frame=frame if overlay is not None else None, solve_ms=solve_ms,
                            render_ms=(t2 - t1) * 1e3 if request.moving_display is not None else math.nan,
                            cpu_ms=((c1 - c0) * 1e3, (c2 - c1) * 1e3), redrawn=redrawn,
                            rebuilt=rebuilt, solved_at=t1, finished_at=t2)

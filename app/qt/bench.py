@@ -7,6 +7,18 @@ the event to the end of the first repaint of the reference view that shows an ov
 from that state or a later one.  A 4 ms heartbeat timer measures how long the GUI thread was
 ever unable to run; the worker reports how many intermediate snapshots it skipped.
 
+What the latency measures.  The moves come faster than frames (every 8 ms, as a 125 Hz mouse
+sends them), so a move usually lands while the worker is busy with an earlier state, waits for
+that frame, and is shown by the next one (or superseded by a newer move, which that frame
+shows).  That wait is real: a person sees it.  Averaged over the moves, the per-event latency
+equals the time-averaged age of the hand position the overlay on screen shows (the picture
+updates once a frame, and in between it ages), so it is the measure of the lag a person sees,
+and the target is judged on it.  Beside it the bench gives the pipeline's own latency per drawn
+frame (the move whose state a frame shows -> that frame painted) and the time between drawn
+frames: per event ~= per frame + half a frame interval.  Each drawn frame's path is stamped
+(:data:`STAGES`: event, request, worker picks up, solve, render, emit, GUI slot, model update,
+paint) and printed as medians and means.
+
 Runs offscreen unless ``QT_QPA_PLATFORM`` says otherwise.
 """
 from __future__ import annotations
@@ -235,6 +247,8 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                       for r in in_drag if r.request_id in received]
             event_at = {rid: t for t, rid in events}
             frames = _frame_stages(in_drag, event_at, model_set, paints, paint_ms)
+            ages = frames.pop("_ages")
+            firsts = sorted({t for t, rid in _first_paints(paints)})
             figures = {
                 "submit_to_finish_median_ms": statistics.median([a for a, _ in stages]) if stages else math.nan,
                 "finish_to_gui_median_ms": statistics.median([b for _, b in stages]) if stages else math.nan,
@@ -248,6 +262,10 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 "latency_median_ms": statistics.median(latencies) if latencies else math.nan,
                 "latency_p95_ms": _percentile(latencies, 0.95),
                 "latency_max_ms": max(latencies) if latencies else math.nan,
+                "frame_latency_median_ms": statistics.median(ages) if ages else math.nan,
+                "frame_latency_p95_ms": _percentile(ages, 0.95),
+                "frame_interval_median_ms": statistics.median(b - a for a, b in zip(firsts, firsts[1:])) * 1e3
+                if len(firsts) > 2 else math.nan,
                 "release_to_settled_ms": release_ms,
                 "never_shown": unseen,
                 "gui_block_max_ms": max(0.0, beat["max"] * 1e3 - HEARTBEAT_MS),
@@ -337,6 +355,17 @@ def _frame_stages(results, event_at: dict, model_set: dict, paints: list, paint_
     out = {name: statistics.median(row[name] for row in rows) if rows else math.nan for name, _, _ in STAGES}
     out.update({f"{name} (mean)": statistics.fmean(row[name] for row in rows) if rows else math.nan
                 for name, _, _ in STAGES})
+    out["_ages"] = [row["event -> paint done"] for row in rows]
+    return out
+
+
+def _first_paints(paints: list) -> list:
+    """(end of paint, request id) of the first paint of each request id drawn."""
+    seen, out = set(), []
+    for t, rid in paints:
+        if rid not in seen and rid >= 0:
+            seen.add(rid)
+            out.append((t, rid))
     return out
 
 
@@ -405,8 +434,8 @@ def main(argv=None) -> int:
     p.add_argument("--preview-pixels", type=int, default=None, help="overlay pixel budget (default 1000000)")
     p.add_argument("--path", default="after", help="live path to measure: after (the app's) or before (the "
                    "loop before issue 9)")
-    p.add_argument("--compare", action="store_true", help="drag with the before and the after path in turn, "
-                   "--rounds times each, and report both and their ratio")
+    p.add_argument("--compare", action="store_true", help="drag with the before, the last-stop and the after "
+                   "path in turn, --rounds times each, and report them and the ratio after / before")
     p.add_argument("--rounds", type=int, default=None, help="drags per path (default 1; 5 with --compare)")
     p.add_argument("--worker-only", action="store_true", help="time the worker's solve and preview render alone "
                    "(no window) for the before and the after path, interleaved")
@@ -428,7 +457,7 @@ def main(argv=None) -> int:
                   f"(CPU {b['render_cpu_ms'] / a['render_cpu_ms']:.2f}), step "
                   f"{(b['solve_ms'] + b['render_ms']) / (a['solve_ms'] + a['render_ms']):.2f}")
         return 0
-    paths = ("before", "after") if args.compare else (args.path,)
+    paths = ("before", "last-stop", "after") if args.compare else (args.path,)
     rounds = args.rounds or (5 if args.compare else 1)
     try:
         f = run(args.session, args.moves, args.interval_ms, args.preview_pixels, paths=paths, rounds=rounds)
@@ -441,9 +470,12 @@ def main(argv=None) -> int:
           f"{f['preview_size'][0]}x{f['preview_size'][1]} ({f['preview_mp']:.2f} MP, "
           f"{f['preview_scale']:.2f} px per reference px)")
     print(f"  {f['moves']} mouse moves, one every {f['interval_ms']:g} ms, dragging a reference endpoint")
-    print(f"  latency event -> overlay on screen: median {f['latency_median_ms']:.1f} ms "
+    print(f"  latency per event (move -> overlay of it or a newer state on screen): median {f['latency_median_ms']:.1f} ms "
           f"[{ok(f['latency_median_ms'] <= 16)} <= 16], p95 {f['latency_p95_ms']:.1f} ms "
           f"[{ok(f['latency_p95_ms'] <= 33)} <= 33], max {f['latency_max_ms']:.1f} ms")
+    print(f"  per drawn frame (the move it shows -> its paint done): median {f['frame_latency_median_ms']:.1f} ms, "
+          f"p95 {f['frame_latency_p95_ms']:.1f} ms; between drawn frames: median "
+          f"{f['frame_interval_median_ms']:.1f} ms")
     print(f"  mouse release -> settled result on the GUI thread: {f['release_to_settled_ms']:.1f} ms")
     print(f"  longest GUI-thread block: {f['gui_block_max_ms']:.1f} ms [{ok(f['gui_block_max_ms'] <= 50)} <= 50]; "
           f"mouse-move handler median {f['handler_median_ms']:.1f} ms, max {f['handler_max_ms']:.1f} ms; "
@@ -467,24 +499,32 @@ def main(argv=None) -> int:
 #: (figure, label, target) rows of the --compare table
 _COMPARED = [
     ("latency_median_ms", "latency median, ms", 16), ("latency_p95_ms", "latency p95, ms", 33),
-    ("latency_max_ms", "latency max, ms", None), ("gui_block_max_ms", "longest GUI block, ms", 50),
+    ("latency_max_ms", "latency max, ms", None),
+    ("frame_latency_median_ms", "per drawn frame median, ms", None), ("frame_latency_p95_ms", "per drawn frame p95, ms", None),
+    ("frame_interval_median_ms", "between drawn frames, ms", None), ("gui_block_max_ms", "longest GUI block, ms", 50),
     ("release_to_settled_ms", "release -> settled result, ms", None),
     ("results_shown", "results shown", None), ("submit_to_finish_median_ms", "submit -> result, ms", None),
     ("finish_to_gui_median_ms", "result -> GUI thread, ms", None), ("solve_median_ms", "solve, ms", None),
     ("render_median_ms", "preview render, ms", None), ("solve_cpu_median_ms", "solve thread CPU, ms", None),
-    ("render_cpu_median_ms", "render thread CPU, ms", None), ("load_average", "load average", None),
+    ("render_cpu_median_ms", "render thread CPU, ms", None), ("paint_median_ms", "view repaint, ms", None),
+    ("stage_emit -> GUI slot (mean)_ms", "emit -> GUI slot mean, ms", None),
+    ("stage_model update (subscribers) (mean)_ms", "model update mean, ms", None),
+    ("stage_updated -> paint starts (mean)_ms", "updated -> paint mean, ms", None),
+    ("load_average", "load average", None),
 ]
 
 
 def _print_comparison(f: dict, paths) -> None:
     before, after = paths[0], paths[-1]
     print(f"\n  {f['rounds']} drags per path, interleaved ({' / '.join(paths)}); medians over the drags:")
-    print(f"  {'':28s}{before:>10s}{after:>10s}{'ratio':>8s}  target")
+    print(f"  {'':32s}" + "".join(f"{name:>11s}" for name in paths) + f"{'ratio':>8s}  target")
     for key, label, target in _COMPARED:
-        a, b = f["paths"][before][key], f["paths"][after][key]
+        values = [f["paths"][name].get(key, math.nan) for name in paths]
+        a, b = values[0], values[-1]
         ratio = b / a if a else math.nan
         goal = "" if target is None else f"<= {target} ({'ok' if b <= target else 'MISSED'})"
-        print(f"  {label:28s}{a:10.1f}{b:10.1f}{ratio:8.2f}  {goal}")
+        print(f"  {label:32s}" + "".join(f"{v:11.1f}" for v in values) + f"{ratio:8.2f}  {goal}")
+    print(f"  (ratio: {after} / {before})")
     print("  per drag (path: median / p95 latency ms, load):")
     print("   " + "; ".join(f"{d['path']}: {d['latency_median_ms']:.0f}/{d['latency_p95_ms']:.0f} "
                            f"({d['load_average']:.1f})" for d in f["drags"]))

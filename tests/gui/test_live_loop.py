@@ -104,6 +104,6 @@ def test_the_bench_compares_both_paths_in_one_run_and_restores_the_app_s(qapp, w
     assert f["errors"] == []
     assert live_path() == "after" and sys.getswitchinterval() == pytest.approx(0.0005)
     steps = bench.worker_steps(frames=3, rounds=1)
-    assert set(steps) == {"before", "after"}
+    assert set(steps) == {"before", "last-stop", "after"}
     assert all(v["solve_ms"] > 0 and v["render_ms"] > 0 for v in steps.values())
     assert live_path() == "after"
