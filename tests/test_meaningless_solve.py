@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import asapcore.solve.solver as solver
+import asapcore.solve.guards as guards
 from asapcore import cli
 from asapcore.errors import ConstraintError, UnstableSolve
 from asapcore.mesh.grid import Grid
@@ -61,7 +61,7 @@ def test_street_b_sixteen_linear_lines_is_a_real_warp(street_b):
 
 @pytest.mark.xfail(strict=True, reason="issue 8 item 3 open: the refinement (GMRES) now meets rows 1e-3 px apart "
                    "exactly, so this exact solve folds (647 cells, vertices 14,794 px) without being meaningless, and "
-                   "the fold-triggered retry (solver.RETRY_FOLDS) is off: it gave false conflicts on consistent "
+                   "the fold-triggered retry (guards.RETRY_FOLDS) is off: it gave false conflicts on consistent "
                    "held-border scenes")
 @pytest.mark.parametrize("beta", [1e-2, 1e-3])
 def test_noisy_lines_sharing_an_end_share_the_miss_instead_of_folding(beta):
@@ -92,7 +92,7 @@ def test_a_still_meaningless_result_raises_naming_the_pairs(street_b, monkeypatc
     # street B now solves exactly (every row held to 2e-8 px), so a meaningless result is made
     # by the extent rule: any vertex 0.01 photo sizes out counts as "sent away"; after its
     # retries the solve must raise, naming the near-dependent pairs
-    monkeypatch.setattr(solver, "MAX_EXTENT", 0.01)
+    monkeypatch.setattr(guards, "MAX_EXTENT", 0.01)
     size, pairs = street_b
     for strict in (False, True):
         with pytest.raises(UnstableSolve) as err:
@@ -117,8 +117,8 @@ def test_the_cli_says_so_and_exits_2(tmp_path, monkeypatch):
     ]
     bad = tmp_path / "near.rephoto.json"
     bad.write_text(json.dumps(session))
-    monkeypatch.setattr(solver, "DEPENDENT_GAP", 1e-12)  # no fallback: the exact solve is garbage
-    monkeypatch.setattr(solver, "MAX_EXTENT", 100.0)  # its vertices reach ~1,300 photo sizes: keep a margin
+    monkeypatch.setattr(guards, "DEPENDENT_GAP", 1e-12)  # no fallback: the exact solve is garbage
+    monkeypatch.setattr(guards, "MAX_EXTENT", 100.0)  # its vertices reach ~1,300 photo sizes: keep a margin
     out = tmp_path / "out.png"
     err = io.StringIO()
     code = cli.main(["warp", str(bad), "-o", str(out)], io.StringIO(), err, io.StringIO(""))

@@ -304,7 +304,7 @@ def test_drags_reuse_the_factor_and_stay_exact():
             assert warp.max_residual < 1e-5
             fresh = Warper(grid).solve(pairs)
             assert np.abs(warp.vertices - fresh.vertices).max() < 1e-6
-        assert warper._drag is not None and warper._drag["k"] == len(pairs) - 1
+        assert warper._drag is not None and warper._drag.k == len(pairs) - 1
     # the dragged line's shared endpoint pulled away from its partner is a conflict, named
     p = pairs[-1]
     pairs[-1] = LinePair(p.moving, ((60.0, 52.0), p.reference[1]), id=p.id)
@@ -348,4 +348,4 @@ def test_results_do_not_depend_on_the_green_function_cache():
         pairs[step] = LinePair((p.moving[0], (p.moving[1][0] + 30, p.moving[1][1] + 20)), p.reference, id=p.id)
         got = small.solve(pairs)
         assert np.abs(got.vertices - Warper(grid).solve(pairs).vertices).max() < 1e-7
-    assert small._gamma_epoch >= 2
+    assert small._greens.epoch >= 2

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, fields, replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -125,6 +126,9 @@ class LinePair:
             object.__setattr__(self, "samples_per_cell", spc)
         _cache_hash(self)
 
+    #: the hash, set once per instance by _cache_hash (not a field: equality and replace ignore it)
+    _hash: ClassVar[int]
+
     def __hash__(self) -> int:  # computed once: solvers look pairs up on every edit
         return self._hash
 
@@ -142,6 +146,8 @@ class PointPair:
         object.__setattr__(self, "moving", _as_point(self.moving, "moving point", self.id))
         object.__setattr__(self, "reference", _as_point(self.reference, "reference point", self.id))
         _cache_hash(self)
+
+    _hash: ClassVar[int]  # see LinePair
 
     def __hash__(self) -> int:
         return self._hash
@@ -236,8 +242,8 @@ def compile_constraint(c: Constraint, box, cell_size: float, samples_per_cell: f
         what = "has zero length" if length < 1e-6 else f"is shorter than {MIN_SEGMENT_PX:g} px"
         raise ConstraintError(f"constraint {cid}: the moving segment {what}", (cid,))
     if c.reference is not None and c.kind not in DIRECTION_KINDS:
-        ra, rb = c.reference
-        ref_length = math.hypot(rb[0] - ra[0], rb[1] - ra[1])
+        (ua, va), (ub, vb) = c.reference
+        ref_length = math.hypot(ub - ua, vb - va)
         if ref_length < MIN_SEGMENT_PX:
             what = "has zero length" if ref_length < 1e-6 else f"is shorter than {MIN_SEGMENT_PX:g} px"
             raise ConstraintError(f"constraint {cid}: the reference segment {what}", (cid,))
@@ -291,6 +297,7 @@ def compile_constraint(c: Constraint, box, cell_size: float, samples_per_cell: f
         elif c.kind == "horizontal":
             normal = np.array([0.0, 1.0])
         else:
+            assert c.angle is not None  # LinePair checks an angle line has one
             th = math.radians(c.angle)
             direction = np.array([math.cos(th), -math.sin(th)])  # y points down on screen
             normal = np.array([-direction[1], direction[0]])

@@ -1,0 +1,48 @@
+"""No collapse: when the rows fix no scale, one more row holds the warp's scale.
+
+If the only similarities ``x(z) = t + s z`` that meet every row are the photo shrunk to a
+point, the least energy (zero) is a collapse (two converging ``vertical`` lines with a free
+border).  Then the row ``n_s^T delta = 0`` holds the warp's component along the scaling
+motion ``n_s`` at the identity's, at the cost of one sparse solve ``K^-1 n_s`` per Warper.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .constraints import CompiledConstraint
+from .guards import VISIBLE_PX
+
+__all__ = ["collapses"]
+
+
+def collapses(compiled: Sequence[CompiledConstraint]) -> bool:
+    """Whether the only similarities that meet every row shrink the photo to one point.
+
+    A similarity ``x(z) = t + s z`` meets the rows when ``G theta = d`` for ``theta =
+    (t, s)``.  If the photo shrunk to a point (``s = 0``) is among the solutions and no
+    solution has ``s != 0``, the least energy (zero) is only reached by collapsing: the
+    rows fix no scale (two converging ``vertical`` lines, an ``on-line`` line alone).  When
+    a non-degenerate similarity meets them (one point, one vertical line), the least-motion
+    tie-break already picks it.
+    """
+    blocks = []
+    for cc in compiled:
+        p = cc.samples
+        one, zero = np.ones(len(p)), np.zeros(len(p))
+        basis = np.stack([np.c_[one, zero], np.c_[zero, one], p, np.c_[-p[:, 1], p[:, 0]]], axis=2)  # (s, 2, 4)
+        blocks.append(cc.T @ basis.reshape(-1, 4))
+    G = np.concatenate(blocks)
+    d = np.concatenate([cc.d for cc in compiled])
+    scale = max(1.0, float(np.abs(G).max()))
+    theta, *_ = np.linalg.lstsq(G, d, rcond=None)
+    if float(np.abs(G @ theta - d).max()) > VISIBLE_PX:
+        return False  # no similarity meets the rows: they fix the shape, not only its scale
+    _, sv, vt = np.linalg.svd(G, full_matrices=True)
+    rank = int(np.sum(sv > 1e-9 * scale))
+    free = vt[rank:]  # (4 - rank, 4): similarity parameters the rows leave free
+    if free.shape[0] and float(np.abs(free[:, 2:]).max()) > 1e-9:
+        return False  # a free direction changes s: a non-degenerate solution exists
+    # every solution has the same s; collapse if that s is 0 (theta is minimum-norm)
+    return float(np.hypot(theta[2], theta[3])) <= 1e-9

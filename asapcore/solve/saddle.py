@@ -1,0 +1,237 @@
+"""The dense saddle solve on the independent rows and its refinement (GMRES) to ``ROW_TOLERANCE``.
+
+``[[A, B], [B^T, 0]] [lam; a] = [t; 0]`` with ``A = C K^-1 C^T`` on the kept rows, ``B = C N``.
+As beta -> 0, ``K^-1`` has large entries and the first pass can miss the rows by 1e-4 px on a
+201^2 grid, so :class:`Refinement` runs GMRES on the kept rows, right-preconditioned by the
+dense factor (each step one dense solve and one back-substitution), until every row holds to
+``ROW_TOLERANCE``; dependent rows follow the kept ones, which are held tighter while that helps.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rank import DenseSolve, RowMatrix, dependency, independent_rows
+from .system import RowSystem
+
+__all__ = ["ROW_TOLERANCE", "REFINE_STEPS", "Saddle", "solve_saddle", "Refinement"]
+
+#: largest miss (px) of a constraint row accepted without another refinement step
+ROW_TOLERANCE = 2e-6
+#: most refinement (GMRES) steps before the dependent rows are judged
+REFINE_STEPS = 24
+
+#: ``() -> (kept rows in factor order, dependent rows, a_solve)``
+RowFactor = Callable[[], tuple[np.ndarray, np.ndarray, DenseSolve]]
+
+
+@dataclass
+class Saddle:
+    """The dense solve's outcome: multipliers, null-space motion, the row split, a re-solver."""
+
+    lam: np.ndarray
+    a: np.ndarray
+    kept: np.ndarray  # independent rows, in factor order
+    dropped: np.ndarray  # numerically dependent rows
+    dense_solve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None
+    free_null: np.ndarray  # null-space motions no row sees
+    target: np.ndarray  # right-hand side the kept rows are met to
+    share: Callable[[np.ndarray], np.ndarray] | None  # e -> target sharing the dependent rows' misses e
+
+
+def solve_saddle(factor: RowFactor, A_cols: Callable[[np.ndarray, np.ndarray], np.ndarray], B: np.ndarray,
+                 r: np.ndarray, c_rows: RowMatrix, mc: int) -> Saddle:
+    """Solve ``[[A, B], [B^T, 0]] [lam; a] = [t; 0]`` on the independent rows.
+
+    The rank-revealing ``factor`` splits the rows into independent (kept) and dependent ones
+    (``C_d = W C_k`` to rounding, ``W = A_dk A_kk^-1``).  The dependent rows are met when
+    their right-hand side agrees, ``e = r_d - W r_k = 0``; otherwise the rows' misses are
+    shared in the least-squares sense: the kept rows aim at ``t = r_k + W^T y`` with
+    ``(I + W W^T) y = e``, which minimises the sum of squared misses (px) of kept and
+    dependent rows together, and everything independent is still met exactly.
+    """
+    m, nnull = B.shape
+    if m == 0:
+        return Saddle(np.zeros(0), np.zeros(nnull), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                      None, np.eye(nnull), r.copy(), None)
+    order_kept, dropped, a_solve = factor()
+
+    Bk = B[order_kept]
+    if nnull and len(Bk):
+        # full_matrices only when there are fewer rows than null-space motions: the full U
+        # of a tall B is (m x m) and cost milliseconds at 201^2
+        _, sv, vt = np.linalg.svd(Bk, full_matrices=len(Bk) < nnull)
+        brank = int(np.sum(sv > 1e-9 * sv[0])) if len(sv) else 0
+    else:
+        brank, vt = 0, np.zeros((0, nnull))
+    Ub = vt[:brank].T  # (nnull, brank): the null-space motions the rows see
+    Bt = Bk @ Ub
+    Y = a_solve(Bt) if len(order_kept) else np.zeros((0, brank))
+    S4 = Bt.T @ Y
+
+    def dense_solve(rhs_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lam, a) for right-hand side ``rhs_rows`` (length m) on the kept rows."""
+        lam = np.zeros(m)
+        if not len(order_kept):
+            return lam, np.zeros(nnull)
+        z = a_solve(rhs_rows[order_kept])
+        at = np.linalg.solve(S4, Bt.T @ z) if brank else np.zeros(0)
+        lam[order_kept] = z - Y @ at
+        return lam, Ub @ at
+
+    def share(e: np.ndarray) -> np.ndarray:
+        """Right-hand side of the kept rows that shares the dependent rows' misses ``e``."""
+        target = r.copy()
+        if len(order_kept):
+            Wt = dependency(c_rows, order_kept, dropped, mc)
+            if Wt is None:
+                Wt = a_solve(A_cols(order_kept, dropped))  # (kept, dropped): W^T in A's metric
+            y = np.linalg.solve(np.eye(len(dropped)) + Wt.T @ Wt, e)
+            target[order_kept] += Wt @ y
+        return target
+
+    lam, a = dense_solve(r)
+    free_null = vt[brank:].T if nnull else np.zeros((0, 0))
+    return Saddle(lam, a, order_kept, dropped, dense_solve, free_null, r.copy(), share)
+
+
+class Refinement:
+    """The solve's state while it is refined: the saddle, ``lam``, ``delta``, the rows' misses.
+
+    ``shift`` is ``precision^2`` for soft rows (0 for exact ones): the kept rows then aim at
+    ``C delta + shift lam = target``.
+    """
+
+    def __init__(self, system: RowSystem, sol: Saddle, shift: float):
+        self.system = system
+        self.shift = shift
+        self.tol = ROW_TOLERANCE
+        self.refinements = 0
+        self.adopt(sol)
+
+    def adopt(self, sol: Saddle) -> None:
+        """Start from the saddle ``sol``: its multipliers, one back-substitution, the misses."""
+        self.sol = sol
+        self.lam = sol.lam
+        self.kept = np.zeros(self.system.m, dtype=bool)
+        self.kept[sol.kept] = True
+        self.delta = self.system.back_substitute(self.lam, sol.a)
+        self.final_miss = self.system.row_residual(self.delta) if self.system.m else np.zeros(0)
+
+    def snapshot(self) -> tuple:
+        return self.sol, self.lam, self.delta, self.final_miss, self.kept
+
+    def restore(self, state: tuple) -> None:
+        self.sol, self.lam, self.delta, self.final_miss, self.kept = state
+
+    def system_residual(self) -> np.ndarray:
+        """What the rows still miss of their aim (``target``, soft rows: ``- shift lam``)."""
+        return self.final_miss + (self.sol.target - self.system.r) - self.shift * self.lam
+
+    def refine(self, limit: int) -> None:
+        """At most ``limit`` GMRES steps on the kept rows (see the module's docstring)."""
+        # GMRES on the kept rows, right-preconditioned by the dense factor: z -> C K^-1 C^T
+        # applied through the sparse factor (one back-substitution per step) after the
+        # dense solve.  Plain refinement is the first step of it; where the dense factor
+        # is far from the sparse one (rows near-dependent, cond(A) near 1/eps) plain
+        # refinement contracted by 0.98 a step (6e-3 px after 4, 1e-3 after 100), while
+        # the Krylov space holds the few directions the dense factor gets wrong.
+        system, shift, tol = self.system, self.shift, self.tol
+        m, r = system.m, system.r
+        steps = 0
+        goal = tol
+        last_dep = np.inf
+        while m and self.kept.any() and steps < limit:
+            sol, kept = self.sol, self.kept
+            res = self.system_residual()[kept]
+            if float(np.abs(res).max()) <= goal:
+                # Dependent rows follow the kept ones, C_d = W C_k: through a large W
+                # (near-dependent kept rows) a kept miss of 2e-6 px became a dependent
+                # one of 1.3e-4 px on a consistent facade.  Hold the kept rows tighter
+                # while that helps; a contradiction's miss does not shrink, and stops it.
+                dep = float(np.abs(self.final_miss[sol.dropped]).max()) if len(sol.dropped) and shift == 0.0 else 0.0
+                if dep <= tol or dep > 0.5 * last_dep or goal < 1e-12:
+                    return
+                last_dep = dep
+                goal = max(goal * 0.3 * tol / dep, 1e-13)
+                if float(np.abs(res).max()) <= goal:
+                    continue
+            assert sol.dense_solve is not None  # m > 0
+            beta0 = float(np.linalg.norm(res))
+            V = [res / beta0]
+            H = np.zeros((limit - steps + 1, limit - steps))
+            dirs = []
+            j = 0
+            while steps < limit:
+                v = np.zeros(m)
+                v[kept] = V[j]
+                dlam, da = sol.dense_solve(v)
+                dd = system.back_substitute(dlam, da)
+                dirs.append((dlam, dd))
+                w = ((r - system.row_residual(dd)) + shift * dlam)[kept]
+                for i in range(j + 1):
+                    H[i, j] = float(V[i] @ w)
+                    w = w - H[i, j] * V[i]
+                H[j + 1, j] = float(np.linalg.norm(w))
+                steps += 1
+                self.refinements += 1
+                e1 = np.zeros(j + 2)
+                e1[0] = beta0
+                y, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], e1, rcond=None)
+                est = float(np.linalg.norm(e1 - H[: j + 2, : j + 1] @ y))
+                j += 1
+                if est <= 0.1 * goal or H[j, j - 1] <= 1e-300:
+                    break
+                V.append(w / H[j, j - 1])
+            for yi, (dlam, dd) in zip(y, dirs):
+                self.lam = self.lam + yi * dlam
+                self.delta = self.delta + yi * dd
+            self.final_miss = system.row_residual(self.delta)
+
+    def settle(self, resolve: Callable[[np.ndarray], Saddle], too_far: Callable[[np.ndarray], bool]) -> bool:
+        """Refine, promote dependent rows that are independent after all, share contradictions.
+
+        ``resolve(force)`` is the saddle solved again with the rows ``force`` counted
+        independent; ``too_far(delta)`` says a displacement is meaningless.  Returns whether
+        rows were promoted (the row split changed).
+        """
+        # Iterative refinement: K^-1 is applied with the rounding of an ill-conditioned factor
+        # (beta -> 0), so the rows may miss by more than we accept.  Each step costs one
+        # back-substitution and is skipped when the rows already hold.  The kept rows aim at
+        # ``sol.target`` (their own right-hand side, moved by the least-squares share of any
+        # contradiction) and, for soft rows, at ``C delta + shift lam = target``.
+        tol, shift, mc = self.tol, self.shift, self.system.mc
+        promoted = False
+        self.refine(REFINE_STEPS)
+        if len(self.sol.dropped) and shift == 0.0:
+            # A row the Gram rank called dependent (within sqrt(m eps) of the others' span: the
+            # Gram matrix squares distances) may still be independent in double precision; then
+            # meeting the kept rows leaves it missing by (its distance) x (how far the warp moves),
+            # 1e-4 px on consistent facades.  Such a row is promoted and the solve redone; a row
+            # within rounding of the others' span (a point pinned twice) stays dependent.
+            dropped = self.sol.dropped
+            missing = dropped[(np.abs(self.final_miss[dropped]) > tol) & (dropped < mc)]
+            promote = independent_rows(self.system.C, self.sol.kept, missing, mc) if len(missing) else missing
+            if len(promote):
+                first = self.snapshot()
+                self.adopt(resolve(promote))
+                self.refine(REFINE_STEPS)
+                if (not (self.kept.any() and float(np.abs(self.system_residual()[self.kept]).max()) <= tol)
+                        or too_far(self.delta)):
+                    # the enlarged factor could not hold them, or only by a meaningless stretch
+                    self.restore(first)
+                else:
+                    promoted = True
+        sol = self.sol
+        if len(sol.dropped):
+            # The dependent rows' misses once the kept ones hold, measured on the refined solve
+            # (W itself carries the factor's rounding).  Beyond rounding they contradict: share.
+            e = self.final_miss[sol.dropped]
+            if float(np.abs(e).max()) > tol:
+                e = np.where(np.abs(e) > tol, e, 0.0)  # rows already held stay out of it
+                assert sol.share is not None  # rows were dropped, so there are rows
+                sol.target = sol.share(e)
+                self.refine(6)
+        return promoted
