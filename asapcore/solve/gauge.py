@@ -17,6 +17,23 @@ from .guards import VISIBLE_PX
 __all__ = ["collapses"]
 
 
+def _similarity_rows(cc: CompiledConstraint) -> np.ndarray:
+    """The rows ``T`` of one constraint acting on the similarity parameters ``(t, s)``.
+
+    Sample ``p`` moves by ``t + s p`` (``s`` complex): per sample the (2, 4) block
+    ``[[1, 0, p_x, -p_y], [0, 1, p_y, p_x]]``, filled in place (building it with ``np.c_``
+    per constraint cost 1.5 ms of a 4 ms drag frame on the demo's 24 lines).
+    """
+    p = cc.samples
+    basis = np.zeros((len(p), 2, 4))
+    basis[:, 0, 0] = 1.0
+    basis[:, 1, 1] = 1.0
+    basis[:, :, 2] = p
+    basis[:, 0, 3] = -p[:, 1]
+    basis[:, 1, 3] = p[:, 0]
+    return cc.T @ basis.reshape(-1, 4)
+
+
 def collapses(compiled: Sequence[CompiledConstraint]) -> bool:
     """Whether the only similarities that meet every row shrink the photo to one point.
 
@@ -27,19 +44,14 @@ def collapses(compiled: Sequence[CompiledConstraint]) -> bool:
     a non-degenerate similarity meets them (one point, one vertical line), the least-motion
     tie-break already picks it.
     """
-    blocks = []
-    for cc in compiled:
-        p = cc.samples
-        one, zero = np.ones(len(p)), np.zeros(len(p))
-        basis = np.stack([np.c_[one, zero], np.c_[zero, one], p, np.c_[-p[:, 1], p[:, 0]]], axis=2)  # (s, 2, 4)
-        blocks.append(cc.T @ basis.reshape(-1, 4))
-    G = np.concatenate(blocks)
+    G = np.concatenate([_similarity_rows(cc) for cc in compiled])
     d = np.concatenate([cc.d for cc in compiled])
     scale = max(1.0, float(np.abs(G).max()))
     theta, *_ = np.linalg.lstsq(G, d, rcond=None)
     if float(np.abs(G @ theta - d).max()) > VISIBLE_PX:
         return False  # no similarity meets the rows: they fix the shape, not only its scale
-    _, sv, vt = np.linalg.svd(G, full_matrices=True)
+    # vt is 4 x 4 once G has 4 rows: U (rows x rows) is never needed
+    _, sv, vt = np.linalg.svd(G, full_matrices=G.shape[0] < 4)
     rank = int(np.sum(sv > 1e-9 * scale))
     free = vt[rank:]  # (4 - rank, 4): similarity parameters the rows leave free
     if free.shape[0] and float(np.abs(free[:, 2:]).max()) > 1e-9:
