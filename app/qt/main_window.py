@@ -107,6 +107,10 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
         self.status_labels, self.fold_label, self.error_label = self.status.labels, self.status.folds, self.status.error
         self.autosave = Autosaver(self)  # recovery file a moment after edits; offered back after a crash
 
+        self._result_followup = QTimer(self)  # status bar and scene bounds after a drag frame's paint
+        self._result_followup.setSingleShot(True)
+        self._result_followup.setInterval(0)
+        self._result_followup.timeout.connect(self._follow_result)
         m = self.model
         m.events.session.connect(self._on_session)
         m.events.dirty.connect(self._update_title)
@@ -340,7 +344,13 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
             self.model.set_agreement(values)
 
     def _on_result(self, result) -> None:
-        self.status.show(result)
+        if self.model.phase == "changing":  # a drag frame: its overlay is painted first, these follow
+            self._result_followup.start()
+            return
+        self._follow_result()
+
+    def _follow_result(self) -> None:
+        self.status.show(self.model.result)
         self.reference_view._update_bounds()
         self._update_actions()
 
