@@ -293,6 +293,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         for _ in range(rounds):
             for name in paths:
                 use_live_path(name, win.worker.solver)
+                _gui_path(win, LIVE_PATHS[name])
                 figures = drag()
                 figures["path"] = name
                 drags.append(figures)
@@ -306,11 +307,18 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
     finally:
         if path_before is not None:
             use_live_path(path_before, win.worker.solver)
+        _gui_path(win, LIVE_PATHS[live_path() or "after"])
         win.model._saved = win.model.session
         win.close()
         win.shutdown()
         app.processEvents()
         tmp.cleanup()
+
+
+def _gui_path(win, path) -> None:
+    """The window's part of a live path (see :class:`app.qt.worker.LivePath`)."""
+    win.reference_view.RESULT_REPAINT_MS = path.result_repaint_ms
+    win.status_after_paint = path.status_after_paint
 
 
 #: the stages of one drag frame's path, in order: (name, from stamp, to stamp); the stamps are

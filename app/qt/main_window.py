@@ -75,6 +75,8 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
     """
 
     resultShown = Signal(object)
+    #: after a drag frame, the status bar and scene bounds are updated once its overlay is painted
+    status_after_paint = True
 
     def __init__(self, settings: QSettings | None = None, preview_pixels: int = PREVIEW_PIXELS, parent=None):
         super().__init__(parent)
@@ -344,7 +346,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
             self.model.set_agreement(values)
 
     def _on_result(self, result) -> None:
-        if self.model.phase == "changing":  # a drag frame: its overlay is painted first, these follow
+        if self.model.phase == "changing" and self.status_after_paint:  # a drag frame: painted first, these follow
             self._result_followup.start()
             return
         self._follow_result()

@@ -53,6 +53,11 @@ class LivePath:
         pixel budget.
     skip_unchanged_limits : the per-frame load check is skipped while nothing it reads changed
         (:attr:`app.model.solving.Solver.skip_unchanged_limits`).
+    result_repaint_ms : shortest time from a repaint to the one showing a new overlay
+        (:attr:`app.qt.canvas.photo_view.PhotoView.RESULT_REPAINT_MS`; 16: the mouse moves' slot).
+    status_after_paint : after a drag frame the status bar and scene bounds wait for its paint
+        (:attr:`app.qt.main_window.MainWindow.status_after_paint`).
+    The bench sets the last two on its window (:func:`app.qt.bench.run`).
     """
 
     lattice: str
@@ -60,6 +65,8 @@ class LivePath:
     reuse_settled: bool
     display_frames: bool = False
     skip_unchanged_limits: bool = False
+    result_repaint_ms: float = 16.0
+    status_after_paint: bool = False
 
 
 #: "before": the loop as it was before issue 9 (for ``python -m app.qt.bench --compare``);
@@ -68,7 +75,7 @@ LIVE_PATHS = {
     "before": LivePath(lattice="scan", switch_interval=0.005, reuse_settled=False),
     "last-stop": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True),
     "after": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True, display_frames=True,
-                      skip_unchanged_limits=True),
+                      skip_unchanged_limits=True, result_repaint_ms=4.0, status_after_paint=True),
 }
 _live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
 
