@@ -101,6 +101,12 @@ def test_the_bench_compares_both_paths_in_one_run_and_restores_the_app_s(qapp, w
     for name in ("before", "after"):
         figures = f["paths"][name]
         assert figures["moves"] == 20 and figures["latency_median_ms"] > 0 and figures["results_shown"] >= 1
+        assert figures["frame_latency_median_ms"] > 0
+    # each drawn frame's stamps: the mean stages add up to the whole path (event -> paint done)
+    stages = f["drags"][-1]["stages"]
+    parts = [stages[f"{name} (mean)"] for name, _, _ in bench.STAGES[:-1]]
+    assert all(p >= 0 for p in parts[1:])  # (the event itself is stamped before the handler runs)
+    assert sum(parts) == pytest.approx(stages["event -> paint done (mean)"], abs=1e-6)
     assert f["errors"] == []
     assert live_path() == "after" and sys.getswitchinterval() == pytest.approx(0.0005)
     steps = bench.worker_steps(frames=3, rounds=1)
