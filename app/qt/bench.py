@@ -32,21 +32,14 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["run", "main"]
+from .bench_frames import STAGES, first_paints, frame_stages, percentile
+
+__all__ = ["run", "main", "STAGES"]
 
 #: period of the timer that detects GUI-thread blocks (a gap longer than this is a block)
 # 4 ms resolves a 50 ms block well; a 1 ms heartbeat (1000 Python wake-ups a second) took the
 # GIL from the worker often enough to slow its renders measurably, which no user setup does
 HEARTBEAT_MS = 4
-
-
-def _percentile(values, q):
-    if not values:
-        return math.nan
-    v = sorted(values)
-    k = (len(v) - 1) * q
-    lo, hi = math.floor(k), math.ceil(k)
-    return v[lo] + (v[hi] - v[lo]) * (k - lo)
 
 
 def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 8.0,
@@ -246,9 +239,9 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             stages = [((r.finished_at - r.submitted_at) * 1e3, (received[r.request_id] - r.finished_at) * 1e3)
                       for r in in_drag if r.request_id in received]
             event_at = {rid: t for t, rid in events}
-            frames = _frame_stages(in_drag, event_at, model_set, paints, paint_ms)
+            frames = frame_stages(in_drag, event_at, model_set, paints, paint_ms)
             ages = frames.pop("_ages")
-            firsts = sorted({t for t, rid in _first_paints(paints)})
+            firsts = sorted({t for t, rid in first_paints(paints)})
             figures = {
                 "submit_to_finish_median_ms": statistics.median([a for a, _ in stages]) if stages else math.nan,
                 "finish_to_gui_median_ms": statistics.median([b for _, b in stages]) if stages else math.nan,
@@ -260,10 +253,10 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 "moves": len(events),
                 "interval_ms": interval_ms,
                 "latency_median_ms": statistics.median(latencies) if latencies else math.nan,
-                "latency_p95_ms": _percentile(latencies, 0.95),
+                "latency_p95_ms": percentile(latencies, 0.95),
                 "latency_max_ms": max(latencies) if latencies else math.nan,
                 "frame_latency_median_ms": statistics.median(ages) if ages else math.nan,
-                "frame_latency_p95_ms": _percentile(ages, 0.95),
+                "frame_latency_p95_ms": percentile(ages, 0.95),
                 "frame_interval_median_ms": statistics.median(b - a for a, b in zip(firsts, firsts[1:])) * 1e3
                 if len(firsts) > 2 else math.nan,
                 "release_to_settled_ms": release_ms,
@@ -319,62 +312,6 @@ def _gui_path(win, path) -> None:
     """The window's part of a live path (see :class:`app.qt.worker.LivePath`)."""
     win.reference_view.RESULT_REPAINT_MS = path.result_repaint_ms
     win.status_after_paint = path.status_after_paint
-
-
-#: the stages of one drag frame's path, in order: (name, from stamp, to stamp); the stamps are
-#: named in :func:`_frame_stages`
-STAGES = (
-    ("event -> request", "event", "submitted"),
-    ("request -> worker picks up", "submitted", "picked"),
-    ("solve", "picked", "solved"),
-    ("render", "solved", "rendered"),
-    ("QImage + emit", "rendered", "emitted"),
-    ("emit -> GUI slot", "emitted", "received"),
-    ("model update (subscribers)", "received", "updated"),
-    ("updated -> paint starts", "updated", "paint_start"),
-    ("paint", "paint_start", "paint_end"),
-    ("event -> paint done", "event", "paint_end"),
-)
-
-
-def _frame_stages(results, event_at: dict, model_set: dict, paints: list, paint_ms: list) -> dict:
-    """Median duration (ms) of each of :data:`STAGES` over the drag frames that were drawn, and
-    the mean (key ``"<stage> (mean)"``: the means of the steps add up to the whole).
-
-    ``results``: the SolveResults shown; ``event_at``: request id -> time of the mouse event
-    that made it; ``model_set``: request id -> (slot entered, model subscribers done);
-    ``paints``: (end of paint, request id drawn) with ``paint_ms`` their durations.
-    """
-    rows = []
-    for r in results:
-        rid = r.request_id
-        if rid not in event_at or rid not in model_set:
-            continue
-        k = next((i for i, (t, drawn) in enumerate(paints) if drawn >= rid and t >= model_set[rid][1]), None)
-        if k is None:
-            continue
-        stamps = {"event": event_at[rid], "submitted": r.submitted_at, "picked": r.picked_at, "solved": r.solved_at,
-                  "rendered": r.finished_at, "emitted": r.emitted_at, "received": model_set[rid][0],
-                  "updated": model_set[rid][1], "paint_end": paints[k][0],
-                  "paint_start": paints[k][0] - paint_ms[k] / 1e3}
-        if not all(stamps.values()):
-            continue
-        rows.append({name: (stamps[b] - stamps[a]) * 1e3 for name, a, b in STAGES})
-    out = {name: statistics.median(row[name] for row in rows) if rows else math.nan for name, _, _ in STAGES}
-    out.update({f"{name} (mean)": statistics.fmean(row[name] for row in rows) if rows else math.nan
-                for name, _, _ in STAGES})
-    out["_ages"] = [row["event -> paint done"] for row in rows]
-    return out
-
-
-def _first_paints(paints: list) -> list:
-    """(end of paint, request id) of the first paint of each request id drawn."""
-    seen, out = set(), []
-    for t, rid in paints:
-        if rid not in seen and rid >= 0:
-            seen.add(rid)
-            out.append((t, rid))
-    return out
 
 
 def worker_steps(session_path: str | None = None, frames: int = 60, rounds: int = 5,
