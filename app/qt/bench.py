@@ -381,6 +381,7 @@ def main(argv=None) -> int:
                    "loop before issue 9)")
     p.add_argument("--compare", action="store_true", help="drag with the before, the last-stop and the after "
                    "path in turn, --rounds times each, and report them and the ratio after / before")
+    p.add_argument("--paths", default=None, help="comma-separated live paths to drag with in turn (as --compare)")
     p.add_argument("--rounds", type=int, default=None, help="drags per path (default 1; 5 with --compare)")
     p.add_argument("--worker-only", action="store_true", help="time the worker's solve and preview render alone "
                    "(no window) for the before and the after path, interleaved")
@@ -402,8 +403,9 @@ def main(argv=None) -> int:
                   f"(CPU {b['render_cpu_ms'] / a['render_cpu_ms']:.2f}), step "
                   f"{(b['solve_ms'] + b['render_ms']) / (a['solve_ms'] + a['render_ms']):.2f}")
         return 0
-    paths = ("before", "last-stop", "after") if args.compare else (args.path,)
-    rounds = args.rounds or (5 if args.compare else 1)
+    paths = tuple(args.paths.split(",")) if args.paths else (
+        ("before", "last-stop", "after") if args.compare else (args.path,))
+    rounds = args.rounds or (5 if args.compare or args.paths else 1)
     try:
         f = run(args.session, args.moves, args.interval_ms, args.preview_pixels, paths=paths, rounds=rounds)
     except (FileNotFoundError, RuntimeError) as exc:
