@@ -98,7 +98,7 @@ class OverlayItem(ModelItem):
         if want is None or want == result.frame or want == self._asked or self.frame_changed is None:
             return
         self._asked = want
-        QTimer.singleShot(0, self.frame_changed)  # not from inside a paint
+        QTimer.singleShot(0, self.view, self.frame_changed)  # not from inside a paint; dropped with the view
 
     def _derived(self, result: SolveResult, mode: str) -> QImage | None:
         """The normalised-difference or edge picture of ``result``'s overlay (made once per result)."""
