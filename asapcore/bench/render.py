@@ -131,7 +131,7 @@ def _export_child() -> None:
     with open("/proc/self/clear_refs", "w") as fh:
         fh.write("5")
     tracemalloc.start()
-    calls = []
+    calls: list[float] = []
     t0 = time.perf_counter()
     out, mask = render(image, warp, (h, w), quality="exact", progress=calls.append)
     elapsed = time.perf_counter() - t0

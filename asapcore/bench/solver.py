@@ -39,17 +39,23 @@ def bench_lines(seed: int = 11, count: int = 10) -> list[LinePair]:
         d = 0.5 * length * np.array([np.cos(angle), np.sin(angle)])
         a, b = centre - d, centre + d
         shift = rng.normal(0, 10, 2)
-        ref = (a + shift + rng.normal(0, 3, 2), b + shift + rng.normal(0, 3, 2))
-        out.append(LinePair(moving=(tuple(a), tuple(b)), reference=tuple(map(tuple, ref)), kind="flexible", id=k))
+        r0, r1 = a + shift + rng.normal(0, 3, 2), b + shift + rng.normal(0, 3, 2)
+        out.append(LinePair(moving=(_point(a), _point(b)), reference=(_point(r0), _point(r1)), kind="flexible", id=k))
     return out
+
+
+def _point(p: np.ndarray) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
 
 
 def _moved(pair: LinePair, side: str, step: np.ndarray) -> LinePair:
     if side == "reference":
+        if pair.reference is None:
+            raise ValueError("a reference-side drag needs a pair with a reference segment")
         r0, r1 = pair.reference
-        return LinePair(pair.moving, (r0, tuple(np.add(r1, step))), pair.kind, pair.id)
+        return LinePair(pair.moving, (r0, _point(np.add(r1, step))), pair.kind, pair.id)
     m0, m1 = pair.moving
-    return LinePair((m0, tuple(np.add(m1, step))), pair.reference, pair.kind, pair.id)
+    return LinePair((m0, _point(np.add(m1, step))), pair.reference, pair.kind, pair.id)
 
 
 def _timed(fn) -> float:
@@ -154,8 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             from .render import render_benchmarks
         except ImportError:
-            render_benchmarks = None
-        if render_benchmarks is not None:
+            pass
+        else:
             print()
             print("Renderer")
             for name, value, unit, note in render_benchmarks():

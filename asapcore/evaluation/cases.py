@@ -64,13 +64,13 @@ def planar_case(pair: PlanarPair, max_lines: int, rng: np.random.Generator, held
 
     seg = select_segments(detect_segments(grey), max_lines, valid)
     carried = apply_homography(H, seg.reshape(-1, 2)).reshape(seg.shape)
-    src = []
-    while sum(len(s) for s in src) < heldout:
+    drawn: list[np.ndarray] = []
+    while sum(len(s) for s in drawn) < heldout:
         cand = rng.uniform([0, 0], [size1[0] - 1, size1[1] - 1], size=(4 * heldout, 2))
         q = np.c_[cand, np.ones(len(cand))] @ H.T
         keep = (q[:, 2] > 0) & _inside(q[:, :2] / np.where(q[:, 2:3] > 0, q[:, 2:3], 1), size2, 0.0)
-        src.append(cand[keep])
-    src = np.concatenate(src)[:heldout]
+        drawn.append(cand[keep])
+    src = np.concatenate(drawn)[:heldout]
     return Case(pair.name, "planar", size1, seg, carried, src, apply_homography(H, src))
 
 
@@ -129,11 +129,11 @@ def scene_case(scene: Scene, max_lines: int, rng: np.random.Generator, heldout: 
         return out
 
     seg = select_segments(detect_segments(grey), max_lines, valid)
-    carried = []
+    images: list[np.ndarray] = []
     for s in seg:
         k = planes[s.tobytes()]
         X, _ = scene.world_points(s, np.full(2, k))
-        carried.append(scene.second.project(X)[0])
-    carried = np.array(carried).reshape(seg.shape)
+        images.append(scene.second.project(X)[0])
+    carried = np.array(images).reshape(seg.shape)
     src, dst = scene.heldout(heldout, rng)
     return Case(scene.name, "parallax", size1, seg, carried, src, dst)

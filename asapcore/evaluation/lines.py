@@ -67,16 +67,16 @@ def select_segments(segments: np.ndarray, count: int, valid: Callable[[np.ndarra
     time the one whose midpoint lies farthest from the chosen ones, weighted by its length
     (``distance * sqrt(length)``), so that both spread and length count.
     """
-    cand = []
+    kept: list[np.ndarray] = []
     for s in segments:
         s = s if valid is None else valid(s)
         if s is not None:
-            cand.append(s)
-        if len(cand) >= pool * count:
+            kept.append(s)
+        if len(kept) >= pool * count:
             break
-    if not cand:
+    if not kept:
         return np.zeros((0, 2, 2))
-    cand = np.array(cand)
+    cand = np.array(kept)
     mids = cand.mean(axis=1)
     length = np.linalg.norm(cand[:, 1] - cand[:, 0], axis=1)
     chosen = [0]

@@ -162,9 +162,10 @@ def solve(name: str, image_size, pairs, points=(), **params):
             warper = _warper(image_size, beta, cells, spc)
             if sigma > 0 and not _engine_has_precision(warper):
                 pass  # an engine without soft rows: the evaluation's own solve below
+            elif sigma > 0:
+                return warper.solve(list(pairs) + list(points), precision=sigma)
             else:
-                kw = {"precision": sigma} if sigma > 0 else {}
-                return warper.solve(list(pairs) + list(points), **kw)
+                return warper.solve(list(pairs) + list(points))
         model = _model(image_size, beta, cells, spc)
         C, d, _ = model.rows(pairs, points)
         prep = model.prepare(C)

@@ -223,7 +223,7 @@ class Scene:
         uv, ok = self.visible_in_second(X, idx)
         return uv, ok & (idx != SKY)
 
-    def heldout(self, count: int, rng: np.random.Generator, avoid_edges: float = 2.0):
+    def heldout(self, count: int, rng: np.random.Generator, avoid_edges: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
         """``count`` random first-view points on surfaces seen in both views, with their images.
 
         Points within ``avoid_edges`` px of an occlusion or surface boundary are skipped: there
@@ -232,7 +232,8 @@ class Scene:
         cam = self.first
         lab = self.labels("first")
         r = int(np.ceil(avoid_edges))
-        pts, dst = [], []
+        pts: list[np.ndarray] = []
+        dst: list[np.ndarray] = []
         while sum(len(p) for p in pts) < count:
             cand = rng.uniform([0, 0], [cam.width - 1, cam.height - 1], size=(4 * count, 2))
             ci = np.round(cand).astype(int)

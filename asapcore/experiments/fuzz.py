@@ -313,14 +313,14 @@ def _cap_memory(limit: int = MEMORY_CAP) -> None:
 def worker_main(folder: str) -> int:
     """Read one JSON request per line on stdin, answer one JSON line per case on stdout."""
     _cap_memory()
-    folder = Path(folder)
+    cases = Path(folder)
     import warnings
 
     warnings.simplefilter("default")  # warnings are seen (as noise on stderr), not errors
     out = sys.stdout
     for line in sys.stdin:
         request = json.loads(line)
-        result = _one_case(folder, request["text"])
+        result = _one_case(cases, request["text"])
         out.write(json.dumps(result) + "\n")
         out.flush()
     return 0
@@ -333,11 +333,11 @@ class Runner:
         self.folder = Path(folder)
         self.hang_s = hang_s
         self.command = command or [sys.executable, "-m", "asapcore.experiments.fuzz", "--worker", str(self.folder)]
-        self.proc = None
+        self.proc: subprocess.Popen[bytes] | None = None
         self.stderr_path = self.folder / "worker-stderr.txt"
         self.originals = _sha(self.folder)
 
-    def _start(self) -> None:
+    def _start(self) -> subprocess.Popen[bytes]:
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", PYTHONWARNINGS="default")
         root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
@@ -345,6 +345,7 @@ class Runner:
         self.proc = subprocess.Popen(
             self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, env=env, bufsize=0,
         )
+        return self.proc
 
     def stop(self) -> None:
         if self.proc is not None:
@@ -355,26 +356,30 @@ class Runner:
             self._stderr.close()
 
     def run(self, text: str) -> dict:
-        if self.proc is None or self.proc.poll() is not None:
+        proc = self.proc
+        if proc is None or proc.poll() is not None:
             self.stop()
-            self._start()
+            proc = self._start()
+        # both pipes exist: _start asks for them
+        stdin, stdout = proc.stdin, proc.stdout
+        assert stdin is not None and stdout is not None
         before = self.stderr_path.stat().st_size if self.stderr_path.exists() else 0
         started = time.perf_counter()
         try:
-            self.proc.stdin.write((json.dumps({"text": text}) + "\n").encode())
-            self.proc.stdin.flush()
+            stdin.write((json.dumps({"text": text}) + "\n").encode())
+            stdin.flush()
         except BrokenPipeError:
             pass
         buffer = b""
         while not buffer.endswith(b"\n"):
             left = self.hang_s - (time.perf_counter() - started)
-            ready, _, _ = select.select([self.proc.stdout], [], [], max(left, 0))
+            ready, _, _ = select.select([stdout], [], [], max(left, 0))
             if not ready:
                 self.stop()
                 return {"outcome": "hang", "type": "", "message": f"over {self.hang_s:g} s", "rss_mb": 0}
-            chunk = os.read(self.proc.stdout.fileno(), 65536)
+            chunk = os.read(stdout.fileno(), 65536)
             if not chunk:
-                code = self.proc.wait()
+                code = proc.wait()
                 self.stop()
                 return {"outcome": "crash", "type": f"exit {code}", "message": "", "rss_mb": 0}
             buffer += chunk

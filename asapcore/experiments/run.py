@@ -17,6 +17,7 @@ from ..errors import RephotoError
 from ..mesh.assembly import assemble_grid, assemble_triangles, grid_energy, real_form
 from ..mesh.energy import mean_value_alpha, square_matrix
 from ..mesh.grid import Grid
+from ..methods.transform import Transform
 from ..solve.constraints import LinePair
 from ..solve.solver import Warper
 from ..transforms.grid_warp import Warp
@@ -66,15 +67,12 @@ def _grid_solve(verts_per_side: int, beta: float):
 
 def equilateral_mesh(rows: int = 6, long_row: int = 6):
     """33 vertices (rows of 6 and 5) of a regular triangle mesh, scaled to unit width."""
-    pts = []
+    coords: list[tuple[float, float]] = []
     h = np.sqrt(3) / 2
     for r in range(rows):
-        if r % 2 == 0:
-            xs = np.arange(long_row)
-        else:
-            xs = np.arange(long_row - 1) + 0.5
-        pts += [(x, r * h) for x in xs]
-    pts = np.array(pts) / (long_row - 1)
+        xs: np.ndarray = np.arange(long_row) if r % 2 == 0 else np.arange(long_row - 1) + 0.5
+        coords += [(x, r * h) for x in xs]
+    pts = np.array(coords) / (long_row - 1)
     pts[:, 1] /= pts[:, 1].max()  # stretch rows to the unit square (nearly equilateral)
     tri = Delaunay(pts).simplices
     z = pts[:, 0] + 1j * pts[:, 1]
@@ -154,7 +152,7 @@ def fig5(out: Path, quick=False):
     moved_dst = ((80 * s - shift, 120 * s), (320 * s - shift, 280 * s))
     tex = _checker(size, int(40 * s))
     results, panels = [], []
-    variants = [("AAAP linear", "linear", None), ("AAAP flexible", "flexible", None)]
+    variants: list[tuple[str, str, str | None]] = [("AAAP linear", "linear", None), ("AAAP flexible", "flexible", None)]
     try:
         from .. import methods as registry  # noqa: PLC0415
 
@@ -162,6 +160,7 @@ def fig5(out: Path, quick=False):
             variants.insert(0, ("MLS affine", "linear", "mls-affine"))
     except ImportError:
         pass
+    mapped: Warp | Transform
     for label, kind, reg in variants:
         pairs = [LinePair(moving=fixed, reference=fixed, kind=kind, id="fixed"),
                  LinePair(moving=moved_src, reference=moved_dst, kind=kind, id="moved")]
@@ -313,7 +312,7 @@ def fig7(out: Path, quick=False):
         vis[np.flatnonzero(ok)] = t1 >= dist * (1 - 1e-6) - 1e-6
         ok = vis
     src1, dst2 = src1[ok], pix2[ok]
-    cfgs = [("homography", {}), ("aaap", {}), ("aaap", {"kind": "linear"}), ("asap", {}), ("tps", {}),
+    cfgs: list[tuple[str, dict[str, float | str]]] = [("homography", {}), ("aaap", {}), ("aaap", {"kind": "linear"}), ("asap", {}), ("tps", {}),
             ("aaap-h", {"precision": 1.0}), ("aaap", {"precision": 1.0}), ("auto", {})]
     reg = M._registry()
     if reg is not None:
@@ -468,8 +467,8 @@ def main(args, out_stream, err_stream) -> int:
                      f"{ok7['aaap']:.2f} px for flexible ones: {'linear sampling wins here, unlike Fig. 5' if better else 'flexible wins, as in Fig. 5'}.")
         mls = {m: r for m, r in ok7.items() if m.startswith("mls")}
         if mls:
-            worst = max(ok7, key=ok7.get)
-            best_mls = min(mls, key=mls.get)
+            worst = max(ok7, key=ok7.__getitem__)
+            best_mls = min(mls, key=mls.__getitem__)
             beaten = [m for m in ("asap", "aaap") if mls[best_mls] < ok7[m]]
             if beaten:  # the paper ranks MLS last on this figure: say it in words when it is not
                 L.append(f"MLS: {', '.join(f'{m} {r:.2f} px' for m, r in mls.items())}. "
