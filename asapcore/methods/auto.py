@@ -31,7 +31,7 @@ __all__ = ["CANDIDATES", "MIN_LINES", "FALLBACK", "MARGIN", "ABSOLUTE_MARGIN_PX"
            "candidate_label", "AutoMethod"]
 
 #: what ``auto`` chooses between, simplest first: (registry method, parameters)
-CANDIDATES = (
+CANDIDATES: tuple[tuple[str, dict[str, float]], ...] = (
     ("homography", {}),
     ("aaap-h", {"precision": 4.0}),
     ("aaap-h", {"precision": 1.0}),
@@ -113,9 +113,10 @@ class AutoMethod:
     """
 
     def __init__(self, image_size, cells: int = 60, beta: float = 1e-3, samples_per_cell: float = 1.0):
-        self.image_size = tuple(int(v) for v in image_size)
+        width, height = (int(v) for v in image_size)
+        self.image_size = (width, height)
         self.cells, self.beta, self.samples_per_cell = int(cells), float(beta), float(samples_per_cell)
-        self.grid = Grid.for_image(*self.image_size, cells=self.cells)
+        self.grid = Grid.for_image(width, height, cells=self.cells)
         self.params = {"cells": self.cells, "beta": self.beta, "samples_per_cell": self.samples_per_cell}
         self.candidates = tuple((name, {**params, **self._grid_params(name)}) for name, params in CANDIDATES)
         self._models: dict = {}
@@ -191,7 +192,11 @@ class AutoMethod:
         """
         t0 = time.perf_counter()
         kept = choice is not None
-        index, scores = (int(choice), {}) if kept else self.choose(pairs, points)
+        scores: dict
+        if choice is not None:
+            index, scores = int(choice), {}
+        else:
+            index, scores = self.choose(pairs, points)
         choose_ms = (time.perf_counter() - t0) * 1e3
         t = self.candidate(index).solve(list(pairs), list(points))
         n_lines = sum(1 for p in pairs if hasattr(p, "kind"))

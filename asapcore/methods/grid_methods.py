@@ -3,11 +3,15 @@ from __future__ import annotations
 
 import inspect
 import time
+from typing import TYPE_CHECKING
 
 from ..mesh.energy import preset
 from ..mesh.grid import Grid
 from ..solve.solver import Warper
 from .transform import GridTransform
+
+if TYPE_CHECKING:
+    from .mesh import GridMeshSolver
 
 __all__ = ["GridMethod", "warper_takes_precision"]
 
@@ -45,18 +49,15 @@ class GridMethod:
         self.grid = Grid.for_image(int(w), int(h), cells=int(cells))
         self.params = {"alpha": self.alpha, "beta": self.beta, "cells": int(cells), "border": border,
                        "samples_per_cell": float(samples_per_cell), "precision": self.precision}
-        self._soft = None
+        self._soft: GridMeshSolver | None = None
+        self.warper: Warper | None = None
         if self.precision is not None and not warper_takes_precision():
-            from .mesh import MeshSolver, grid_mesh_solver
+            from .mesh import grid_mesh_solver
 
-            self._soft: MeshSolver | None = grid_mesh_solver(self.grid, self.alpha, self.beta, border, samples_per_cell)
-            self.warper = None
+            self._soft = grid_mesh_solver(self.grid, self.alpha, self.beta, border, samples_per_cell)
         else:
-            kwargs = {}
-            if self.precision is not None and "precision" in inspect.signature(Warper).parameters:
-                kwargs["precision"] = self.precision
             self.warper = Warper(self.grid, self.alpha, self.beta, border=border,
-                                 samples_per_cell=samples_per_cell, **kwargs)
+                                 samples_per_cell=samples_per_cell, precision=self.precision)
 
     def solve(self, pairs, points=()):
         t0 = time.perf_counter()
@@ -64,6 +65,7 @@ class GridMethod:
         if self._soft is not None:
             warp = self._soft.solve_grid(constraints, precision=self.precision)
         else:
+            assert self.warper is not None  # __init__ makes one of the two
             warp = self.warper.solve(constraints)
         return GridTransform(warp, method=self.name, params=self.params,
                              solve_time_ms=(time.perf_counter() - t0) * 1e3, info=dict(warp.info))

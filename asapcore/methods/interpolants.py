@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -138,15 +139,18 @@ class APAPMethod:
         A, where, Ts, Td = self._rows(used, pts)
         H_global, model = fit_homography(used, pts, refine=False)
         params = {"sigma": self.sigma, "gamma": self.gamma, "spacing": self.spacing, "tolerance": self.tolerance}
+        fn: Callable[[np.ndarray], np.ndarray]
         if model != "homography":  # too few correspondences for local homographies
-            def fn(v):
+            def global_map(v: np.ndarray) -> np.ndarray:
                 return apply_homography(H_global, np.asarray(v, dtype=float).reshape(-1, 2))
+
+            fn = global_map
         else:
             outer = (A[:, :, None] * A[:, None, :]).reshape(len(A), 81)  # (rows, 9 x 9)
             back = np.linalg.inv(Td)
             sig2 = self.sigma**2
 
-            def fn(v, chunk=4096):
+            def local_maps(v: np.ndarray, chunk: int = 4096) -> np.ndarray:
                 v = np.asarray(v, dtype=float).reshape(-1, 2)
                 out = np.empty_like(v)
                 for lo in range(0, len(v), chunk):
@@ -160,6 +164,9 @@ class APAPMethod:
                     q = np.einsum("nij,nj->ni", H, np.c_[vv, np.ones(len(vv))])
                     out[lo : lo + chunk] = q[:, :2] / q[:, 2:3]
                 return out
+
+            fn = local_maps
+
 
         # Zaragoza et al. fit one homography per cell of a 100 x 100 grid; a lattice of at most
         # 128 cells along the long side, without local refinement, is that resolution (each fit

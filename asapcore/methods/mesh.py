@@ -35,7 +35,8 @@ from ..solve.factor import SPDFactor
 from ..transforms.grid_warp import Warp
 from .transform import TriangleLocator
 
-__all__ = ["MeshSolver", "grid_mesh_solver", "equilateral_mesh", "triangle_mesh_solver", "CONFLICT_TOLERANCE"]
+__all__ = ["MeshSolver", "GridMeshSolver", "TriangleMeshSolver", "grid_mesh_solver", "equilateral_mesh",
+           "triangle_mesh_solver", "CONFLICT_TOLERANCE"]
 
 #: a hard row missed by more than this (px) is reported in ``conflicts``
 CONFLICT_TOLERANCE = 1e-4
@@ -168,7 +169,7 @@ class MeshSolver:
         A = np.asarray(C @ G)
         B = np.asarray(C @ self.N)
         soft = precision is not None
-        if soft:
+        if precision is not None:
             A = A + float(precision) ** 2 * np.eye(m)
         k = self.N.shape[1]
         saddle = np.block([[A, B], [B.T, np.zeros((k, k))]])
@@ -187,6 +188,18 @@ class MeshSolver:
         out = np.stack([delta[:n], delta[n:]], axis=1)
         return out, {"residuals": residuals, "conflicts": conflicts, "energy": max(0.0, energy), "rows": m}
 
+
+class GridMeshSolver(MeshSolver):
+    """A :class:`MeshSolver` of a quad grid's energy, which can return its solves as grid warps.
+
+    ``grid`` is the grid; the other parameters are :class:`MeshSolver`'s.
+    """
+
+    def __init__(self, grid: Grid, rest, L, interpolate: Callable, box, cell_size: float, samples_per_cell: float = 1.0,
+                 fixed=()):
+        super().__init__(rest, L, interpolate, box, cell_size, samples_per_cell, fixed)
+        self.grid = grid
+
     def solve_grid(self, constraints, precision=None) -> Warp:
         """A grid Warp (for a solver made by :func:`grid_mesh_solver`)."""
         t0 = time.perf_counter()
@@ -196,14 +209,25 @@ class MeshSolver:
                     info={"rows": rep["rows"], "precision": precision, "conflicts": rep["conflicts"]})
 
 
-def grid_mesh_solver(grid: Grid, alpha: float, beta: float, border: str = "free", samples_per_cell: float = 1.0):
+class TriangleMeshSolver(MeshSolver):
+    """A :class:`MeshSolver` of a triangle mesh's energy; ``triangles`` (t, 3) index its vertices.
+
+    The other parameters are :class:`MeshSolver`'s.
+    """
+
+    def __init__(self, triangles: np.ndarray, rest, L, interpolate: Callable, box, cell_size: float,
+                 samples_per_cell: float = 1.0, fixed=()):
+        super().__init__(rest, L, interpolate, box, cell_size, samples_per_cell, fixed)
+        self.triangles = triangles
+
+
+def grid_mesh_solver(grid: Grid, alpha: float, beta: float, border: str = "free",
+                     samples_per_cell: float = 1.0) -> GridMeshSolver:
     """A :class:`MeshSolver` of the square-cell energy of ``grid`` (bilinear interpolation)."""
     from ..solve.solver import fixed_dofs
 
-    solver = MeshSolver(grid.vertices, assemble_grid(grid, alpha, beta), grid.interpolation, grid.extent,
-                        grid.cell_size, samples_per_cell, fixed_dofs(grid, border))
-    solver.grid = grid
-    return solver
+    return GridMeshSolver(grid, grid.vertices, assemble_grid(grid, alpha, beta), grid.interpolation, grid.extent,
+                          grid.cell_size, samples_per_cell, fixed_dofs(grid, border))
 
 
 def equilateral_mesh(width: int, height: int, cells: int = 60) -> tuple[np.ndarray, np.ndarray]:
@@ -218,14 +242,15 @@ def equilateral_mesh(width: int, height: int, cells: int = 60) -> tuple[np.ndarr
     x0, y0, x1, y1 = -0.5, -0.5, width - 0.5, height - 0.5
     nrows = max(1, math.ceil((y1 - y0) / rh - 1e-9)) + 1
     ncols = max(1, math.ceil((x1 - x0) / s - 1e-9)) + 1  # vertices of an even row
-    verts, start = [], []
+    verts: list[tuple[float, float]] = []
+    start: list[int] = []
     for j in range(nrows):
         odd = j % 2
         count = ncols + odd
         xs = x0 + (np.arange(count) - 0.5 * odd) * s
         start.append(len(verts))
         verts.extend((x, y0 + j * rh) for x in xs)
-    tris = []
+    tris: list[tuple[int, int, int]] = []
     for j in range(nrows - 1):
         a, b = start[j], start[j + 1]
         if j % 2 == 0:  # even row (ncols) over odd row (ncols + 1)
@@ -246,7 +271,7 @@ def equilateral_mesh(width: int, height: int, cells: int = 60) -> tuple[np.ndarr
     return V, Tr
 
 
-def triangle_mesh_solver(image_size, mesh: str = "grid", cells: int = 60, samples_per_cell: float = 1.0):
+def triangle_mesh_solver(image_size, mesh: str = "grid", cells: int = 60, samples_per_cell: float = 1.0) -> TriangleMeshSolver:
     """A :class:`MeshSolver` of the triangle ASAP energy (section 3.4) on ``mesh``:
     ``"grid"`` (the square grid, each cell split along its TR-BL diagonal) or ``"equilateral"``."""
     w, h = image_size
@@ -267,6 +292,4 @@ def triangle_mesh_solver(image_size, mesh: str = "grid", cells: int = 60, sample
         index = np.where(tri[:, None] >= 0, tris[np.maximum(tri, 0)], -1)
         return index, bary
 
-    solver = MeshSolver(rest, assemble_triangles(rest, tris), interpolate, box, spacing, samples_per_cell)
-    solver.triangles = tris
-    return solver
+    return TriangleMeshSolver(tris, rest, assemble_triangles(rest, tris), interpolate, box, spacing, samples_per_cell)
