@@ -238,9 +238,13 @@ class Session:
 
     # --- making sessions -----------------------------------------------------------------------
     @classmethod
-    def new(cls, reference_path: os.PathLike | str, moving_path: os.PathLike | str, method: Method | None = None):
-        """A session without pairs: AAAP (beta 1e-3), 60 cells, free border."""
-        return cls(reference_path, moving_path, method=method if method is not None else Method())
+    def new(cls, reference_path: os.PathLike | str, moving_path: os.PathLike | str, method: Method | None = None,
+            mode: str = "rephoto") -> Session:
+        """A session without pairs: AAAP (beta 1e-3), 60 cells, free border, unless ``method`` says otherwise."""
+        # the fields hold absolute Paths; checked in __post_init__'s order (the moving photo first)
+        moving = _absolute(moving_path, "moving.path")
+        reference = _absolute(reference_path, "reference.path")
+        return cls(reference, moving, method=method if method is not None else Method(), mode=mode)
 
     # --- reading it ----------------------------------------------------------------------------
     @property

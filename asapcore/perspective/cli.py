@@ -53,7 +53,8 @@ def cmd_new(args, out_stream, err_stream) -> int:
     if args.perspective is None:
         if args.quick:
             raise _CliError("--quick is for perspective sessions")
-        save(Session.new(*photos), out)
+        reference, moving = photos
+        save(Session.new(reference, moving), out)
         print(f"wrote {out} (re-photography of {photos[1].name} onto {photos[0].name})", file=out_stream)
         return 0
     s = P.new_session(photos[0])

@@ -154,7 +154,7 @@ def new_session(photo_path: os.PathLike | str, method=None):
     from ..io.session import Method, Session
 
     # the correction solves the grid energy itself (its lines have no reference to leave out)
-    return Session(photo_path, photo_path, method=method if method is not None else Method(name="aaap"), mode="perspective")
+    return Session.new(photo_path, photo_path, method=method if method is not None else Method(name="aaap"), mode="perspective")
 
 
 def solve_session(session, warper=None, method: str = "grid"):

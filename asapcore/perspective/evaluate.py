@@ -38,10 +38,11 @@ from ..io.session import Method
 from ..mesh.grid import Grid
 from ..rendering.framing import Framing
 from ..solve.solver import Warper
+from ..transforms.grid_warp import Warp
 from . import correct as P
 from .keystone import facade, keystone
 from .linefind import _tilt, detect_segments, propose, vanishing_point
-from .upright import apply_homography
+from .upright import HomographyTransform, apply_homography
 
 __all__ = ["Case", "cases", "evaluate", "main"]
 
@@ -207,6 +208,8 @@ def evaluate(case: Case, cells: int = 60) -> list[dict]:
     grid = Grid.for_image(w, h, cells=cells)
     rows = []
     before = straightness(lambda p: p, held)
+    transform: HomographyTransform | Warp
+    render_with: HomographyTransform | Warp
     for method in METHODS:
         t0 = time.perf_counter()
         if method == "homography":
@@ -215,9 +218,9 @@ def evaluate(case: Case, cells: int = 60) -> list[dict]:
             render_with = transform
         else:
             m = Method.from_preset(method)
-            transform = P.solve(constraints, Warper(grid, m.alpha, m.beta, border="free"), w, h)
-            vertices = transform.vertices
-            render_with = transform
+            warp = P.solve(constraints, Warper(grid, m.alpha, m.beta, border="free"), w, h)
+            vertices = warp.vertices
+            transform = render_with = warp
         ms = (time.perf_counter() - t0) * 1e3
         angle, bend, count = straightness(transform, held)
         crop = P.correct(case.photo, render_with, Framing("crop"), grid=grid, quality="preview").rect
@@ -285,7 +288,7 @@ def write_table(rows: list[dict], out: Path, elapsed_s: float) -> None:
 
 
 def _summary(rows: list[dict]) -> str:
-    by = {}
+    by: dict[str, dict[str, dict]] = {}
     for r in rows:
         by.setdefault(r["photo"], {})[r["method"]] = r
     wins = {"angle": {m: 0 for m in METHODS}, "truth": {m: 0 for m in METHODS}, "crop": {m: 0 for m in METHODS},
@@ -295,7 +298,7 @@ def _summary(rows: list[dict]) -> str:
                                  ("distortion", "distortion", min)):
             vals = {m: ms[m][col] for m in METHODS if m in ms and not math.isnan(ms[m][col])}
             if vals:
-                wins[key][better(vals, key=vals.get)] += 1
+                wins[key][better(vals, key=vals.__getitem__)] += 1
     parts = []
     for key, label in (("angle", "lowest held-out angle error"), ("truth", "closest to the true homography"),
                        ("crop", "largest crop"), ("distortion", "least shape distortion")):

@@ -74,7 +74,7 @@ def facade(width: int = 1600, height: int = 1200, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     img = np.empty((height, width, 3), np.uint8)
     img[:] = (196, 178, 150)
-    grain = rng.normal(0, 6, (height // 4 + 1, width // 4 + 1))
+    grain: np.ndarray = rng.normal(0, 6, (height // 4 + 1, width // 4 + 1))
     grain = cv2.resize(grain, (width, height), interpolation=cv2.INTER_LINEAR)[:height, :width]
     img = np.clip(img.astype(float) + grain[..., None], 0, 255).astype(np.uint8)
     for (x0, y0, x1, y1), col in _facade_rects(width, height):

@@ -41,6 +41,8 @@ def target_direction(line: LinePair) -> np.ndarray:
         return np.array([0.0, 1.0])
     if line.kind == "horizontal":
         return np.array([1.0, 0.0])
+    if line.angle is None:  # LinePair refuses an angle line without its angle
+        raise ValueError(f"line {line.id!r} of kind {line.kind!r} has no angle")
     th = math.radians(line.angle)
     return np.array([math.cos(th), -math.sin(th)])
 

@@ -252,7 +252,7 @@ def coverage_mask(outline: np.ndarray, rect: PixelRect, scale: float = 1.0, marg
     # the edge grazes: drop the pixels the edge is drawn through and their neighbours (and more
     # for a requested margin), so that every pixel left lies inside with its whole square
     k = 3 + int(math.ceil(margin * scale)) * 2
-    edge = np.zeros((h, w), dtype=np.uint8)
+    edge: np.ndarray = np.zeros((h, w), dtype=np.uint8)
     cv2.polylines(edge, [pts], True, 1, thickness=1, lineType=cv2.LINE_8, shift=shift)
     edge = cv2.dilate(edge, np.ones((k, k), np.uint8))
     return inside & ~edge.astype(bool)
