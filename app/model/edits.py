@@ -11,19 +11,26 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from asapcore import LinePair, PointPair
 from asapcore.solve.constraints import DIRECTION_KINDS
 
+if TYPE_CHECKING:
+    from asapcore.io.session import Session
+
 __all__ = [
     "SIDES",
     "DIRECTION_KINDS",
     "EDITABLE_KINDS",
     "Pair",
+    "Point",
+    "PointMap",
     "all_pairs",
     "find_pair",
     "next_id",
@@ -52,24 +59,37 @@ Pair = LinePair | PointPair
 Point = tuple[float, float]
 
 
-def all_pairs(session) -> tuple:
+class PointMap(Protocol):
+    """A map of moving-photo points (n, 2) into the reference frame: a grid warp or any method's transform."""
+
+    def __call__(self, points: np.ndarray, /) -> np.ndarray: ...
+
+
+def all_pairs(session: Session) -> tuple[Pair, ...]:
     return (*session.line_pairs, *session.point_pairs)
 
 
-def find_pair(session, pair_id) -> Pair | None:
+def find_pair(session: Session, pair_id: object) -> Pair | None:
     for p in all_pairs(session):
         if p.id == pair_id:
             return p
     return None
 
 
-def next_id(session) -> int:
+def next_id(session: Session) -> int:
     """The smallest integer id larger than every integer id in use (ids are shared by both lists)."""
     ints = [p.id for p in all_pairs(session) if isinstance(p.id, int) and not isinstance(p.id, bool)]
     return max(ints, default=0) + 1
 
 
-def add_pair(session, pair: Pair):
+def _existing(session: Session, pair_id: object) -> Pair:
+    pair = find_pair(session, pair_id)
+    if pair is None:
+        raise KeyError(f"no pair with id {pair_id!r}")
+    return pair
+
+
+def add_pair(session: Session, pair: Pair) -> Session:
     if find_pair(session, pair.id) is not None:
         raise ValueError(f"a pair with id {pair.id!r} exists already")
     if isinstance(pair, LinePair):
@@ -77,7 +97,7 @@ def add_pair(session, pair: Pair):
     return replace(session, point_pairs=(*session.point_pairs, pair))
 
 
-def remove_pair(session, pair_id):
+def remove_pair(session: Session, pair_id: object) -> Session:
     return replace(
         session,
         line_pairs=tuple(p for p in session.line_pairs if p.id != pair_id),
@@ -85,26 +105,28 @@ def remove_pair(session, pair_id):
     )
 
 
-def replace_pair(session, pair: Pair):
+def replace_pair(session: Session, pair: Pair) -> Session:
     """The session with the pair of the same id replaced by ``pair`` (order kept)."""
     if isinstance(pair, LinePair):
         return replace(session, line_pairs=tuple(pair if p.id == pair.id else p for p in session.line_pairs))
     return replace(session, point_pairs=tuple(pair if p.id == pair.id else p for p in session.point_pairs))
 
 
-def put_pair(session, pair: Pair):
+def put_pair(session: Session, pair: Pair) -> Session:
     """The session with ``pair`` replacing the pair of its id (in place), or added after the others."""
     return replace_pair(session, pair) if find_pair(session, pair.id) is not None else add_pair(session, pair)
 
 
-def relink(session, side: str, path):
+def relink(session: Session, side: str, path: os.PathLike | str) -> Session:
     """The session with photo ``side`` ("reference" or "moving") at ``path`` (made absolute); in
     a perspective session both roles are the one photo."""
-    field = "reference_path" if side == "reference" else "moving_path"
-    return replace(session, **{field: os.path.abspath(path)})
+    absolute = Path(os.path.abspath(path))
+    if side == "reference":
+        return replace(session, reference_path=absolute)
+    return replace(session, moving_path=absolute)
 
 
-def set_view(session, view):
+def set_view(session: Session, view: Mapping[str, Any]) -> Session:
     """The session with another ``view`` (what the views showed when it was saved)."""
     return replace(session, view=view)
 
@@ -124,20 +146,24 @@ def pair_points(pair: Pair, side: str) -> list[Point] | None:
     return None if seg is None else [seg[0], seg[1]]
 
 
-def with_points(pair: Pair, side: str, points: list[Point]) -> Pair:
+def with_points(pair: Pair, side: str, points: Sequence[Point]) -> Pair:
+    if side not in SIDES:
+        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
     pts = [(float(x), float(y)) for x, y in points]
     if isinstance(pair, PointPair):
-        return replace(pair, **{side: pts[0]})
-    pair = replace(pair, **{side: (pts[0], pts[1])})
-    if pair.kind == "angle" and side == "reference":
-        return replace(pair, angle=segment_angle(pair.reference))
-    return pair
+        return replace(pair, moving=pts[0]) if side == "moving" else replace(pair, reference=pts[0])
+    if side == "moving":
+        return replace(pair, moving=(pts[0], pts[1]))
+    line = replace(pair, reference=(pts[0], pts[1]))
+    if line.kind == "angle":
+        return replace(line, angle=segment_angle((pts[0], pts[1])))
+    return line
 
 
-def move_parts(session, moves: Iterable[tuple[object, str, int, Point]]):
+def move_parts(session: Session, moves: Iterable[tuple[object, str, int, Point]]) -> Session:
     """Move endpoints: ``moves`` holds ``(pair_id, side, part, (x, y))``; one new session."""
     for pair_id, side, part, xy in moves:
-        pair = find_pair(session, pair_id)
+        pair = _existing(session, pair_id)
         pts = pair_points(pair, side)
         if pts is None:
             continue
@@ -147,9 +173,10 @@ def move_parts(session, moves: Iterable[tuple[object, str, int, Point]]):
     return session
 
 
-def translate_pair(session, pair_id, side: str, delta: Point, origin=None):
+def translate_pair(session: Session, pair_id: object, side: str, delta: Point,
+                   origin: Sequence[Point] | None = None) -> Session:
     """Move all of a pair's points on ``side`` by ``delta``; ``origin`` gives the points to start from."""
-    pair = find_pair(session, pair_id)
+    pair = _existing(session, pair_id)
     pts = origin if origin is not None else pair_points(pair, side)
     if pts is None:
         return session
@@ -157,7 +184,7 @@ def translate_pair(session, pair_id, side: str, delta: Point, origin=None):
     return replace_pair(session, with_points(pair, side, moved))
 
 
-def segment_angle(segment) -> float:
+def segment_angle(segment: Sequence[Point]) -> float:
     """Degrees from +x, counter-clockwise as seen on screen (y down), folded into (-90, 90]."""
     (x0, y0), (x1, y1) = segment
     a = math.degrees(math.atan2(-(y1 - y0), x1 - x0))
@@ -168,7 +195,7 @@ def segment_angle(segment) -> float:
     return a
 
 
-def set_kind(session, pair_id, kind: str, warp=None):
+def set_kind(session: Session, pair_id: object, kind: str, warp: PointMap | None = None) -> Session:
     """Change a line pair's kind; a reference segment is proposed (through ``warp``) where needed."""
     pair = find_pair(session, pair_id)
     if not isinstance(pair, LinePair) or pair.kind == kind:
@@ -177,7 +204,7 @@ def set_kind(session, pair_id, kind: str, warp=None):
     if reference is None:
         if warp is not None:
             mapped = np.asarray(warp(np.asarray(pair.moving, dtype=float)))
-            reference = (tuple(map(float, mapped[0])), tuple(map(float, mapped[1])))
+            reference = ((float(mapped[0, 0]), float(mapped[0, 1])), (float(mapped[1, 0]), float(mapped[1, 1])))
         else:
             reference = pair.moving
     angle = pair.angle
@@ -187,20 +214,23 @@ def set_kind(session, pair_id, kind: str, warp=None):
     return replace_pair(session, new)
 
 
-def set_enabled(session, pair_id, enabled: bool):
+def set_enabled(session: Session, pair_id: object, enabled: bool) -> Session:
     pair = find_pair(session, pair_id)
     if pair is None or pair.enabled == bool(enabled):
         return session
     return replace_pair(session, replace(pair, enabled=bool(enabled)))
 
 
-def set_method(session, **changes):
+def set_method(session: Session, **changes: Any) -> Session:
+    """The session with ``Method`` fields changed by name.  The values are ``Any`` because the
+    field is chosen at run time (a panel's spin box); ``Method`` checks each value it is given."""
     return replace(session, method=replace(session.method, **changes))
 
 
-def coincident_parts(session, side: str, xy: Point, exclude=(), tol: float = 1e-6) -> list[tuple]:
+def coincident_parts(session: Session, side: str, xy: Point, exclude: Collection[tuple[object, int]] = (),
+                     tol: float = 1e-6) -> list[tuple[object, int]]:
     """``(pair_id, part)`` of every endpoint on ``side`` at ``xy`` (snapped common vertices)."""
-    out = []
+    out: list[tuple[object, int]] = []
     for pair in all_pairs(session):
         pts = pair_points(pair, side)
         if pts is None:

@@ -9,8 +9,9 @@ Pointer values directly; the GUI tests drive the same code through real QMouseEv
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal, Protocol, TypedDict
 
 import numpy as np
 
@@ -18,9 +19,14 @@ from asapcore import LinePair, PointPair
 from asapcore.limits import MIN_SEGMENT_PX
 
 from . import edits
+from .edits import Point
 from .model import Selection, SessionModel, ViewOptions
 
-__all__ = ["Pointer", "Hit", "CanvasController", "snap_point", "nearest_on_segments"]
+if TYPE_CHECKING:
+    from asapcore.io.session import Session
+
+__all__ = ["Pointer", "Hit", "CanvasController", "snap_point", "nearest_on_segments", "TwoWayMap",
+           "EndpointDrag", "SegmentDrag", "DrawDrag", "Drag"]
 
 
 @dataclass(frozen=True)
@@ -51,20 +57,61 @@ class Hit:
     distance: float
 
 
-def _collapses(session, moves) -> bool:
+class TwoWayMap(edits.PointMap, Protocol):
+    """The current warp as the canvas uses it: moving -> reference points, and back."""
+
+    def inverse(self, points: np.ndarray, /) -> np.ndarray: ...
+
+
+# The drag in progress, one kind of dict per gesture (the Qt view reads ``kind`` and ``pair_id``).
+class EndpointDrag(TypedDict):
+    kind: Literal["endpoint"]
+    before: Session
+    pair_id: object
+    part: int
+    carry: list[tuple[object, int]]  # coincident endpoints that move with it
+    offset: Point  # pointer minus endpoint at the press
+    moved: bool
+
+
+class SegmentDrag(TypedDict):
+    kind: Literal["segment"]
+    before: Session
+    pair_id: object
+    origin: list[Point]  # the pair's points on this side at the press
+    start: Point
+    moved: bool
+
+
+class DrawDrag(TypedDict):
+    kind: Literal["draw"]
+    before: Session
+    start: Point
+    warp: TwoWayMap | None  # the warp at the press proposes the other side
+    pair_id: object  # None until the new pair exists
+    tool: str
+    moved: bool
+
+
+Drag = EndpointDrag | SegmentDrag | DrawDrag
+Move = tuple[object, str, int, Point]
+
+
+def _collapses(session: Session, moves: Iterable[Move]) -> bool:
     """True when ``moves`` leave a line shorter than the engine accepts (the file would refuse it)."""
     for pid, side, _part, _xy in moves:
-        pts = edits.pair_points(edits.find_pair(session, pid), side)
+        pair = edits.find_pair(session, pid)
+        pts = None if pair is None else edits.pair_points(pair, side)
         if pts is not None and len(pts) == 2 and _dist(pts[0], pts[1]) < MIN_SEGMENT_PX:
             return True
     return False
 
 
-def _dist(a, b) -> float:
+def _dist(a: Sequence[float], b: Sequence[float]) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-def _point_segment(p, a, b) -> tuple[float, tuple[float, float]]:
+def _point_segment(p: Sequence[float], a: Sequence[float], b: Sequence[float]) -> tuple[float, Point]:
     ax, ay = a
     dx, dy = b[0] - ax, b[1] - ay
     den = dx * dx + dy * dy
@@ -73,7 +120,7 @@ def _point_segment(p, a, b) -> tuple[float, tuple[float, float]]:
     return _dist(p, q), q
 
 
-def nearest_on_segments(p, segments: np.ndarray, tol: float):
+def nearest_on_segments(p: Sequence[float], segments: np.ndarray | None, tol: float) -> Point | None:
     """Snap target on detected segments (n, 4): an endpoint within ``tol``, else the foot point.
 
     Returns ``(x, y)`` or None.
@@ -99,7 +146,9 @@ def nearest_on_segments(p, segments: np.ndarray, tol: float):
     return None
 
 
-def snap_point(session, side: str, xy, tol: float, exclude=(), endpoints: bool = True, detected=None):
+def snap_point(session: Session | None, side: str, xy: Sequence[float], tol: float,
+               exclude: Collection[tuple[object, int]] = (), endpoints: bool = True,
+               detected: np.ndarray | None = None) -> tuple[Point, str | None]:
     """Where ``xy`` snaps to: ``(point, what)`` with what in {"endpoint", "line", None}.
 
     ``exclude`` holds ``(pair_id, part)`` endpoints that must not attract (the dragged ones).
@@ -147,14 +196,14 @@ class CanvasController:
         self.other = "reference" if side == "moving" else "moving"
         self._commit = commit
         self._detected = detected_lines or (lambda side: None)
-        self.drag: dict | None = None
+        self.drag: Drag | None = None
         #: called with a one-line message when an event is refused (the view shows it)
         self.refused: Callable[[str], None] = lambda message: None
         #: last snap target during a drag, for drawing a marker: ((x, y), what) or None
-        self.snap_marker = None
+        self.snap_marker: tuple[Point, str] | None = None
 
     # --- geometry helpers ------------------------------------------------------------------
-    def hit_test(self, xy, tol: float) -> Hit | None:
+    def hit_test(self, xy: Sequence[float], tol: float) -> Hit | None:
         session = self.model.session
         if session is None:
             return None
@@ -177,7 +226,7 @@ class CanvasController:
                     body = Hit(pair.id, None, d)
         return best or body
 
-    def _clamp(self, side: str, xy):
+    def _clamp(self, side: str, xy: Sequence[float]) -> Point:
         """Points stay on their photo: the grid covers only the moving photo, and a reference point
         off the vintage photo has nothing to match there."""
         photo = self.model.photos.get(side)
@@ -187,7 +236,7 @@ class CanvasController:
         y = min(max(xy[1], -0.5), photo.height - 0.5)
         return (float(x), float(y))
 
-    def on_photo(self, xy, slack: float = 0.0) -> bool:
+    def on_photo(self, xy: Sequence[float], slack: float = 0.0) -> bool:
         """True when ``xy`` lies on this side's photo (within ``slack`` image pixels)."""
         photo = self.model.photos.get(self.side)
         if photo is None:
@@ -195,7 +244,7 @@ class CanvasController:
         return (-0.5 - slack <= xy[0] <= photo.width - 0.5 + slack
                 and -0.5 - slack <= xy[1] <= photo.height - 0.5 + slack)
 
-    def propose(self, points, warp=None, clamp: bool = True) -> list[tuple[float, float]]:
+    def propose(self, points, warp: TwoWayMap | None = None, clamp: bool = True) -> list[tuple[float, float]]:
         """Counterparts on the other side of ``points`` on this side, through the current warp
         (kept on the other photo unless ``clamp`` is False: a view centre may lie off it)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -217,7 +266,7 @@ class CanvasController:
             return [(float(x), float(y)) for x, y in out]
         return [self._clamp(self.other, p) for p in out]
 
-    def _snap(self, ev: Pointer, exclude=(), session=None):
+    def _snap(self, ev: Pointer, exclude: Collection[tuple[object, int]] = (), session: Session | None = None) -> Point:
         """Snap target of ``ev``; ``session`` (default: the current one) holds the attracting endpoints."""
         detected = self._detected(self.side) if ev.ctrl else None
         xy, what = snap_point(session if session is not None else self.model.session, self.side, ev.xy, ev.tolerance * 1.5, exclude,
@@ -234,28 +283,30 @@ class CanvasController:
         hit = self.hit_test(ev.xy, ev.tolerance)
         if hit is not None:
             pair = edits.find_pair(session, hit.pair_id)
-            pts = edits.pair_points(pair, self.side)
+            pts = None if pair is None else edits.pair_points(pair, self.side)
+            if pts is None:  # hit_test found the pair's points in this very session
+                return False
             if hit.part is not None:
                 self.model.select(Selection(hit.pair_id, self.side, hit.part))
                 carry = [] if ev.alt else [
                     c for c in edits.coincident_parts(session, self.side, pts[hit.part]) if c != (hit.pair_id, hit.part)
                 ]
-                self.drag = dict(kind="endpoint", before=session, pair_id=hit.pair_id, part=hit.part, carry=carry,
-                                 offset=(ev.x - pts[hit.part][0], ev.y - pts[hit.part][1]), moved=False)
+                self.drag = EndpointDrag(kind="endpoint", before=session, pair_id=hit.pair_id, part=hit.part, carry=carry,
+                                         offset=(ev.x - pts[hit.part][0], ev.y - pts[hit.part][1]), moved=False)
             else:
                 self.model.select(Selection(hit.pair_id, self.side, None))
-                self.drag = dict(kind="segment", before=session, pair_id=hit.pair_id, origin=pts, start=ev.xy,
-                                 moved=False)
+                self.drag = SegmentDrag(kind="segment", before=session, pair_id=hit.pair_id, origin=pts, start=ev.xy,
+                                        moved=False)
             return True
         if not self.on_photo(ev.xy, ev.tolerance):
             # a constraint off the photo would bend the warp for nothing the user can see
             self.refused("Click on the photo: pairs cannot start outside it.")
             return True
         start = self._snap(ev)
-        self.drag = dict(kind="draw", before=session, start=start, warp=self.model.warp, pair_id=None,
-                         tool=self.options.tool, moved=False)
+        draw = self.drag = DrawDrag(kind="draw", before=session, start=start, warp=self.model.warp, pair_id=None,
+                                    tool=self.options.tool, moved=False)
         if self.options.tool == "point":
-            self._place_new(ev, start)
+            self._place_new(draw, start)
         return True
 
     def move(self, ev: Pointer) -> bool:
@@ -287,35 +338,38 @@ class CanvasController:
             session = edits.translate_pair(before, d["pair_id"], self.side, delta, d["origin"])
         else:
             if d["tool"] == "point":
-                self._place_new(ev, self._snap(ev, session=before))
+                self._place_new(d, self._snap(ev, session=before))
                 return True
             end = self._snap(ev, session=before)  # not the pair being drawn: it would attract itself
             if d["pair_id"] is None and _dist(end, d["start"]) < max(ev.tolerance, 2.0):
                 return True
-            self._place_new(ev, end)
+            self._place_new(d, end)
             return True
         d["moved"] = True
         self.model.set_session(session, "changing")
         return True
 
-    def _place_new(self, ev: Pointer, end):
-        d = self.drag
+    def _place_new(self, d: DrawDrag, end: Point) -> None:
+        """The pair being drawn, from the press to ``end``, placed in the model (phase "changing")."""
         before = d["before"]
         pid = d["pair_id"] if d["pair_id"] is not None else edits.next_id(before)
+        pair: edits.Pair
         if d["tool"] == "point":
             here = [end]
             there = self.propose(here, d["warp"])
-            pair = PointPair(**{self.side: here[0], self.other: there[0]}, id=pid)
+            moving, reference = (here[0], there[0]) if self.side == "moving" else (there[0], here[0])
+            pair = PointPair(moving=moving, reference=reference, id=pid)
             part = 0
         else:
             here = [d["start"], end]
             there = self.propose(here, d["warp"])
             kind = self.options.new_kind
-            kw = {self.side: tuple(here), self.other: tuple(there)}
+            drawn, proposed = (here[0], here[1]), (there[0], there[1])
+            seg_moving, seg_reference = (drawn, proposed) if self.side == "moving" else (proposed, drawn)
             if kind in edits.DIRECTION_KINDS and self.side == "reference":
                 kind = "flexible"  # a direction needs the moving segment: drawn here, it is a proposal
-            pair = LinePair(**kw, kind=kind, id=pid,
-                            angle=edits.segment_angle(kw["reference"]) if kind == "angle" else None)
+            pair = LinePair(moving=seg_moving, reference=seg_reference, kind=kind, id=pid,
+                            angle=edits.segment_angle(seg_reference) if kind == "angle" else None)
             part = 1
         d["pair_id"] = pid
         d["moved"] = True

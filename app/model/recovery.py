@@ -63,8 +63,11 @@ def process_start(pid: int) -> str | None:
         return None
 
 
-def alive(pid: int, start: str | None = None) -> bool:
-    """True when process ``pid`` runs and (when known) started at ``start``."""
+def alive(pid: object, start: object = None) -> bool:
+    """True when process ``pid`` runs and (when known) started at ``start``.
+
+    Both come from lock files (JSON): a ``pid`` that is not a positive int is no process.
+    """
     if not isinstance(pid, int) or pid <= 0:
         return False
     try:
@@ -151,8 +154,11 @@ class RecoveryStore:
             "since": time.time(),
         })
 
-    def attach(self, session_path: str | None) -> None:
-        """Work on ``session_path`` (None: untitled) from now on; the old recovery file goes."""
+    def attach(self, session_path: str | None) -> Path:
+        """Work on ``session_path`` (None: untitled) from now on; the old recovery file goes.
+
+        Returns the recovery file's path from now on.
+        """
         session_path = os.path.abspath(session_path) if session_path else None
         new = self.recovery_path_for(session_path)
         if session_path and self.others_holding(session_path):
@@ -163,13 +169,12 @@ class RecoveryStore:
         self.session_path = session_path
         self.recovery_path = new
         self._write_lock()
+        return new
 
     # --- writing -----------------------------------------------------------------------------
-    def write(self, session, edits: int) -> Path:
+    def write(self, session: sessions.Session, edits: int) -> Path:
         """Write ``session`` to the recovery file atomically; returns its path."""
-        if self.recovery_path is None:
-            self.attach(None)
-        path = self.recovery_path
+        path = self.recovery_path if self.recovery_path is not None else self.attach(None)
         if self.session_path and path == Path(self.session_path):
             raise RuntimeError("a recovery file must never replace the session")  # guarded twice
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -223,10 +228,11 @@ class RecoveryStore:
             if not same_host:
                 continue  # cannot tell on a shared folder: leave it
             recovery = Path(info["recovery"]) if isinstance(info.get("recovery"), str) else None
+            data = None
             if recovery is not None:  # its owner is gone: a temporary file of it is a killed write
                 remove_stale_temps(recovery, older_than=0)
-            data = _read_json(recovery) if recovery is not None else None
-            if not (isinstance(data, dict) and data.get("format") == RECOVERY_FORMAT):
+                data = _read_json(recovery)
+            if recovery is None or not (isinstance(data, dict) and data.get("format") == RECOVERY_FORMAT):
                 try:
                     lock.unlink()
                 except OSError:
@@ -250,7 +256,7 @@ class RecoveryStore:
         return pids
 
     @staticmethod
-    def read(orphan: Orphan):
+    def read(orphan: Orphan) -> sessions.Session:
         """The Session an orphan recovery file holds.
 
         Raises
