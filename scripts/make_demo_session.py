@@ -27,4 +27,7 @@ sess={"format":"rephoto-session","version":1,
       "view":{}}
 open('resources/demo/demo.rephoto.json','w').write(json.dumps(sess,indent=2)+"\n")
 for src,dst in (("1.ppm","dogman_front.png"),("4.ppm","dogman_angle.png")):
-    cv2.imwrite('resources/demo/'+dst, cv2.imread(d+src), [cv2.IMWRITE_PNG_COMPRESSION,9])
+    img=cv2.imread(d+src)
+    if img is None:
+        raise SystemExit(f"cannot read {d+src}")
+    cv2.imwrite('resources/demo/'+dst, img, [cv2.IMWRITE_PNG_COMPRESSION,9])

@@ -23,7 +23,11 @@ from asapcore.rendering.framing import Framing  # noqa: E402
 KEYSTONE = dict(pitch=-12.0, roll=2.0, zoom=1.45)
 SIZE = (600, 400)
 out = Path("resources/demo")
-flat = cv2.imread("../shared/data/hpatches_v_dogman/1.ppm")[:, :, ::-1].copy()
+SOURCE = "../shared/data/hpatches_v_dogman/1.ppm"
+bgr = cv2.imread(SOURCE)
+if bgr is None:
+    raise SystemExit(f"cannot read {SOURCE} (run from the repository folder, beside ../shared)")
+flat = bgr[:, :, ::-1].copy()
 ks = keystone(flat, SIZE, **KEYSTONE)
 photo = out / "dogman_leaning.png"
 cv2.imwrite(str(photo), ks.photo[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 9])

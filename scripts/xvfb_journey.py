@@ -24,6 +24,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -158,6 +159,24 @@ def find_handles(img: np.ndarray, rect, colour: str):
     return [(x0 + cents[k][0], y0 + cents[k][1]) for k in blobs]
 
 
+class Checks(TypedDict, total=False):
+    """What the journey measured on the screen and on disk (report.json's ``checks``)."""
+
+    photo_rects: list[list[int]]
+    zoom_changed_screen: float
+    pan_changed_screen: float
+    saved: bool
+    exported: bool
+    pairs_saved: int
+
+
+class Report(TypedDict, total=False):
+    screenshots: list[str]
+    checks: Checks
+    app_exit: int | None
+    app_stderr_tail: str
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--display", default=":82")
@@ -202,7 +221,8 @@ def main(argv=None) -> int:
                             stderr=subprocess.DEVNULL)
     app = None
     scr = Screen(args.display, out)
-    report = {"screenshots": [], "checks": {}}
+    checks: Checks = {}
+    report: Report = {"screenshots": [], "checks": checks}
     try:
         time.sleep(1.5)
         env = dict(scr.env, QT_QPA_PLATFORM="xcb", XDG_CONFIG_HOME=str(work / "config"),
@@ -228,7 +248,7 @@ def main(argv=None) -> int:
         time.sleep(4.0)
         img = scr.shot("session_opened")
         ref_rect, mov_rect = photo_rects(img, sizes)
-        report["checks"]["photo_rects"] = [list(map(int, ref_rect)), list(map(int, mov_rect))]
+        checks["photo_rects"] = [list(map(int, ref_rect)), list(map(int, mov_rect))]
 
         for k, (mov_seg, ref_seg) in enumerate(pairs):
             a, b = (to_screen(mov_rect, sizes[1], p) for p in mov_seg)
@@ -262,8 +282,8 @@ def main(argv=None) -> int:
         time.sleep(0.6)
         img = scr.shot("panned")
         panned = img[int(ref_rect[1]):int(ref_rect[3]), int(ref_rect[0]):int(ref_rect[2])]
-        report["checks"]["zoom_changed_screen"] = float(np.abs(zoomed.astype(int) - ref_after).mean())
-        report["checks"]["pan_changed_screen"] = float(np.abs(panned.astype(int) - zoomed).mean())
+        checks["zoom_changed_screen"] = float(np.abs(zoomed.astype(int) - ref_after).mean())
+        checks["pan_changed_screen"] = float(np.abs(panned.astype(int) - zoomed).mean())
         scr.key("f")  # Fit
         scr.key("alt+6")  # the normalised-difference comparison
         time.sleep(0.8)
@@ -281,7 +301,7 @@ def main(argv=None) -> int:
         scr.type(str(session))
         scr.key("Return")
         time.sleep(1.0)
-        report["checks"]["saved"] = session.exists()
+        checks["saved"] = session.exists()
         scr.xdo("mousemove", 800, 985, "click", 1)  # the status bar: gives the window the keyboard back
         time.sleep(0.3)
         scr.key("ctrl+e")
@@ -295,10 +315,10 @@ def main(argv=None) -> int:
             time.sleep(0.5)
         time.sleep(1.0)
         scr.shot("exported")
-        report["checks"]["exported"] = exported.exists()
+        checks["exported"] = exported.exists()
         if session.exists():
             data = json.loads(session.read_text())
-            report["checks"]["pairs_saved"] = len(data.get("lines", data.get("line_pairs", [])))
+            checks["pairs_saved"] = len(data.get("lines", data.get("line_pairs", [])))
         scr.key("ctrl+q")
         time.sleep(1.5)
     finally:
@@ -320,9 +340,9 @@ def main(argv=None) -> int:
             shutil.copy(work / "modern_warped.png", out / "exported_warped.png")
         shutil.rmtree(work, ignore_errors=True)
     (out / "report.json").write_text(json.dumps(report, indent=1))
-    print(json.dumps(report["checks"], indent=1))
-    ok = report["checks"].get("saved") and report["checks"].get("exported") and \
-        report["checks"].get("zoom_changed_screen", 0) > 3 and report["checks"].get("pan_changed_screen", 0) > 3
+    print(json.dumps(checks, indent=1))
+    ok = checks.get("saved") and checks.get("exported") and \
+        checks.get("zoom_changed_screen", 0) > 3 and checks.get("pan_changed_screen", 0) > 3
     return 0 if ok else 1
 
 

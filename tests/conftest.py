@@ -18,9 +18,8 @@ DEMO = Path(__file__).resolve().parents[1] / "resources" / "demo"
 try:
     from hypothesis import HealthCheck, settings
 except ImportError:  # the fuzz and property tests skip or fail on their own import
-    settings = None
-
-if settings is not None:
+    pass
+else:
     # nor may the machine's speed decide: no per-example deadline and no "too slow" health check
     # (both time the test; a loaded CI machine is 2-3x slower), for every property test, also
     # those whose own @settings do not say so

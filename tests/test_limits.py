@@ -57,8 +57,11 @@ def changed(path: str, value) -> dict:
     return data
 
 
-def nested(depth: int):
-    value = 0
+Nested = int | list["Nested"]
+
+
+def nested(depth: int) -> Nested:
+    value: Nested = 0
     for _ in range(depth):
         value = [value]
     return value

@@ -1,6 +1,7 @@
 """The method registry and each method against maps it can represent exactly."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -116,7 +117,7 @@ def rigid(p):
 # (method, params, the maps it reproduces); rigid MLS cannot scale, so a rigid motion stands in
 # for the similarity there.  AAAP reproduces an affine map only as beta -> 0 (its b-energy
 # penalises the anti-conformal part), hence the tiny beta and the linear lines for that case.
-EXACT = [
+EXACT: list[tuple[str, dict[str, float | str], list[Callable[[np.ndarray], np.ndarray]]]] = [
     ("aaap", {}, [similarity]),
     ("aaap", {"beta": 1e-8}, [affine]),
     ("asap", {}, [similarity]),
