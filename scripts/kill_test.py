@@ -57,8 +57,11 @@ def drive(session_path: str, journal_path: str, edits: int, seed: int) -> int:
     app = QApplication([])
     from app.qt.main_window import MainWindow
 
-    win = MainWindow(settings=QSettings(str(Path(journal_path).with_suffix(".ini")), QSettings.Format.IniFormat))
-    win.ask_unsaved = lambda: "discard"
+    class Unattended(MainWindow):
+        def ask_unsaved(self) -> str:
+            return "discard"  # nobody is there to answer
+
+    win = Unattended(settings=QSettings(str(Path(journal_path).with_suffix(".ini")), QSettings.Format.IniFormat))
     win.resize(1400, 800)
     win.show()
     assert win.open_session(session_path)
@@ -83,7 +86,11 @@ def drive(session_path: str, journal_path: str, edits: int, seed: int) -> int:
 
     rng = random.Random(seed)
     ids = [p.id for p in win.model.session.line_pairs]
-    width, height = win.model.photos["reference"].width, win.model.photos["reference"].height
+    reference = win.model.photos["reference"]
+    if reference is None:  # ready means both photos are loaded
+        print("no reference photo", flush=True)
+        return 1
+    width, height = reference.width, reference.height
     journal = open(journal_path, "a", buffering=1)
     journal.write(f"0 {time.time():.6f} {fingerprint(win.model.session)}\n")
     print("ready", flush=True)
@@ -122,10 +129,12 @@ def one_run(k: int, args, scratch: Path) -> dict:
                OMP_NUM_THREADS="1")
     child = subprocess.Popen([sys.executable, __file__, "--drive", str(session), str(journal), str(args.edits),
                               str(args.seed + k)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    line = child.stdout.readline()
+    out, err = child.stdout, child.stderr
+    assert out is not None and err is not None  # both are pipes
+    line = out.readline()
     if line.strip() != "ready":
         child.kill()
-        return {"run": k, "ok": False, "why": f"child did not start: {line!r} {child.stderr.read()[-800:]}"}
+        return {"run": k, "ok": False, "why": f"child did not start: {line!r} {err.read()[-800:]}"}
     delay = random.Random(args.seed * 1000 + k).uniform(0.1, args.kill_within)
     time.sleep(delay)
     t_kill = time.time()

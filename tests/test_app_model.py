@@ -87,7 +87,7 @@ def test_live_solve_shows_only_the_newest_result_of_the_open_session():
     assert live.submit(lambda rid, gen: _Result(rid, gen)) is None and len(sent) == 2
 
 
-def test_each_view_option_has_one_owner():
+def test_each_view_option_has_one_owner() -> None:
     options = ViewOptions(mode="checker", opacity=0.3, show_mesh=True, linked=True)
     view = session_view(options, {"moving": (2.0, (10.0, 20.0))})
     assert view == {"mode": "checker", "opacity": 0.3, "swipe": 0.5, "checker_px": 64,

@@ -229,6 +229,8 @@ def constraint_misses(warp, pairs, cell_size: float, samples_per_cell: float = 1
         if isinstance(c, PointPair):
             out[c.id] = float(np.hypot(*(warp(np.array([c.moving]))[0] - c.reference)))
             continue
+        if c.reference is None:  # a direction line: nothing in the reference frame to measure against
+            raise ValueError(f"constraint {c.id!r} ({c.kind}) has no reference segment to measure a miss from")
         cc = compile_constraint(c, box, cell_size, samples_per_cell)
         img = warp(cc.samples)
         ra, rb = (np.asarray(p, float) for p in c.reference)

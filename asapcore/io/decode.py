@@ -25,6 +25,7 @@ import sys
 import tempfile
 import threading
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -49,7 +50,7 @@ capture_library_messages = True
 
 
 @contextlib.contextmanager
-def _c_stderr_captured():
+def _c_stderr_captured() -> Iterator[list[str]]:
     """Capture what C libraries (libpng, libjpeg) print on file descriptor 2 meanwhile.
 
     They report damage there ("libpng error: Not enough image data") besides failing; the

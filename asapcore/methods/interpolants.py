@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import ConstraintError
 from ..solve.constraints import DIRECTION_KINDS
 from .homography import _hom, _normaliser, correspondences, fit_homography
-from .transform import LatticeTransform, apply_homography, constraint_residuals, split_constraints
+from .transform import LatticeTransform, Transform, apply_homography, constraint_residuals, split_constraints
 
 __all__ = ["TPSMethod", "APAPMethod", "line_samples"]
 
@@ -132,7 +132,7 @@ class APAPMethod:
         A /= np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
         return A, np.concatenate(where), Ts, Td
 
-    def solve(self, pairs, points=()):
+    def solve(self, pairs, points=()) -> Transform:
         t0 = time.perf_counter()
         lines, pts = split_constraints([*pairs, *points])
         used = [c for c in lines if c.kind not in DIRECTION_KINDS]

@@ -124,7 +124,7 @@ class LatticeTransform(Transform):
     def _inverse(self, q, iterations: int = 8, tol: float = 1e-9):
         # start from the lattice's inverse, then damped Newton on fn(p) = q with a
         # finite-difference Jacobian (each step is kept only if it brings fn(p) nearer q)
-        return self._newton(self.grid_warp.inverse(q), q, iterations, tol)
+        return self._newton(self._lattice.inverse(q), q, iterations, tol)
 
     def _newton(self, p, q, iterations: int = 8, tol: float = 1e-9):
         p = np.array(p, dtype=float)

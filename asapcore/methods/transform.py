@@ -163,16 +163,17 @@ class GridTransform(Transform):
         kwargs.setdefault("conflicts", getattr(warp, "conflicts", {}))
         super().__init__(**kwargs)
         self.grid_warp = warp
+        self._warp: Warp = warp  # the same, typed as never None
 
     @property
     def vertices(self) -> np.ndarray:
-        return self.grid_warp.vertices
+        return self._warp.vertices
 
     def _forward(self, p):
-        return self.grid_warp(p)
+        return self._warp(p)
 
     def _inverse(self, p):
-        return self.grid_warp.inverse(p)
+        return self._warp.inverse(p)
 
 
 # --- homographies ---------------------------------------------------------------------------
