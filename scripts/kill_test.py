@@ -85,17 +85,19 @@ def drive(session_path: str, journal_path: str, edits: int, seed: int) -> int:
                                                Qt.KeyboardModifier.NoModifier))
 
     rng = random.Random(seed)
-    ids = [p.id for p in win.model.session.line_pairs]
-    reference = win.model.photos["reference"]
-    if reference is None:  # ready means both photos are loaded
-        print("no reference photo", flush=True)
+    reference, opened = win.model.photos["reference"], win.model.session
+    if reference is None or opened is None:  # ready means the session and both photos are loaded
+        print("no session or no reference photo", flush=True)
         return 1
+    ids = [p.id for p in opened.line_pairs]
     width, height = reference.width, reference.height
     journal = open(journal_path, "a", buffering=1)
     journal.write(f"0 {time.time():.6f} {fingerprint(win.model.session)}\n")
     print("ready", flush=True)
     for k in range(1, edits + 1):
-        pair = win.model.session.find(ids[k % len(ids)])
+        current = win.model.session
+        assert current is not None  # an edit replaces the session, it never closes it
+        pair = current.find(ids[k % len(ids)])
         end = pair.reference[k % 2]
         to = (min(max(end[0] + rng.uniform(-3, 3), 5), width - 5), min(max(end[1] + rng.uniform(-3, 3), 5), height - 5))
         send("press", end, left)

@@ -17,6 +17,7 @@ Local methods
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -63,7 +64,7 @@ class HomographyTransform:
 
 @dataclass(frozen=True)
 class TPSTransform:
-    rbf: object
+    rbf: Callable[[np.ndarray], np.ndarray]  # scipy's RBFInterpolator
 
     def __call__(self, points):
         return self.rbf(np.asarray(points, dtype=float).reshape(-1, 2))

@@ -48,6 +48,8 @@ __all__ = [
 MEMORY_CAP = 2 << 30
 #: a case running longer than this (s) is a hang
 HANG_S = 60.0
+#: a JSON value nested in lists (the nesting attacks)
+Nested = int | list["Nested"]
 DOCUMENTED = ("SessionError", "PhotoError", "ConstraintError", "ConstraintConflict", "UnstableSolve")
 DEMO = Path(__file__).resolve().parents[2] / "resources" / "demo"
 
@@ -215,7 +217,7 @@ def session_cases():
             data["method"]["cells"] = draw(st.sampled_from([301, 500, 1000, 10**6]))
         elif attack in ("nest_view", "nest_unknown"):
             depth = draw(st.integers(60, 1200))
-            nested = 0
+            nested: Nested = 0
             for _ in range(depth):
                 nested = [nested]
             data["view" if attack == "nest_view" else "unknown_key"] = nested

@@ -77,9 +77,14 @@ def _random_h(rng, w, h, strength):
     return homography(src, dst)
 
 
+def _point(p: np.ndarray) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
+
+
 def _line(a, b, H, kind, pid):
     a, b = np.asarray(a, float), np.asarray(b, float)
-    return LinePair((tuple(a), tuple(b)), tuple(map(tuple, apply_homography(H, [a, b]))), kind=kind, id=pid)
+    ra, rb = apply_homography(H, np.array([a, b]))
+    return LinePair((_point(a), _point(b)), (_point(ra), _point(rb)), kind=kind, id=pid)
 
 
 def _box_segments(rng, w, h):

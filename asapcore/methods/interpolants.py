@@ -100,7 +100,8 @@ class APAPMethod:
 
     def _rows(self, lines, pts):
         src, dst, _, _, _ = correspondences(lines, pts)
-        lsrc, ldst = [], []
+        line_src: list[np.ndarray] = []
+        line_dst: list[np.ndarray] = []
         for c in lines:
             if c.kind in DIRECTION_KINDS:
                 continue
@@ -111,10 +112,10 @@ class APAPMethod:
                 continue
             d = rb - ra
             n = np.array([-d[1], d[0]]) / math.hypot(*d)
-            lsrc.append(a * (1 - t) + b * t)
-            ldst.append(np.tile([n[0], n[1], -float(n @ ra)], (len(t), 1)))
-        lsrc = np.concatenate(lsrc) if lsrc else np.zeros((0, 2))
-        ldst = np.concatenate(ldst) if ldst else np.zeros((0, 3))
+            line_src.append(a * (1 - t) + b * t)
+            line_dst.append(np.tile([n[0], n[1], -float(n @ ra)], (len(t), 1)))
+        lsrc = np.concatenate(line_src) if line_src else np.zeros((0, 2))
+        ldst = np.concatenate(line_dst) if line_dst else np.zeros((0, 3))
         Ts = _normaliser(np.concatenate([src, lsrc]))
         Td = _normaliser(dst)
         ps, pd = _hom(src) @ Ts.T, _hom(dst) @ Td.T

@@ -166,11 +166,11 @@ class LatticeTransform(Transform):
         neighbours, the cells near a kink of the map) each pixel solved against ``fn`` itself to
         ``EXACT_PX``; ``info["exact_pixels"]``-style counts are in :attr:`last_exact_pixels`."""
         q = pixel_centres(r0, r1, width, scale).reshape(-1, 2)
-        p = self.grid_warp.inverse(q)
+        p = self._lattice.inverse(q)
         ok = np.flatnonzero(np.all(np.isfinite(p), axis=1))
         self.last_exact_pixels = 0
         if len(ok) and self._exact_cells.any():
-            cell, _, _ = self.grid_warp.grid.locate(p[ok])
+            cell, _, _ = self._lattice.grid.locate(p[ok])
             sel = ok[self._exact_cells[cell]]
             if len(sel):
                 p[sel] = self._solve_exactly(p[sel], q[sel])

@@ -108,7 +108,14 @@ class MeshSolver:
         """
         items = check_ids(constraints)
         n = self.n
-        c_rows, c_cols, c_vals, d_all, samples, t_blocks, owners, ids = [], [], [], [], [], [], [], []
+        c_rows: list[np.ndarray] = []
+        c_cols: list[np.ndarray] = []
+        c_vals: list[np.ndarray] = []
+        d_all: list[np.ndarray] = []
+        samples: list[np.ndarray] = []
+        t_blocks: list[tuple[np.ndarray, int]] = []
+        owners: list[int] = []
+        ids: list[object] = []
         m = s_off = 0
         for _k, c in enumerate(items):
             cc = compile_constraint(c, self.box, self.cell_size, self.samples_per_cell)

@@ -163,20 +163,22 @@ class MLSMethod:
         t0 = time.perf_counter()
         lines, pts = split_constraints([*pairs, *points])
         used = [c for c in lines if c.kind not in DIRECTION_KINDS]
-        args = {
+        # (LinePair gives every line outside the direction kinds a reference segment)
+        segments = [(c.moving, c.reference) for c in used if c.reference is not None]
+        given = {
             "p": [c.moving for c in pts], "q": [c.reference for c in pts],
-            "a": [c.moving[0] for c in used], "b": [c.moving[1] for c in used],
-            "c": [c.reference[0] for c in used], "d": [c.reference[1] for c in used],
+            "a": [m[0] for m, _ in segments], "b": [m[1] for m, _ in segments],
+            "c": [r[0] for _, r in segments], "d": [r[1] for _, r in segments],
         }
         for c in used:
             if np.hypot(*np.subtract(c.moving[1], c.moving[0])) < 1e-6:
                 raise ConstraintError(f"constraint {c.id}: the moving segment has zero length", (c.id,))
         if not pts and not used:
             raise ConstraintError("MLS needs at least one point or line pair")
-        args = {k: np.asarray(v, dtype=float).reshape(-1, 2) for k, v in args.items()}
+        args = {k: np.asarray(v, dtype=float).reshape(-1, 2) for k, v in given.items()}
 
         def fn(v):
-            return mls_map(v, self.kind, **args)
+            return mls_map(v, self.kind, p=args["p"], q=args["q"], a=args["a"], b=args["b"], c=args["c"], d=args["d"])
 
         name = f"mls-{self.kind}"
         ends = np.concatenate([args["a"], args["b"], _crossings(args["a"], args["b"])])
