@@ -57,8 +57,11 @@ def drive(session_path: str, journal_path: str, edits: int, seed: int) -> int:
     app = QApplication([])
     from app.qt.main_window import MainWindow
 
-    win = MainWindow(settings=QSettings(str(Path(journal_path).with_suffix(".ini")), QSettings.Format.IniFormat))
-    win.ask_unsaved = lambda: "discard"
+    class Unattended(MainWindow):
+        def ask_unsaved(self) -> str:
+            return "discard"  # nobody is there to answer
+
+    win = Unattended(settings=QSettings(str(Path(journal_path).with_suffix(".ini")), QSettings.Format.IniFormat))
     win.resize(1400, 800)
     win.show()
     assert win.open_session(session_path)
@@ -82,13 +85,19 @@ def drive(session_path: str, journal_path: str, edits: int, seed: int) -> int:
                                                Qt.KeyboardModifier.NoModifier))
 
     rng = random.Random(seed)
-    ids = [p.id for p in win.model.session.line_pairs]
-    width, height = win.model.photos["reference"].width, win.model.photos["reference"].height
+    reference, opened = win.model.photos["reference"], win.model.session
+    if reference is None or opened is None:  # ready means the session and both photos are loaded
+        print("no session or no reference photo", flush=True)
+        return 1
+    ids = [p.id for p in opened.line_pairs]
+    width, height = reference.width, reference.height
     journal = open(journal_path, "a", buffering=1)
     journal.write(f"0 {time.time():.6f} {fingerprint(win.model.session)}\n")
     print("ready", flush=True)
     for k in range(1, edits + 1):
-        pair = win.model.session.find(ids[k % len(ids)])
+        current = win.model.session
+        assert current is not None  # an edit replaces the session, it never closes it
+        pair = current.find(ids[k % len(ids)])
         end = pair.reference[k % 2]
         to = (min(max(end[0] + rng.uniform(-3, 3), 5), width - 5), min(max(end[1] + rng.uniform(-3, 3), 5), height - 5))
         send("press", end, left)
@@ -122,10 +131,12 @@ def one_run(k: int, args, scratch: Path) -> dict:
                OMP_NUM_THREADS="1")
     child = subprocess.Popen([sys.executable, __file__, "--drive", str(session), str(journal), str(args.edits),
                               str(args.seed + k)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    line = child.stdout.readline()
+    out, err = child.stdout, child.stderr
+    assert out is not None and err is not None  # both are pipes
+    line = out.readline()
     if line.strip() != "ready":
         child.kill()
-        return {"run": k, "ok": False, "why": f"child did not start: {line!r} {child.stderr.read()[-800:]}"}
+        return {"run": k, "ok": False, "why": f"child did not start: {line!r} {err.read()[-800:]}"}
     delay = random.Random(args.seed * 1000 + k).uniform(0.1, args.kill_within)
     time.sleep(delay)
     t_kill = time.time()

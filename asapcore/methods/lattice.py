@@ -124,7 +124,7 @@ class LatticeTransform(Transform):
     def _inverse(self, q, iterations: int = 8, tol: float = 1e-9):
         # start from the lattice's inverse, then damped Newton on fn(p) = q with a
         # finite-difference Jacobian (each step is kept only if it brings fn(p) nearer q)
-        return self._newton(self.grid_warp.inverse(q), q, iterations, tol)
+        return self._newton(self._lattice.inverse(q), q, iterations, tol)
 
     def _newton(self, p, q, iterations: int = 8, tol: float = 1e-9):
         p = np.array(p, dtype=float)
@@ -166,11 +166,11 @@ class LatticeTransform(Transform):
         neighbours, the cells near a kink of the map) each pixel solved against ``fn`` itself to
         ``EXACT_PX``; ``info["exact_pixels"]``-style counts are in :attr:`last_exact_pixels`."""
         q = pixel_centres(r0, r1, width, scale).reshape(-1, 2)
-        p = self.grid_warp.inverse(q)
+        p = self._lattice.inverse(q)
         ok = np.flatnonzero(np.all(np.isfinite(p), axis=1))
         self.last_exact_pixels = 0
         if len(ok) and self._exact_cells.any():
-            cell, _, _ = self.grid_warp.grid.locate(p[ok])
+            cell, _, _ = self._lattice.grid.locate(p[ok])
             sel = ok[self._exact_cells[cell]]
             if len(sel):
                 p[sel] = self._solve_exactly(p[sel], q[sel])
