@@ -13,20 +13,20 @@ from .solve.constraints import BORDER_CONDITIONS, LINE_KINDS, LinePair, PointPai
 from .solve.solver import Warper
 from .transforms.grid_warp import Warp
 
-# heavier (Pillow, tifffile): imported on first use
-_LAZY = {"methods": ".methods", "photo_io": ".io.photos", "render": ".rendering.render", "session": ".io.session"}
+# heavier (Pillow, tifffile): imported on first use, the modules and the names
+_LAZY = {"methods": ".methods", "photo_io": ".io.photos", "session": ".io.session"}
+_LAZY_NAMES = {"render": ".rendering.render", "Session": ".io.session"}
 
 
 def __getattr__(name):
-    # asapcore.render(...) works without importing photo and session code for every user
+    # asapcore.render(...) and `from asapcore import Session` work without importing photo and
+    # session code for every user
+    import importlib
+
     if name in _LAZY:
-        import importlib
-
         return importlib.import_module(_LAZY[name], __name__)
-    if name == "Session":  # `from asapcore import Session`, loaded on first use as its module
-        from .io.session import Session
-
-        return Session
+    if name in _LAZY_NAMES:
+        return getattr(importlib.import_module(_LAZY_NAMES[name], __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __version__ = "0.1.0"

@@ -1,4 +1,5 @@
 """The public API as the issues and README write it."""
+import types
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,9 @@ def test_render_is_callable_at_package_level_as_the_issue_writes_it():
     assert np.array_equal(out, ref) and np.array_equal(mask, ref_mask)
     assert np.array_equal(out[mask], image[mask])  # the identity warp reproduces the photo
     assert callable(asapcore.rendering.render.sample_map)
+    # the function itself, not a module made callable by swapping its class (issue 9)
+    assert asapcore.render is asapcore.rendering.render.render
+    assert type(asapcore.rendering.render) is types.ModuleType
 
 
 def test_session_api_on_the_demo():

@@ -45,7 +45,7 @@ def _defined(path: Path) -> dict[str, set[str]]:
         return []
 
     for node in tree.body:
-        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict) and targets(node) == ["_LAZY"]:
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict) and targets(node)[0].startswith("_LAZY"):
             # names a package's __getattr__ loads on first use
             out.update({k.value: set() for k in node.value.keys if isinstance(k, ast.Constant)})
         for name in targets(node):

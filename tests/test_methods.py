@@ -8,7 +8,7 @@ import pytest
 
 from asapcore import LinePair, PointPair, methods
 from asapcore.methods.transform import apply_homography
-from asapcore.rendering import render
+from asapcore.rendering.render import render
 
 SIZE = (400, 300)
 RNG_SEED = 7

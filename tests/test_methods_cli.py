@@ -10,7 +10,7 @@ import pytest
 from asapcore import cli, methods
 from asapcore.io import session
 from asapcore.io.photos import image_size, read_image
-from asapcore.rendering import render
+from asapcore.rendering.render import render
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -31,9 +31,7 @@ bilinearly (:mod:`asapcore.rendering.preview`).
 from __future__ import annotations
 
 import math
-import sys
 import time
-import types
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -405,13 +403,3 @@ def render(
     result = render_with_info(moving_image, warp, out_shape, quality, interpolation, scale, progress, cancel, tile)
     return result.image, result.mask
 
-
-class _CallableModule(types.ModuleType):
-    """The module, callable as :func:`render`: the public API is ``asapcore.render(image, warp, shape)``
-    while ``asapcore.rendering.render.sample_map`` and the rest stay where they are."""
-
-    def __call__(self, *args, **kwargs):
-        return render(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
