@@ -1,6 +1,10 @@
 """Helpers of the GUI tests: real mouse and key events on a view's viewport, waiting for solves."""
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -73,6 +77,14 @@ def open_new_session(qtbot, win, reference, moving, line_pairs=(), point_pairs=(
     return win.model.session
 
 
+def open_focused_session(qtbot, win, reference, moving, line_pairs=()):
+    """:func:`open_new_session`, then the window made active: key presses and shortcuts reach it."""
+    open_new_session(qtbot, win, reference, moving, line_pairs=line_pairs)
+    win.activateWindow()
+    qtbot.waitUntil(lambda: win.isActiveWindow(), timeout=SLOW_MS)
+    return win
+
+
 #: the longest any GUI wait may take (ms): a generous bound for a CI machine 2-3x slower than
 #: a developer's, shared with other jobs; a wait on a condition returns as soon as it holds, so a
 #: long bound costs nothing when things work
@@ -127,3 +139,16 @@ def wait_for_window(proc, data_dir: Path, timeout_s: float = 240.0) -> None:
         assert proc.poll() is None, f"the app quit by itself: {proc.communicate()[1]}"
         assert time.monotonic() < deadline, f"no window after {timeout_s:g} s"
         time.sleep(0.05)
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def crash_child(child_code: str, session_path, tmp_path: Path, app_data: Path) -> None:
+    """Run ``child_code`` (it opens ``session_path``, edits until its recovery file is written,
+    prints "written" and kills itself) in a fresh interpreter with its own app-data folder."""
+    env = dict(os.environ, REPHOTO_DATA_DIR=str(app_data), PYTHONPATH=str(ROOT), QT_QPA_PLATFORM="offscreen")
+    done = subprocess.run([sys.executable, "-c", child_code, str(session_path), str(tmp_path / "child.ini")],
+                          capture_output=True, text=True, timeout=180, env=env, cwd=str(ROOT))
+    assert done.returncode == -signal.SIGKILL, done.stderr[-2000:]
+    assert "written" in done.stdout

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -14,7 +13,7 @@ from pathlib import Path
 
 import pytest
 from conftest import moving_point
-from gui_helpers import SLOW_MS, drag, key, line, mouse, wait_for_state
+from gui_helpers import SLOW_MS, crash_child, drag, key, line, mouse, wait_for_state
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
@@ -25,7 +24,6 @@ from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
 
-ROOT = Path(__file__).resolve().parents[2]
 CTRL = Qt.KeyboardModifier.ControlModifier
 
 
@@ -160,14 +158,6 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def crash_child(session_path, tmp_path, app_data):
-    env = dict(os.environ, REPHOTO_DATA_DIR=str(app_data), PYTHONPATH=str(ROOT), QT_QPA_PLATFORM="offscreen")
-    done = subprocess.run([sys.executable, "-c", CHILD, str(session_path), str(tmp_path / "child.ini")],
-                          capture_output=True, text=True, timeout=180, env=env, cwd=str(ROOT))
-    assert done.returncode == -signal.SIGKILL, done.stderr[-2000:]
-    assert "written" in done.stdout
-
-
 def answer_dialog(qtbot, button_name: str, seen: list):
     """Click ``button_name`` of the restore dialog as soon as it shows (it runs its own loop)."""
     deadline = time.monotonic() + SLOW_MS / 1000  # never left polling into a later test
@@ -187,7 +177,7 @@ def answer_dialog(qtbot, button_name: str, seen: list):
 
 def test_after_a_crash_the_work_is_offered_and_restored(qtbot, window, saved_session, tmp_path, app_data):
     before = sha(saved_session)
-    crash_child(saved_session, tmp_path, app_data)
+    crash_child(CHILD, saved_session, tmp_path, app_data)
     assert sha(saved_session) == before  # the crash wrote nothing over the session
     orphans = window.autosave.store.orphans()
     assert len(orphans) == 1 and orphans[0].edits == 1
@@ -207,7 +197,7 @@ def test_after_a_crash_the_work_is_offered_and_restored(qtbot, window, saved_ses
 
 
 def test_discard_button_forgets_the_crashed_work(qtbot, window, saved_session, tmp_path, app_data):
-    crash_child(saved_session, tmp_path, app_data)
+    crash_child(CHILD, saved_session, tmp_path, app_data)
     orphan = window.autosave.store.orphans()[0]
     seen = []
     answer_dialog(qtbot, "discard_button", seen)
@@ -270,7 +260,7 @@ def test_the_app_start_offers_the_crashed_work(qtbot, qapp, saved_session, tmp_p
     (answered through its Restore button), then closing it asks about the unsaved work."""
     from app.qt import gui
 
-    crash_child(saved_session, tmp_path, app_data)
+    crash_child(CHILD, saved_session, tmp_path, app_data)
     monkeypatch.setattr(sys, "excepthook", sys.excepthook)
     monkeypatch.setattr(signal, "signal", lambda *a: None)  # keep pytest's Ctrl+C
     seen, state = [], {}

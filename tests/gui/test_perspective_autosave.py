@@ -5,16 +5,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import signal
-import subprocess
-import sys
 import textwrap
 from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import pytest
+from gui_helpers import crash_child
 from PySide6.QtCore import QPoint, Qt, QTimer
 from PySide6.QtTest import QTest
 from PySide6.QtWidgets import QApplication, QMessageBox, QPushButton
@@ -27,7 +24,6 @@ from asapcore.perspective.keystone import facade, keystone
 
 pytestmark = pytest.mark.gui
 
-ROOT = Path(__file__).resolve().parents[2]
 LEFT = Qt.MouseButton.LeftButton
 CTRL = Qt.KeyboardModifier.ControlModifier
 W, H = 640, 480
@@ -180,14 +176,6 @@ CHILD = textwrap.dedent("""
 """)
 
 
-def crash_child(session_path, tmp_path, app_data):
-    env = dict(os.environ, REPHOTO_DATA_DIR=str(app_data), PYTHONPATH=str(ROOT), QT_QPA_PLATFORM="offscreen")
-    done = subprocess.run([sys.executable, "-c", CHILD, str(session_path), str(tmp_path / "child.ini")],
-                          capture_output=True, text=True, timeout=180, env=env, cwd=str(ROOT))
-    assert done.returncode == -signal.SIGKILL, done.stderr[-2000:]
-    assert "written" in done.stdout
-
-
 def answer_dialog(button_name: str, seen: list):
     """Click ``button_name`` of the restore dialog as soon as it shows (it runs its own loop)."""
 
@@ -205,7 +193,7 @@ def answer_dialog(button_name: str, seen: list):
 def test_after_a_crash_the_perspective_work_is_offered_and_restored(qtbot, window, saved_session, tmp_path,
                                                                      app_data):
     before, photo_before = sha(saved_session), sha(saved_session.parent / "leaning.png")
-    crash_child(saved_session, tmp_path, app_data)
+    crash_child(CHILD, saved_session, tmp_path, app_data)
     assert sha(saved_session) == before  # the crash wrote nothing over the session or the photo
     assert sha(saved_session.parent / "leaning.png") == photo_before
     orphans = window.autosave.store.orphans()
@@ -235,7 +223,7 @@ def test_after_a_crash_the_perspective_work_is_offered_and_restored(qtbot, windo
 
 
 def test_discard_button_forgets_the_crashed_perspective_work(qtbot, window, saved_session, tmp_path, app_data):
-    crash_child(saved_session, tmp_path, app_data)
+    crash_child(CHILD, saved_session, tmp_path, app_data)
     orphan = window.autosave.store.orphans()[0]
     seen = []
     answer_dialog("discard_button", seen)
