@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import SLOW_MS, drag, line, mouse, open_new_session, repainted, wait_for_state, wheel
+from gui_helpers import SLOW_MS, drag, line, mouse, open_focused_session, repainted, wait_for_state, wheel
 from journey_helpers import (
     menu_action,
     on_next_modal,
@@ -35,10 +35,7 @@ def _pairs():
 
 @pytest.fixture
 def aligned(qtbot, window, photos):
-    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
-    window.activateWindow()
-    qtbot.waitUntil(lambda: window.isActiveWindow(), timeout=SLOW_MS)
-    return window
+    return open_focused_session(qtbot, window, *photos, line_pairs=_pairs())
 
 
 def _export_through_dialog(qtbot, win, trigger, out):

@@ -6,7 +6,7 @@ import io
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import SLOW_MS, drag, line, mouse, open_new_session, repainted, to_viewport
+from gui_helpers import SLOW_MS, drag, line, mouse, open_focused_session, repainted, to_viewport
 from journey_helpers import dialog_ok, menu_action, on_next_modal, screen_pixels
 from PySide6.QtCore import QPoint, QPointF, Qt
 from PySide6.QtGui import QCursor
@@ -57,10 +57,7 @@ def test_the_line_kind_does_not_carry_into_the_next_session(qtbot, window, photo
 
 @pytest.fixture
 def aligned(qtbot, window, photos):
-    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
-    window.activateWindow()
-    qtbot.waitUntil(lambda: window.isActiveWindow(), timeout=SLOW_MS)
-    return window
+    return open_focused_session(qtbot, window, *photos, line_pairs=_pairs())
 
 
 def _hover(view):
