@@ -168,16 +168,15 @@ class ExportDialog(QDialog):
         buttons.rejected.connect(self.reject)
         form.addRow(buttons)
         self.format.currentTextChanged.connect(self._on_format)
-        suffix = os.path.splitext(default_path)[1].lower()
-        for name, ext in FORMATS.items():
-            if suffix in (ext, ".jpeg" if ext == ".jpg" else ext, ".tiff" if ext == ".tif" else ext):
-                self.format.setCurrentText(name)
+        label = _fd.export_label(default_path)  # every ending of the core's list (.jpeg, .tiff too)
+        if label in FORMATS:
+            self.format.setCurrentText(label)
         self._on_format(self.format.currentText())
         self.resize(560, self.sizeHint().height())
 
     def _on_format(self, name: str) -> None:
         self.quality.setEnabled(name == "JPEG")
-        self.transparent.setEnabled(name != "JPEG")
+        self.transparent.setEnabled(_fd.export_holds_alpha(name))
         base, _ = os.path.splitext(self.path.text())
         if base:
             self.path.setText(base + FORMATS[name])

@@ -10,7 +10,8 @@ from PySide6.QtWidgets import QFileDialog, QWidget
 
 from asapcore.io import formats as _formats
 
-__all__ = ["get_path", "make_dialog", "PHOTO_FILTER", "PHOTO_SUFFIXES", "IMAGE_FILTER", "EXPORT_FORMATS", "export_filter"]
+__all__ = ["get_path", "make_dialog", "PHOTO_FILTER", "PHOTO_SUFFIXES", "IMAGE_FILTER", "EXPORT_FORMATS", "export_filter",
+           "export_label", "export_holds_alpha"]
 
 # Every list of endings below is read from asapcore.io.formats (the readers' and writers' own list)
 #: endings of the photos that can be opened
@@ -21,6 +22,17 @@ PHOTO_FILTER = _formats.name_filter("read") + ";;All files (*)"
 IMAGE_FILTER = _formats.name_filter("write")
 #: the export dialog's formats, in its order: label -> the ending it proposes
 EXPORT_FORMATS: dict[str, str] = {f.label: f.suffixes[0] for f in _formats.WRITE_FORMATS}
+
+
+def export_label(path: str) -> str | None:
+    """The export format a file name's ending asks for, by its label ("JPEG" for ``x.jpeg``), or None."""
+    name = _formats.write_format(path)
+    return next((f.label for f in _formats.WRITE_FORMATS if f.name == name), None)
+
+
+def export_holds_alpha(label: str) -> bool:
+    """Whether the export format ``label`` can store a transparency channel."""
+    return _formats.holds_alpha(next(f.name for f in _formats.WRITE_FORMATS if f.label == label))
 
 
 def export_filter(label: str) -> str:

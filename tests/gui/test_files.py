@@ -266,6 +266,19 @@ def test_export_dialog_choices(qtbot, tmp_path):
     assert comp.choice().what == "difference"
 
 
+@pytest.mark.parametrize("name, label, alpha", [("a.jpeg", "JPEG", False), ("a.JPG", "JPEG", False),
+                                                ("a.tiff", "TIFF", True), ("a.png", "PNG", True)])
+def test_the_export_dialog_knows_every_ending_of_the_cores_format_list(qtbot, tmp_path, name, label, alpha):
+    """The proposed file's ending picks its format by the core's list (asapcore.io.formats), and the
+    transparency box is offered exactly where the format holds an alpha channel."""
+    from app.qt.dialogs import ExportDialog
+
+    dlg = ExportDialog(str(tmp_path / name), composite=False)
+    qtbot.addWidget(dlg)
+    assert dlg.format.currentText() == label
+    assert dlg.transparent.isEnabled() is alpha
+
+
 def test_an_unexpected_error_saves_the_work_and_says_so(qtbot, window, photos, tmp_path, monkeypatch):
     import sys
 
