@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from asapcore import Grid, LinePair, Warper, cli
-from asapcore.evaluation import cases, data, lines, methods, scene, softsolve
+from asapcore.evaluation import cases, data, lines, methods, scene
+from asapcore.methods import softsolve
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 needs_data = pytest.mark.skipif(not (DATA / "hpatches_v_dogman").is_dir(), reason="shared data folder absent")

@@ -3,14 +3,14 @@
 ``solve(name, image_size, pairs, points=(), **params)`` returns a transform: callable on
 (n, 2) moving-photo points, giving reference-frame points.  Names the method registry
 (``asapcore.methods``) offers are taken from it; the rest are the evaluation's own
-implementations (:mod:`.softsolve`), so switching a method to the registry is the single
+implementations (:mod:`asapcore.methods.softsolve`), so switching a method to the registry is the single
 ``_registry()`` lookup below.
 
 Local methods
 -------------
 ``homography``   least-squares global homography of the line endpoints and points.
 ``aaap``/``asap`` the engine's Warper, exact or with ``precision`` (soft rows, px); the
-                 evaluation's own solve (:mod:`.softsolve`, equal to 1e-10 px) if the engine lacks it.
+                 evaluation's own solve (:mod:`asapcore.methods.softsolve`, equal to 1e-10 px) if the engine lacks it.
 ``aaap-h``       AAAP as the deviation from the best-fit homography, exact or soft.
 ``tps``          thin-plate spline through the endpoints, the line samples and the points.
 ``auto``         per-session choice among candidates by leave-one-line-out (:func:`loo_choice`).
@@ -22,9 +22,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..mesh.grid import Grid
+from ..methods.softsolve import GridModel, fit_homography, homography_points
 from ..solve.solver import Warper
 from .data import apply_homography
-from .softsolve import GridModel, fit_homography, homography_points
 
 __all__ = ["solve", "local_names", "HomographyTransform", "loo_choice", "DEFAULT_GRID"]
 

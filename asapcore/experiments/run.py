@@ -173,7 +173,7 @@ def fig5(out: Path, quick=False):
             except RephotoError:
                 # the linearly sampled lines cross inside one cell and contradict each other
                 # there; the exact solve refuses them, so solve them softly (0.5 px)
-                from ..evaluation.softsolve import GridModel
+                from ..methods.softsolve import GridModel
 
                 model = GridModel(grid, 1.0, 1e-3)
                 C, d, _ = model.rows(pairs)
