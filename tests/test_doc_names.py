@@ -45,9 +45,9 @@ def _defined(path: Path) -> dict[str, set[str]]:
         return []
 
     for node in tree.body:
-        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict) and targets(node)[0].startswith("_LAZY"):
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict) and any(t.startswith("_LAZY") for t in targets(node)):
             # names a package's __getattr__ loads on first use
-            out.update({k.value: set() for k in node.value.keys if isinstance(k, ast.Constant)})
+            out.update({k.value: set() for k in node.value.keys if isinstance(k, ast.Constant) and isinstance(k.value, str)})
         for name in targets(node):
             out.setdefault(name, set())
         if isinstance(node, ast.ClassDef):
