@@ -3,14 +3,14 @@
 ``solve(name, image_size, pairs, points=(), **params)`` returns a transform: callable on
 (n, 2) moving-photo points, giving reference-frame points.  Names the method registry
 (``asapcore.methods``) offers are taken from it; the rest are the evaluation's own
-implementations (:mod:`asapcore.methods.softsolve`), so switching a method to the registry is the single
-``_registry()`` lookup below.
+implementations (on :mod:`asapcore.methods.softsolve`), used where the registry's method does
+not take a parameter the evaluation passes.
 
 Local methods
 -------------
 ``homography``   least-squares global homography of the line endpoints and points.
-``aaap``/``asap`` the engine's Warper, exact or with ``precision`` (soft rows, px); the
-                 evaluation's own solve (:mod:`asapcore.methods.softsolve`, equal to 1e-10 px) if the engine lacks it.
+``aaap``/``asap`` the engine's Warper, exact or with ``precision`` (soft rows, px); with ``own_solver``
+                 the evaluation's own solve (:mod:`asapcore.methods.softsolve`, equal to 1e-10 px).
 ``aaap-h``       AAAP as the deviation from the best-fit homography, exact or soft.
 ``tps``          thin-plate spline through the endpoints, the line samples and the points.
 ``auto``         per-session choice among candidates by leave-one-line-out (:func:`loo_choice`).
@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .. import methods as registry
 from ..mesh.grid import Grid
 from ..methods.softsolve import GridModel, fit_homography, homography_points
 from ..solve.solver import Warper
@@ -32,18 +33,6 @@ __all__ = ["solve", "local_names", "HomographyTransform", "loo_choice", "DEFAULT
 DEFAULT_GRID = {"cells": 60, "samples_per_cell": 1.0}
 PRESET_BETA = {"aaap": 1e-3, "asap": 3.0, "aaap-h": 1e-3}
 _CACHE: dict = {}
-USE_REGISTRY = True
-
-
-def _registry():
-    """The method registry if it is installed (branch ``methods``), else None."""
-    if not USE_REGISTRY:
-        return None
-    try:
-        from .. import methods as registry  # noqa: PLC0415
-    except ImportError:
-        return None
-    return registry if hasattr(registry, "solve") and hasattr(registry, "names") else None
 
 
 def local_names() -> tuple[str, ...]:
@@ -99,12 +88,6 @@ def registry_prepared(reg, name, image_size, params):
     return _CACHE[key]
 
 
-def _engine_has_precision(warper) -> bool:
-    import inspect
-
-    return "precision" in inspect.signature(warper.solve).parameters
-
-
 def clear_cache() -> None:
     _CACHE.clear()
 
@@ -130,11 +113,10 @@ def solve(name: str, image_size, pairs, points=(), **params):
     Common parameters: ``beta``, ``cells``, ``samples_per_cell``, ``kind`` (override the
     line kind: ``"flexible"`` or ``"linear"``), ``precision`` (px; 0 or None = exact).
     """
-    reg = _registry()
-    if reg is not None and name in reg.names():  # "auto" too: the registry's, as the app runs it
+    if name in registry.names():  # "auto" too: the registry's, as the app runs it
         rparams = {k: v for k, v in params.items() if k not in ("kind", "own_solver")}
         try:
-            return registry_prepared(reg, name, image_size, rparams).solve(
+            return registry_prepared(registry, name, image_size, rparams).solve(
                 _with_kind(pairs, params.get("kind")), list(points))
         except TypeError:
             if name not in local_names():  # a parameter the registry's method lacks (e.g. precision)
@@ -159,12 +141,8 @@ def solve(name: str, image_size, pairs, points=(), **params):
     if name in ("aaap", "asap", "aaap-h"):
         beta = float(params.get("beta", PRESET_BETA[name]))
         if name != "aaap-h" and not params.get("own_solver"):
-            warper = _warper(image_size, beta, cells, spc)
-            if sigma > 0 and not _engine_has_precision(warper):
-                pass  # an engine without soft rows: the evaluation's own solve below
-            else:
-                kw = {"precision": sigma} if sigma > 0 else {}
-                return warper.solve(list(pairs) + list(points), **kw)
+            kw = {"precision": sigma} if sigma > 0 else {}
+            return _warper(image_size, beta, cells, spc).solve(list(pairs) + list(points), **kw)
         model = _model(image_size, beta, cells, spc)
         C, d, _ = model.rows(pairs, points)
         prep = model.prepare(C)

@@ -69,10 +69,7 @@ def configs(with_registry: bool = True) -> list[Config]:
 
 def registry_configs() -> list[Config]:
     """The registry's methods the evaluation has no version of (MLS, triangle ASAP, APAP)."""
-    reg = M._registry()
-    if reg is None:
-        return []
-    names = set(reg.names())
+    names = set(M.registry.names())
     return [Config(n, n) for n in REGISTRY_EXTRA if n in names]
 
 
@@ -130,11 +127,10 @@ def run_case(case: Case, cfgs, line_counts=LINE_COUNTS, noises=NOISES, draws=NOI
 
 def _warm(cfg: Config, size, params) -> None:
     """Build the grid's factorisation outside the timed solve (the app does it once per photo)."""
-    reg = M._registry()
-    if reg is not None and cfg.method in reg.names():
+    if cfg.method in M.registry.names():
         rparams = {k: v for k, v in params.items() if k not in ("kind", "own_solver")}
         try:
-            M.registry_prepared(reg, cfg.method, size, rparams)
+            M.registry_prepared(M.registry, cfg.method, size, rparams)
         except (TypeError, ValueError):
             pass
         return

@@ -315,9 +315,7 @@ def fig7(out: Path, quick=False):
     src1, dst2 = src1[ok], pix2[ok]
     cfgs = [("homography", {}), ("aaap", {}), ("aaap", {"kind": "linear"}), ("asap", {}), ("tps", {}),
             ("aaap-h", {"precision": 1.0}), ("aaap", {"precision": 1.0}), ("auto", {})]
-    reg = M._registry()
-    if reg is not None:
-        cfgs += [(n, {}) for n in REGISTRY_EXTRA if n in reg.names()]
+    cfgs += [(n, {}) for n in REGISTRY_EXTRA if n in M.registry.names()]
     h, w = truth.shape[:2]
     panels = [_label(first.copy(), "first view (moving)"), _label(truth.copy(), "second view (truth)")]
     for _k, (p, q) in enumerate(edges):
