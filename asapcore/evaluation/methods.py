@@ -1,78 +1,32 @@
-"""The methods the evaluation runs, behind the registry's call shape.
+"""The methods the evaluation runs: those of the method registry (:mod:`asapcore.methods`).
 
-``solve(name, image_size, pairs, points=(), **params)`` returns a transform: callable on
-(n, 2) moving-photo points, giving reference-frame points.  Names the method registry
-(``asapcore.methods``) offers are taken from it; the rest are the evaluation's own
-implementations (on :mod:`asapcore.methods.softsolve`), used where the registry's method does
-not take a parameter the evaluation passes.
-
-Local methods
--------------
-``homography``   least-squares global homography of the line endpoints and points.
-``aaap``/``asap`` the engine's Warper, exact or with ``precision`` (soft rows, px); with ``own_solver``
-                 the evaluation's own solve (:mod:`asapcore.methods.softsolve`, equal to 1e-10 px).
-``aaap-h``       AAAP as the deviation from the best-fit homography, exact or soft.
-``tps``          thin-plate spline through the endpoints, the line samples and the points.
-``auto``         per-session choice among candidates by leave-one-line-out (:func:`loo_choice`).
+``solve(name, image_size, pairs, points=(), **params)`` is the registry's solve, with the
+method prepared once per photo size and setting (:func:`registry_prepared`) so that no
+factorisation is counted as solve time, and one parameter of the evaluation's own: ``kind``
+overrides the line kind of every pair (``"flexible"`` or ``"linear"``, the sweep's rows).
+:func:`loo_choice` is ``auto``'s leave-one-line-out choice with every candidate's score.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-
-import numpy as np
+from dataclasses import replace
 
 from .. import methods as registry
 from ..mesh.grid import Grid
-from ..methods.softsolve import GridModel, fit_homography, homography_points
-from ..solve.solver import Warper
-from .data import apply_homography
+from ..methods import auto as _auto
+from ..methods.softsolve import GridModel
 
-__all__ = ["solve", "local_names", "HomographyTransform", "loo_choice", "DEFAULT_GRID"]
+__all__ = ["solve", "registry_prepared", "loo_choice", "clear_cache", "DEFAULT_GRID"]
 
 #: the product's grid and AAAP energy (the issue's measurements used the same)
 DEFAULT_GRID = {"cells": 60, "samples_per_cell": 1.0}
-PRESET_BETA = {"aaap": 1e-3, "asap": 3.0, "aaap-h": 1e-3}
 _CACHE: dict = {}
-
-
-def local_names() -> tuple[str, ...]:
-    return ("homography", "aaap", "asap", "aaap-h", "tps", "auto")
-
-
-@dataclass(frozen=True)
-class HomographyTransform:
-    H: np.ndarray
-
-    def __call__(self, points):
-        return apply_homography(self.H, points)
-
-    def inverse(self, points):
-        return apply_homography(np.linalg.inv(self.H), points)
-
-
-@dataclass(frozen=True)
-class TPSTransform:
-    rbf: object
-
-    def __call__(self, points):
-        return self.rbf(np.asarray(points, dtype=float).reshape(-1, 2))
-
-
-def _grid(image_size, cells):
-    return Grid.for_image(int(image_size[0]), int(image_size[1]), cells=int(cells))
 
 
 def _model(image_size, beta, cells, samples_per_cell) -> GridModel:
     key = ("model", tuple(image_size), beta, cells, samples_per_cell)
     if key not in _CACHE:
-        _CACHE[key] = GridModel(_grid(image_size, cells), 1.0, beta, samples_per_cell)
-    return _CACHE[key]
-
-
-def _warper(image_size, beta, cells, samples_per_cell) -> Warper:
-    key = ("warper", tuple(image_size), beta, cells, samples_per_cell)
-    if key not in _CACHE:
-        _CACHE[key] = Warper(_grid(image_size, cells), 1.0, beta, samples_per_cell=samples_per_cell)
+        grid = Grid.for_image(int(image_size[0]), int(image_size[1]), cells=int(cells))
+        _CACHE[key] = GridModel(grid, 1.0, beta, samples_per_cell)
     return _CACHE[key]
 
 
@@ -92,70 +46,19 @@ def clear_cache() -> None:
     _CACHE.clear()
 
 
-def _with_kind(pairs, kind):
-    return [replace(p, kind=kind) for p in pairs] if kind else list(pairs)
-
-
-def _line_samples(pairs, spacing: float):
-    src, dst = [], []
-    for p in pairs:
-        (a, b), (ra, rb) = np.asarray(p.moving), np.asarray(p.reference)
-        k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing)))
-        t = np.linspace(0, 1, k + 1)[:, None]
-        src.append(a * (1 - t) + b * t)
-        dst.append(ra * (1 - t) + rb * t)
-    return src, dst
-
-
 def solve(name: str, image_size, pairs, points=(), **params):
-    """Solve ``name`` on the constraints; see the module docstring for the local methods.
+    """Solve the registry's method ``name`` on the constraints (``kind``: override the pairs' kind).
 
-    Common parameters: ``beta``, ``cells``, ``samples_per_cell``, ``kind`` (override the
-    line kind: ``"flexible"`` or ``"linear"``), ``precision`` (px; 0 or None = exact).
+    Raises
+    ------
+    KeyError : ``name`` is not a method of the registry.
     """
-    if name in registry.names():  # "auto" too: the registry's, as the app runs it
-        rparams = {k: v for k, v in params.items() if k not in ("kind", "own_solver")}
-        try:
-            return registry_prepared(registry, name, image_size, rparams).solve(
-                _with_kind(pairs, params.get("kind")), list(points))
-        except TypeError:
-            if name not in local_names():  # a parameter the registry's method lacks (e.g. precision)
-                raise
-    pairs = _with_kind(pairs, params.get("kind"))
-    cells = params.get("cells", DEFAULT_GRID["cells"])
-    spc = params.get("samples_per_cell", DEFAULT_GRID["samples_per_cell"])
-    sigma = float(params.get("precision") or 0.0)
-    if name == "homography":
-        return HomographyTransform(fit_homography(*homography_points(pairs, points)))
-    if name == "tps":
-        from scipy.interpolate import RBFInterpolator
+    if name not in registry.names():
+        raise KeyError(f"unknown method {name!r}")
+    kind = params.pop("kind", None)
+    pairs = [replace(p, kind=kind) for p in pairs] if kind else list(pairs)
+    return registry_prepared(registry, name, image_size, params).solve(pairs, list(points))
 
-        spacing = max(image_size) / cells / spc
-        src, dst = _line_samples(pairs, spacing)
-        src = np.concatenate(src + [np.array([p.moving for p in points]).reshape(-1, 2)])
-        dst = np.concatenate(dst + [np.array([p.reference for p in points]).reshape(-1, 2)])
-        src, idx = np.unique(np.round(src, 9), axis=0, return_index=True)
-        dst = dst[idx]
-        smoothing = params.get("smoothing", 0.0)
-        return TPSTransform(RBFInterpolator(src, dst, kernel="thin_plate_spline", smoothing=smoothing))
-    if name in ("aaap", "asap", "aaap-h"):
-        beta = float(params.get("beta", PRESET_BETA[name]))
-        if name != "aaap-h" and not params.get("own_solver"):
-            kw = {"precision": sigma} if sigma > 0 else {}
-            return _warper(image_size, beta, cells, spc).solve(list(pairs) + list(points), **kw)
-        model = _model(image_size, beta, cells, spc)
-        C, d, _ = model.rows(pairs, points)
-        prep = model.prepare(C)
-        H = fit_homography(*homography_points(pairs, points)) if name == "aaap-h" else None
-        return prep.warp(prep.solve(d, sigma, H))
-    if name == "auto":
-        choice, _ = loo_choice(image_size, pairs, points, params.get("candidates", AUTO_CANDIDATES))
-        sub = dict(choice[1])
-        return solve(choice[0], image_size, pairs, points, **sub)
-    raise KeyError(f"unknown method {name!r}")
-
-
-from ..methods import auto as _auto  # noqa: E402  (the registry's auto; one implementation)
 
 #: what ``auto`` chooses between, simplest first: (method, params); see :mod:`asapcore.methods.auto`
 AUTO_CANDIDATES = _auto.CANDIDATES

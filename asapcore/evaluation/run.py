@@ -126,19 +126,12 @@ def run_case(case: Case, cfgs, line_counts=LINE_COUNTS, noises=NOISES, draws=NOI
 
 
 def _warm(cfg: Config, size, params) -> None:
-    """Build the grid's factorisation outside the timed solve (the app does it once per photo)."""
-    if cfg.method in M.registry.names():
-        rparams = {k: v for k, v in params.items() if k not in ("kind", "own_solver")}
-        try:
-            M.registry_prepared(M.registry, cfg.method, size, rparams)
-        except (TypeError, ValueError):
-            pass
-        return
-    if cfg.method in ("aaap", "asap", "aaap-h", "auto"):
-        beta = params.get("beta", M.PRESET_BETA.get(cfg.method, 1e-3))
-        M._model(size, beta, 60, 1.0)
-        if cfg.method != "aaap-h":
-            M._warper(size, beta, 60, 1.0)
+    """Build the method's factorisation outside the timed solve (the app does it once per photo)."""
+    rparams = {k: v for k, v in params.items() if k != "kind"}
+    try:
+        M.registry_prepared(M.registry, cfg.method, size, rparams)
+    except (TypeError, ValueError, KeyError):
+        pass  # the timed solve reports it
 
 
 # --- tables ---------------------------------------------------------------------------------

@@ -324,9 +324,11 @@ def fig7(out: Path, quick=False):
     M.clear_cache()
     for name, params in cfgs:
         label = name + "".join(f" {k}={v}" for k, v in params.items())
-        for beta in (1e-3, 3.0):  # the grid's factorisation is built once per photo in the app
-            M._warper((w, h), beta, 60, 1.0)
-            M._model((w, h), beta, 60, 1.0)
+        # the method is prepared (its factorisation built) once per photo in the app: not timed
+        try:
+            M.registry_prepared(M.registry, name, (w, h), {k: v for k, v in params.items() if k != "kind"})
+        except (TypeError, ValueError):
+            pass  # the timed solve reports it
         t0 = time.perf_counter()
         try:
             tr = M.solve(name, (w, h), pairs, **params)
