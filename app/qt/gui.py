@@ -177,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.screenshot:
         from .scripted import screenshot_run
 
+        assert size is not None  # parsed above for every screenshot run
         return screenshot_run(app, args.session, args.screenshot, size, args.timeout, args.overwrite)
 
     from PySide6.QtCore import QTimer

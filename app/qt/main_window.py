@@ -75,6 +75,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
     """
 
     resultShown = Signal(object)
+    interrupted = False  #: closed by Ctrl+C in the terminal (``rephoto gui`` then exits with 130)
 
     def __init__(self, settings: QSettings | None = None, preview_pixels: int = PREVIEW_PIXELS, parent=None):
         super().__init__(parent)

@@ -31,6 +31,8 @@ class PerspectiveFiles(WindowPart):
     """Part of :class:`app.qt.perspective_window.PerspectiveWindow` (a mixin)."""
 
     state: PerspectiveState
+    path: str | None  #: the session file, None until saved
+    saved_state: PerspectiveState | None  #: the state last written there (None: never saved)
 
     # =================================================================== files
     def show_error(self, title: str, text: str) -> None:

@@ -18,6 +18,8 @@ from PySide6.QtCore import QSettings, Qt, Signal
 from PySide6.QtGui import QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import QListWidgetItem, QMainWindow, QMenu, QToolBar
 
+from asapcore.io.photos import Photo
+
 from .. import gcguard
 from ..model import core, edits
 from ..model.live import LiveSolve
@@ -115,9 +117,9 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         self.saved_state = self.state if path else None
         self.selected = None
         self.result = None
-        self.photo = None
-        self.photo_size = None
-        self.display = None
+        self.photo: Photo | None = None
+        self.photo_size: tuple[int, int] | None = None
+        self.display: np.ndarray | None = None
         self.errors_shown: list[tuple[str, str]] = []
         self.exported: list[str] = []
         self.method = "homography" if session.view.get("perspective_method") == "homography" else "grid"
@@ -344,12 +346,13 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
 
     # =================================================================== solving
     def request_solve(self) -> int | None:
-        if self.photo_size is None:
+        size = self.photo_size
+        if size is None:
             return None
         s = self.state.session
         m = s.method
         return self.live.submit(lambda rid, gen: PerspectiveRequest(
-            rid, self.photo_size, tuple(s.enabled_pairs()), m.alpha, m.beta, m.cells, m.border,
+            rid, size, tuple(s.enabled_pairs()), m.alpha, m.beta, m.cells, m.border,
             m.samples_per_cell, s.framing, self.method, self.preview, self.preview_factor,
             compare=self.canvas.compare))
 
@@ -371,6 +374,7 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         self._shown_id = result.request_id
         self.canvas.set_result(result.image, None if result.compare is None else result.compare.image)
         c = result.crop
+        assert self.photo_size is not None  # a result answers a request, made only once the photo is read
         w, h = self.photo_size
         kept = 100.0 * c.area / (w * h) if c is not None else 0.0
         how = "homography" if self.method == "homography" else self.state.session.method.name.upper()

@@ -11,6 +11,7 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 
 __all__ = ["screenshot_run", "save_window_picture"]
 
@@ -42,8 +43,16 @@ def save_window_picture(window, path: str, overwrite: bool, protected=()) -> Non
     if not image.save(buf, fmt):
         raise OSError(f"the picture could not be encoded as {fmt}")
     buf.close()
-    payload = bytes(data)
+    payload = data.data()
     atomic_write(out, lambda f: f.write(payload))
+
+
+@dataclass
+class _Outcome:
+    """How the run ends: the exit status once decided (None while running) and why."""
+
+    code: int | None = None
+    why: str = ""
 
 
 def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int], timeout_s: float,
@@ -56,18 +65,20 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
     scratch = tempfile.TemporaryDirectory(prefix="rephoto-shot-")
     settings = QSettings(os.path.join(scratch.name, "settings.ini"), QSettings.Format.IniFormat)
     window = MainWindow(settings=settings)
-    state = {"code": None, "why": ""}
+    state = _Outcome()
     protected = [p for p in (session_path,) if p]
 
-    def finish(code: int, why: str = "") -> None:
-        if state["code"] is not None:
-            return
-        state["code"], state["why"] = code, why
+    def finish(code: int, why: str = "") -> int:
+        """End the run with ``code`` (the first call decides); the exit status."""
+        if state.code is not None:
+            return state.code
+        state.code, state.why = code, why
         if why:
             _say(why)
         window.shutdown()  # no unsaved-changes question on close
         window.close()
         app.quit()
+        return code
 
     # nobody is there to answer: the answers that change nothing
     def error(title: str, text: str) -> None:
@@ -81,7 +92,7 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
     window.ask_locate = lambda side, text: False
 
     def shoot() -> None:
-        if state["code"] is not None:
+        if state.code is not None:
             return
         try:
             # a perspective session opens in its own window: that is the picture
@@ -102,35 +113,31 @@ def screenshot_run(app, session_path: str | None, out: str, size: tuple[int, int
         window.show()
         if session_path:
             if not window.open_session(session_path):
-                if state["code"] is None:
-                    finish(2, f"cannot open {session_path}")
-                return state["code"]
+                return finish(2, f"cannot open {session_path}")
             perspective = getattr(window, "perspective_windows", None)
             session = perspective[-1].state.session if perspective else window.model.session
             protected += [str(session.reference_path), str(session.moving_path)]
             missing = dict(getattr(session, "missing", {}))
             if missing:
                 names = ", ".join(f"the {side} photo {p}" for side, p in missing.items())
-                finish(2, f"cannot find {names} (open the session in the app to relink it)")
-                return state["code"]
+                return finish(2, f"cannot find {names} (open the session in the app to relink it)")
             # fail now, before any waiting, when the picture could not be written anyway
             from asapcore.io.outputs import OutputError, check_output
 
             try:
                 check_output(out, overwrite=overwrite, protected=protected, kinds="screenshot")
             except OutputError as exc:
-                finish(2, str(exc))
-                return state["code"]
+                return finish(2, str(exc))
             window.screenshot_when_ready(out, max(0.1, timeout_s - (time.monotonic() - started)),
                                          lambda ok: shoot() if ok else None, save=False)
         else:
             QTimer.singleShot(400, shoot)  # the welcome panel: once it is laid out and painted
-        if state["code"] is None:
+        if state.code is None:
             app.exec()
     finally:
         window.shutdown()
         scratch.cleanup()
-    return state["code"] if state["code"] is not None else 1
+    return state.code if state.code is not None else 1
 
 
 def _waiting_for(window) -> str:

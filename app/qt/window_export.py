@@ -59,21 +59,21 @@ class ExportMenu(WindowPart):
             return None if done is None else choice.path
 
         job = Job(work, "export")
-        dlg = QProgressDialog("Exporting at full resolution\u2026", "Cancel", 0, 1000, self)
-        dlg.setObjectName("export_progress")
-        dlg.setWindowTitle("Export")
-        dlg.setWindowModality(Qt.WindowModality.WindowModal)
-        dlg.setMinimumDuration(300)
-        dlg.setAutoClose(False)
-        dlg.setAutoReset(False)
-        dlg.setValue(0)
+        progress = QProgressDialog("Exporting at full resolution\u2026", "Cancel", 0, 1000, self)
+        progress.setObjectName("export_progress")
+        progress.setWindowTitle("Export")
+        progress.setWindowModality(Qt.WindowModality.WindowModal)
+        progress.setMinimumDuration(300)
+        progress.setAutoClose(False)
+        progress.setAutoReset(False)
+        progress.setValue(0)
         relay = _JobRelay(self)
-        relay.dialog = dlg
+        relay.dialog = progress
         job.progressed.connect(relay.on_progress, Qt.ConnectionType.QueuedConnection)
         job.succeeded.connect(relay.on_success, Qt.ConnectionType.QueuedConnection)
         job.failed.connect(relay.on_failure, Qt.ConnectionType.QueuedConnection)
         job.finished.connect(relay.on_finished, Qt.ConnectionType.QueuedConnection)
-        dlg.canceled.connect(job.cancel)
+        progress.canceled.connect(job.cancel)
         self.export_job, self.export_relay = job, relay
         self._start_job(job)
         return job
