@@ -7,6 +7,7 @@ call it), which announces it with a *phase*: ``"changing"`` while a drag is in p
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -177,6 +178,21 @@ class SessionModel:
     def ready(self) -> bool:
         """A session is open and both of its photos are loaded."""
         return self.session is not None and all(self.photos.values())
+
+    @property
+    def solvable(self) -> bool:
+        """Ready, and the photos loaded are the ones the session names.
+
+        A replaced photo (a relink, a drop, their undo) changes the session's path at once, while the
+        new file is still being read; until it arrives the old photo stays on screen (the model is
+        ready: the pairs can be seen and edited) but must not be solved or exported with the new
+        session."""
+        s = self.session
+        if s is None or not self.ready:
+            return False
+        named = {"reference": s.reference_path, "moving": s.moving_path}
+        return all(os.path.abspath(p.path) == os.path.abspath(str(named[side]))
+                   for side, p in self.photos.items() if p is not None)
 
     def set_result(self, result) -> None:
         """Show ``result``; a failed one (``result.error``) keeps the last good warp on screen."""

@@ -181,8 +181,9 @@ class CompareDialog(QDialog):
         """Solve and render the session with every ticked method (a running comparison stops)."""
         self.stop()
         m = self.model
-        if not m.ready:
-            self.status.setText("Open a session with both photos first.")
+        if not m.solvable:
+            self.status.setText("Open a session with both photos first." if not m.ready
+                                else "Wait until the replaced photo is read.")
             return
         names = self.chosen_names()
         self._clear_tiles()

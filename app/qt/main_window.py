@@ -291,7 +291,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
             act.setChecked(bool(value))
 
     def _update_actions(self) -> None:
-        has, ready = self.model.session is not None, self.model.ready
+        has, ready = self.model.session is not None, self.model.solvable
         for a in (self.act_save, self.act_save_as, self.act_close, self.act_relink_ref, self.act_relink_mov):
             a.setEnabled(has)
         for a in (self.act_export, self.act_export_comp):
@@ -317,7 +317,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
     # =================================================================== live solving
     def request_solve(self) -> int | None:
         """Hand a frozen snapshot of the session to the worker; returns the request id."""
-        if not self.model.ready:
+        if not self.model.solvable:  # not while a replaced photo is read: its arrival asks again
             return None
         return self.live.submit(lambda rid, gen: snapshot(self.model, rid, gen, self.preview_pixels))
 
@@ -438,9 +438,11 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
             self.commit(before, session_with_method(before, name), f"Method {name}")
 
     def closeEvent(self, event) -> None:
-        if not self.live.closed and not self.maybe_save():
+        # the perspective windows' work is asked about first (a Cancel anywhere keeps every window open)
+        if not self.live.closed and not (perspective_entry.may_close_all(self) and self.maybe_save()):
             event.ignore()
             return
+        perspective_entry.close_all(self)
         if getattr(self, "compare_dialog", None) is not None:
             self.compare_dialog.close()
         self.prefs.save_layout(self.saveGeometry(), self.saveState(), self.splitter.saveState())

@@ -33,7 +33,7 @@ class ExportMenu(WindowPart):
         return self._export(True, choice)
 
     def _export(self, composite_kind: bool, choice=None) -> Job | None:
-        if not self.model.ready:
+        if not self.model.solvable:
             return None
         if choice is None:
             dlg = ExportDialog(self._export_default("_composite" if composite_kind else "_warped"), composite_kind,

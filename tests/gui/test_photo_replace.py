@@ -1,0 +1,104 @@
+"""Replacing a photo (File > Relink, or a photo dropped on a view) solves with the new photo only.
+
+The audit's fault: the relink is an edit of the session, the edit asks for a solve at once, and
+the new photo was still being read, so the first solve paired the new session (its path) with the
+old photo's pixels and size; the overlay of the wrong photo flashed up before the right one.
+"""
+from __future__ import annotations
+
+import os
+
+import cv2
+import pytest
+from conftest import moving_point
+from gui_helpers import SLOW_MS, open_new_session, wait_for_state
+from journey_helpers import menu_action
+from test_drops import _mime, drop_on
+
+from asapcore import LinePair
+
+pytestmark = pytest.mark.gui
+
+
+def _pairs():
+    return [LinePair(moving=(moving_point(a), moving_point(b)), reference=(a, b), id=i)
+            for i, (a, b) in enumerate([((40, 60), (440, 60)), ((60, 80), (60, 306)), ((20, 345), (460, 345))], 1)]
+
+
+def _bigger_copy(src: str, dst: str) -> tuple[int, int]:
+    """``src`` scaled by 1.25 into ``dst``: another photo of the place, of another size."""
+    img = cv2.imread(src, cv2.IMREAD_COLOR)
+    h, w = img.shape[:2]
+    big = cv2.resize(img, (w * 5 // 4, h * 5 // 4), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(dst, big)
+    return big.shape[1], big.shape[0]
+
+
+def _record_requests(window) -> list[tuple[str, tuple[int, int]]]:
+    """Every request handed to the solver from now on: (the session's moving path, the size of the
+    moving photo it carries)."""
+    seen: list[tuple[str, tuple[int, int]]] = []
+    submit = window.live._submit
+
+    def spy(request):
+        seen.append((os.path.abspath(str(request.session.moving_path)), tuple(request.moving_size)))
+        submit(request)
+
+    window.live._submit = spy
+    return seen
+
+
+def _check_only_new_photo_solved(seen, old_path, old_size, new_path, new_size):
+    assert seen, "the replaced photo was never solved"
+    after = [(p, s) for p, s in seen if p == new_path]
+    assert after, f"no solve of the new photo among {seen}"
+    assert all(s == new_size for _, s in after), (
+        f"a solve of the new session carried the old photo ({old_size}) instead of the new one "
+        f"({new_size}): {seen}")
+    assert all(p == old_path for p, s in seen if s == old_size), seen
+
+
+def test_relinking_the_moving_photo_from_the_file_menu_never_solves_with_the_old_photo(
+        qtbot, window, photos, tmp_path):
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    old = window.model.photos["moving"]
+    old_path, old_size = os.path.abspath(photos[1]), (old.width, old.height)
+    new_path = str(tmp_path / "modern_bigger.png")
+    new_size = _bigger_copy(photos[1], new_path)
+    window.ask_path = lambda kind, caption, start="", flt="": new_path
+    seen = _record_requests(window)
+    menu_action(window, "File", "Relink Moving Photo").trigger()
+    qtbot.waitUntil(lambda: window.model.photos["moving"] is not None
+                    and window.model.photos["moving"].path == new_path, timeout=SLOW_MS)
+    wait_for_state(qtbot, window)
+    assert window.model.result.ok
+    _check_only_new_photo_solved(seen, old_path, old_size, new_path, new_size)
+    # the undo goes back to the old photo, again without a solve of the mixed state
+    seen.clear()
+    window.act_undo.trigger()
+    qtbot.waitUntil(lambda: window.model.photos["moving"] is not None
+                    and os.path.abspath(window.model.photos["moving"].path) == old_path, timeout=SLOW_MS)
+    wait_for_state(qtbot, window)
+    assert seen and all(s == old_size for p, s in seen if p == old_path), seen
+    assert all(p == new_path for p, s in seen if s == new_size), seen
+
+
+def test_a_photo_dropped_on_the_moving_view_never_solves_with_the_old_photo(qtbot, window, photos, tmp_path):
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    old = window.model.photos["moving"]
+    old_path, old_size = os.path.abspath(photos[1]), (old.width, old.height)
+    new_path = str(tmp_path / "modern_bigger.png")
+    new_size = _bigger_copy(photos[1], new_path)
+    seen = _record_requests(window)
+    assert drop_on(window.moving_view.viewport(), _mime(paths=[new_path])) == (True, True)
+    # the new photo is read on a thread and handed over through the event loop, which has not run
+    # yet: the session names the new photo, the old one is still shown, and nothing may export
+    # (or solve) that mixture
+    assert window.model.photos["moving"].path == old.path
+    assert os.path.abspath(str(window.model.session.moving_path)) == new_path
+    assert not window.act_export.isEnabled() and not window.act_export_comp.isEnabled()
+    qtbot.waitUntil(lambda: window.model.photos["moving"] is not None
+                    and window.model.photos["moving"].path == new_path, timeout=SLOW_MS)
+    wait_for_state(qtbot, window)
+    _check_only_new_photo_solved(seen, old_path, old_size, new_path, new_size)
+    assert window.act_export.isEnabled()
