@@ -27,6 +27,9 @@ class PerspectiveEdits(WindowPart):
 
     state: PerspectiveState
     selected: tuple[str, Any] | None  # ("line" | "point" | "suggestion", id or index)
+    #: the opening detection while it runs: its segments are offered when it lands, unless the
+    #: person decided about suggestions meanwhile (Reject all, Suggest Segments)
+    detection: Job | None = None
 
     # =================================================================== edits
     def add_line(self, tool: str, a, b) -> None:
@@ -102,6 +105,9 @@ class PerspectiveEdits(WindowPart):
 
     def reject_all(self) -> None:
         s = self.state
+        if self._drop_detection():
+            self.statusBar().showMessage("No suggestions will be offered; Suggest Segments (Ctrl+Shift+G) looks "
+                                         "for them again.", 8000)
         if s.suggestions:
             self.selected = None
             self.commit(s, PerspectiveState(s.session, ()), "Reject all suggestions")
@@ -113,12 +119,31 @@ class PerspectiveEdits(WindowPart):
         """Detect segments and offer them as suggestions (not yet constraints)."""
         if self.display is None:
             return
+        self._drop_detection()
         if background:
             display = self.display
             job = Job(lambda progress, cancelled: propose(display), "detect")
+            self.detection = job
             self._start_job(job)
             return
         self._set_suggestions(self._propose(), undoable=True)
+
+    def _drop_detection(self) -> bool:
+        """Forget the running opening detection (it is cancelled; were its result already on its
+        way, :meth:`detection_landed` drops it); whether there was one."""
+        job, self.detection = self.detection, None
+        if job is None:
+            return False
+        job.cancel()
+        return True
+
+    def detection_landed(self, job: Job, found) -> None:
+        """The opening detection's segments (GUI thread): offered if it is still the one wanted."""
+        if job is not self.detection:
+            return  # superseded: the person rejected them or asked again meanwhile
+        self.detection = None
+        if not self.state.suggestions:
+            self._set_suggestions(found, undoable=False)
 
     def _set_suggestions(self, found, undoable: bool) -> None:
         taken = {(tuple(map(tuple, p.moving)), p.kind) for p in self.state.session.line_pairs}

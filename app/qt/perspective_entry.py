@@ -79,6 +79,26 @@ def open_window(main, session, path: str | None, as_template: bool = False):
     return win
 
 
+def may_close_all(main) -> bool:
+    """Ask each of ``main``'s perspective windows with unsaved work (Save / Discard / Cancel), the
+    window raised so that the person sees which; False at the first Cancel (or a failed save):
+    then nothing is closed, and the windows already answered keep their work as it is."""
+    for win in list(getattr(main, "perspective_windows", ())):
+        if win.dirty:
+            win.raise_()
+            win.activateWindow()
+        if not win.maybe_save():
+            return False
+    return True
+
+
+def close_all(main) -> None:
+    """Close ``main``'s perspective windows without asking again (:func:`may_close_all` has, or the
+    app is quitting without questions): their threads stop and they leave the screen."""
+    for win in list(getattr(main, "perspective_windows", ())):
+        win.close_without_asking()
+
+
 def route(main, session, path: str | None, as_template: bool = False) -> bool:
     """Open ``session`` in a perspective window if it is one; False leaves it to the main window."""
     if getattr(session, "mode", "rephoto") != "perspective":

@@ -396,13 +396,14 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
 
     def _on_job_done(self, job, value) -> None:
         if job.objectName() == "rephoto-detect":
-            if not self.state.suggestions:
-                self._set_suggestions(value, undoable=False)
+            self.detection_landed(job, value)
         elif job.objectName() == "rephoto-export" and value:
             self.exported.append(value)
             self.statusBar().showMessage(f"Exported {value}", 8000)
 
     def _on_job_failed(self, job, message: str) -> None:
+        if job is self.detection:
+            self.detection = None
         what = "Export failed" if job.objectName() == "rephoto-export" else "Segment detection failed"
         self.show_error(what, f"{message}\n\nThe session is unchanged.")
 
@@ -441,8 +442,16 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         if self.worker.isRunning():
             self.worker.stop()
 
+    _answered = False  # the main window asked about this window's work before closing it
+
+    def close_without_asking(self) -> None:
+        """Close after the question was answered elsewhere (the main window quitting)."""
+        self._answered = True
+        if not self.close():
+            self._answered = False
+
     def closeEvent(self, event) -> None:
-        if not self.maybe_save():
+        if not self._answered and not self.maybe_save():
             event.ignore()
             return
         self.shutdown()
