@@ -28,6 +28,7 @@ def _pairs():
 def _bigger_copy(src: str, dst: str) -> tuple[int, int]:
     """``src`` scaled by 1.25 into ``dst``: another photo of the place, of another size."""
     img = cv2.imread(src, cv2.IMREAD_COLOR)
+    assert img is not None
     h, w = img.shape[:2]
     big = cv2.resize(img, (w * 5 // 4, h * 5 // 4), interpolation=cv2.INTER_AREA)
     cv2.imwrite(dst, big)
