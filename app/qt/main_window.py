@@ -45,7 +45,8 @@ from .canvas import PhotoView
 from .compare_toolbar import CompareToolbar
 from .dialogs import WelcomePage
 from .jobs import JobPool
-from .panels import MethodPanel, PairTable
+from .method_panel import MethodPanel
+from .pair_table import PairTable
 from .preferences import Preferences
 from .statusbar import SolveStatus
 from .window_edits import EditMenu
