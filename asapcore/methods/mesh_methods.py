@@ -60,7 +60,9 @@ class DeviationTransform(Transform):
         return apply_homography(self.H, p) + self._displacement(p)
 
     def _inverse(self, q, iterations: int = 30, tol: float = 1e-7):
-        # fixed point p = H^-1(q - delta(p)): delta is smooth and small next to H, so it contracts
+        # fixed point p = H^-1(q - delta(p)): it contracts where delta varies slowly next to H,
+        # which is most of the photo and costs one displacement per step
+        q = np.asarray(q, dtype=float)
         p = apply_homography(self.H_inv, q)
         active = np.all(np.isfinite(p), axis=1)
         for _ in range(iterations):
@@ -71,9 +73,52 @@ class DeviationTransform(Transform):
             step = np.linalg.norm(nxt - p[idx], axis=1)
             p[idx] = nxt
             active[idx] = np.isfinite(step) & (step > tol)
+        # where delta bends fast (hand-placed lines the homography misses by tens of px, around a
+        # pillar) the iteration oscillates or runs away: Newton from the homography's guess finds
+        # those preimages (they left 13 % of a real pair's warped photo blank)
+        left = np.flatnonzero(active)
+        if left.size:
+            p[left] = self._newton(q[left], apply_homography(self.H_inv, q[left]))
+            active[left] = ~np.all(np.isfinite(p[left]), axis=1)
         # points that did not settle, or whose source lies outside the grid, have no preimage
         bad = active | ~self.grid.contains(p, tol=1e-6)
         p[bad] = np.nan
+        return p
+
+    def _newton(self, q, p, iterations: int = 40, tol_px: float = 1e-7, accept_px: float = 1e-4):
+        """Damped Newton on ``forward(p) = q`` (central-difference Jacobian, the step halved until
+        the miss shrinks); NaN where it does not get within ``accept_px``."""
+        h = 1e-4 * self.grid.cell_size
+        ex, ey = np.array([h, 0.0]), np.array([0.0, h])
+        p = np.array(p, dtype=float)
+        r = self._forward(p) - q
+        err = np.linalg.norm(r, axis=1)
+        active = np.isfinite(err) & (err > tol_px)
+        for _ in range(iterations):
+            idx = np.flatnonzero(active)
+            if not idx.size:
+                break
+            pi, ri, qi = p[idx], r[idx], q[idx]
+            jx = (self._forward(pi + ex) - self._forward(pi - ex)) / (2 * h)
+            jy = (self._forward(pi + ey) - self._forward(pi - ey)) / (2 * h)
+            det = jx[:, 0] * jy[:, 1] - jy[:, 0] * jx[:, 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = np.stack([(-ri[:, 0] * jy[:, 1] + jy[:, 0] * ri[:, 1]) / det,
+                                 (-jx[:, 0] * ri[:, 1] + ri[:, 0] * jx[:, 1]) / det], axis=1)
+            t = np.ones(len(idx))
+            for _halve in range(10):
+                cand = pi + t[:, None] * step
+                rc = self._forward(cand) - qi
+                ec = np.linalg.norm(rc, axis=1)
+                worse = ~(ec < err[idx])  # NaN counts as worse
+                if not worse.any():
+                    break
+                t[worse] *= 0.5
+            better = ec < err[idx]
+            took = idx[better]
+            p[took], r[took], err[took] = cand[better], rc[better], ec[better]
+            active[idx] = better & (ec > tol_px)  # no progress even at 1/1024 of the step: stop
+        p[~(err <= accept_px)] = np.nan
         return p
 
 
