@@ -169,6 +169,8 @@ class MethodPanel(QWidget):
             i = self.method.findData(m.name)
             if i >= 0:
                 self.method.setCurrentIndex(i)
+            # "Chosen" says what auto picked: an empty row under any other method read as a fault
+            self._form.setRowVisible(self.auto_choice, m.name == "auto")
             self._show_params(m)
             if not self.beta.isSliderDown():
                 self.beta.set_beta(m.beta)
