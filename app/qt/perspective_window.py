@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QSettings, Qt, Signal
-from PySide6.QtGui import QKeySequence, QUndoCommand, QUndoStack
+from PySide6.QtGui import QAction, QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import QListWidgetItem, QMainWindow, QMenu, QToolBar
 
 from asapcore.io.photos import Photo
@@ -75,7 +75,7 @@ MENUS = (
     ("&Tools", tuple(f"tool_{t[0]}" for t in TOOLS)),
     ("&View", ("act_beside", "act_over", "act_compare")),
 )
-TOOLBAR = ("act_undo", "act_redo", "-", *(f"tool_{t[0]}" for t in TOOLS), "-", "act_verticals", "act_horizontals",
+TOOLBAR = ("tb_undo", "tb_redo", "-", *(f"tool_{t[0]}" for t in TOOLS), "-", "act_verticals", "act_horizontals",
            "act_both", "-", "act_export")
 
 
@@ -151,6 +151,18 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         self.act_redo.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
         self.act_redo.setObjectName("act_redo")
         self.actions_by_name.update(act_undo=self.act_undo, act_redo=self.act_redo)
+        # the toolbar's Undo / Redo keep their short label, the step in the tooltip: the menu's
+        # "Undo Make verticals vertical" on the toolbar moved every button and pushed Export off its end
+        for name, text, action, can, said in (
+                ("tb_undo", "Undo", self.undo_stack.undo, self.undo_stack.canUndoChanged, self.undo_stack.undoTextChanged),
+                ("tb_redo", "Redo", self.undo_stack.redo, self.undo_stack.canRedoChanged, self.undo_stack.redoTextChanged)):
+            short = QAction(text, self)
+            short.setObjectName(name)
+            short.setEnabled(False)
+            short.triggered.connect(action)
+            can.connect(short.setEnabled)
+            said.connect(lambda step, a=short, t=text: a.setToolTip(f"{t} {step}".strip()))
+            self.actions_by_name[name] = short
         self.tool_actions = {t[0]: self.actions_by_name[f"tool_{t[0]}"] for t in TOOLS}
         self.tool_actions["select"].setChecked(True)
         self.canvas.toolChanged.connect(lambda t: self.tool_actions[t].setChecked(True))

@@ -28,3 +28,37 @@ def test_the_chosen_row_shows_only_while_the_method_is_auto(qtbot, window, photo
     wait_for_state(qtbot, window)
     assert panel.method.currentData() == "auto" and panel.auto_choice.isVisible()
     qtbot.waitUntil(lambda: panel.auto_choice.text() not in ("", "choosing\u2026"), timeout=60000)
+
+
+def test_the_perspective_toolbar_stays_put_as_edits_are_made(qtbot, window, tmp_path):
+    import cv2
+    from PySide6.QtCore import Qt
+    from PySide6.QtTest import QTest
+    from PySide6.QtWidgets import QToolBar
+
+    from asapcore.perspective.keystone import facade, keystone
+
+    photo = tmp_path / "leaning.png"
+    cv2.imwrite(str(photo), keystone(facade(1280, 960), (640, 480), pitch=-15).photo[:, :, ::-1])
+    window.ask_path = lambda *a, **k: str(photo)
+    left = Qt.MouseButton.LeftButton
+    QTest.mouseClick(window.welcome.new_perspective_button, left,
+                     pos=window.welcome.new_perspective_button.rect().center())
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=60000)
+    win = window.perspective_windows[0]
+    win.ask_unsaved = lambda: "discard"
+    qtbot.waitExposed(win, timeout=60000)
+    qtbot.waitUntil(lambda: len(win.state.suggestions) > 3, timeout=60000)
+    tb = win.findChild(QToolBar, "perspective_toolbar")
+    undo = tb.widgetForAction(tb.actions()[0])  # the toolbar starts with Undo
+    export = tb.widgetForAction(win.act_export)
+    before = (undo.text(), undo.geometry(), export.geometry(), export.isVisible())
+    assert not undo.isEnabled()
+    button = tb.widgetForAction(win.act_verticals)
+    QTest.mouseClick(button, left, pos=button.rect().center())  # "Make Verticals Vertical" on the toolbar
+    assert win.state.session.line_pairs  # the edit was made...
+    assert undo.isEnabled() and "Make verticals vertical" in undo.toolTip()  # ...the button offers it back
+    assert (undo.text(), undo.geometry(), export.geometry(), export.isVisible()) == before  # nothing moved
+    QTest.mouseClick(undo, left, pos=undo.rect().center())
+    assert win.state.session.line_pairs == ()
+    win.close()
