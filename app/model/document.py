@@ -47,12 +47,14 @@ class Document:
     ------
     photo_failed(side, message) : a photo could not be read (the pairs are kept).
     saved(path) : the session was written to ``path``.
+    photo_resized(side, old_size, new_size) : a photo replaced one of another size (width, height);
+        sent before the new photo is shown.
     """
 
     def __init__(self, model: SessionModel, run: Run):
         self.model = model
         self._run = run
-        self.events: Any = EmitterGroup("photo_failed", "saved")
+        self.events: Any = EmitterGroup("photo_failed", "saved", "photo_resized")
         self.closing = False
         self._loading: dict[str, str] = {}  # side -> path of a photo being read
         self._detected: dict[str, np.ndarray | None] = {"reference": None, "moving": None}
@@ -126,13 +128,21 @@ class Document:
 
     def _photo_loaded(self, tag, photo) -> None:
         side, path = tag
+        session = self.model.session
+        if session is None or self.closing or os.path.abspath(photo_path(session, side)) != os.path.abspath(photo.path):
+            if self._loading.get(side) == path:
+                del self._loading[side]
+            return  # closed, or a newer photo was asked for meanwhile
+        old = self.model.photos.get(side)
+        if old is not None and (old.width, old.height) != (photo.width, photo.height):
+            # a replaced photo of another size: the window may rescale the pairs (one edit) before
+            # the photo is shown and solved; the photo still counts as loading, so that edit does
+            # not read it again
+            self.events.photo_resized.emit(side, (old.width, old.height), (photo.width, photo.height))
         if self._loading.get(side) == path:
             del self._loading[side]
-        session = self.model.session
-        if session is None or self.closing:
+        if self.model.session is None or self.closing:
             return
-        if os.path.abspath(photo_path(session, side)) != os.path.abspath(photo.path):
-            return  # a newer photo was asked for meanwhile
         self._detected[side] = None
         self.model.set_photo(side, photo)
         self._run(lambda progress, cancelled, d=photo.display: detect_segments(d, cancelled=cancelled),

@@ -91,6 +91,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
         self.jobs = JobPool(self)
         self.document = Document(self.model, self.jobs.run)
         self.document.events.photo_failed.connect(self._photo_failed)
+        self.document.events.photo_resized.connect(self._photo_resized)
         self._linking = False
         self.errors_shown: list[tuple[str, str]] = []
 

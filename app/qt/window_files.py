@@ -12,6 +12,7 @@ from ..assets import demo_session
 from ..model import core
 from ..model.document import SIDES, side_label
 from ..model.model import ViewOptions
+from ..model.rescale import rescaled, same_picture_resized
 from ..model.view_state import session_options, session_view
 from . import perspective_entry
 from .dialogs import PHOTO_FILTER, PHOTO_SUFFIXES, SESSION_FILTER, NewSessionDialog
@@ -111,9 +112,36 @@ class FileMenu(WindowPart):
         if not path:
             return
         self.remember_folder(path)
+        self._relinked_side = side  # the photo read next for this side was the person's choice
         self.commit(self.model.session, self.document.relinked(side, path), f"Relink {side} photo")
         if self.model.photos.get(side) is None:  # otherwise the session change reloads it
             self.document.load_photo(side, os.path.abspath(path))
+
+    _relinked_side: str | None = None
+
+    def ask_rescale(self, side: str, old_size: tuple[int, int], new_size: tuple[int, int]) -> bool:
+        """Yes/no: move the pairs with a photo replaced by the same picture at another size? (tests
+        replace it)."""
+        return self._yes("Photo of another size",
+                         f"The new {side_label(side)} photo is {new_size[0]} x {new_size[1]} pixels, the one it "
+                         f"replaces {old_size[0]} x {old_size[1]}: the same picture at another size?\n\n"
+                         f"Yes moves the line pairs and points with it (one step, Edit \u2192 Undo takes it "
+                         f"back); No keeps their pixel positions.", QMessageBox.StandardButton.Yes)
+
+    def _photo_resized(self, side: str, old_size: tuple[int, int], new_size: tuple[int, int]) -> None:
+        """A photo the person chose replaced one of another size: offer to move the pairs with it
+        (undo and redo of the relink change the size too, and leave the pairs as the steps had them)."""
+        chosen, self._relinked_side = self._relinked_side == side, None
+        session = self.model.session
+        if not chosen or session is None or not session.pairs:
+            return
+        if not same_picture_resized(old_size, new_size):
+            self.statusBar().showMessage(
+                f"The new {side} photo ({new_size[0]} x {new_size[1]}) is not the old one "
+                f"({old_size[0]} x {old_size[1]}) resized: the pairs keep their pixel positions.", 10000)
+            return
+        if self.ask_rescale(side, old_size, new_size):
+            self.commit(session, rescaled(session, side, old_size, new_size), f"Scale the pairs to the new {side} photo")
 
     def _photos_dropped(self, paths: list, side: str | None = None) -> None:
         photos = [p for p in paths if p.lower().endswith(PHOTO_SUFFIXES)]

@@ -138,6 +138,7 @@ def window(qtbot, settings):
 
     win = MainWindow(settings=settings, preview_pixels=300_000)
     win.ask_unsaved = lambda: "discard"
+    win.ask_rescale = lambda side, old, new: False  # a test that replaces a photo by a resized one says so
     win.errors = []
     win.show_error = lambda title, text: win.errors.append((title, text))
     qtbot.addWidget(win)

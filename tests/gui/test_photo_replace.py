@@ -103,3 +103,80 @@ def test_a_photo_dropped_on_the_moving_view_never_solves_with_the_old_photo(qtbo
     wait_for_state(qtbot, window)
     _check_only_new_photo_solved(seen, old_path, old_size, new_path, new_size)
     assert window.act_export.isEnabled()
+
+
+def _scaled_copy(src: str, dst: str, factor: float) -> tuple[int, int]:
+    img = cv2.imread(src, cv2.IMREAD_COLOR)
+    assert img is not None
+    h, w = img.shape[:2]
+    out = cv2.resize(img, (round(w * factor), round(h * factor)), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(dst, out)
+    return out.shape[1], out.shape[0]
+
+
+def test_a_photo_replaced_by_the_same_picture_at_half_size_carries_its_pairs_along(qtbot, window, photos, tmp_path):
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    before = window.model.session
+    old = window.model.photos["moving"]
+    half = str(tmp_path / "modern_half.png")
+    new_size = _scaled_copy(photos[1], half, 0.5)
+    asked = []
+    window.ask_rescale = lambda side, o, n: asked.append((side, o, n)) or True
+    window.ask_path = lambda kind, caption, start="", flt="": half
+    seen = []
+    submit = window.live._submit
+
+    def spy(request):
+        seen.append((str(request.session.moving_path), request.session.line_pairs[0].moving, request.moving_size))
+        submit(request)
+
+    window.live._submit = spy
+    menu_action(window, "File", "Relink Moving Photo").trigger()
+    qtbot.waitUntil(lambda: window.model.photos["moving"].path == half, timeout=SLOW_MS)
+    wait_for_state(qtbot, window)
+    assert asked == [("moving", (old.width, old.height), new_size)]
+    s = window.model.session
+    for a, b in zip(before.line_pairs, s.line_pairs, strict=True):
+        for p, q in zip(a.moving, b.moving, strict=True):  # the same picture point, in the new photo's pixels
+            assert q[0] == pytest.approx((p[0] + 0.5) * new_size[0] / old.width - 0.5)
+            assert q[1] == pytest.approx((p[1] + 0.5) * new_size[1] / old.height - 0.5)
+        assert a.reference == b.reference
+    assert window.model.result.ok and not window.model.result.error
+    # every solve of the new photo had the moved pairs: no solve of the unmoved ones in between
+    assert seen and all(m == s.line_pairs[0].moving and size == new_size for path, m, size in seen if path == half), seen
+    # two steps, each undone alone, and undoing asks nothing
+    assert window.act_undo.text().replace("&", "") == "Undo Scale the pairs to the new moving photo"
+    window.act_undo.trigger()
+    assert window.model.session.line_pairs == before.line_pairs and str(window.model.session.moving_path) == half
+    window.act_undo.trigger()
+    qtbot.waitUntil(lambda: os.path.abspath(window.model.photos["moving"].path) == os.path.abspath(photos[1]),
+                    timeout=SLOW_MS)
+    wait_for_state(qtbot, window)
+    assert window.model.session.line_pairs == before.line_pairs
+    assert len(asked) == 1
+
+
+def test_no_keeps_the_pairs_where_they_were_and_another_picture_is_not_asked_about(qtbot, window, photos, tmp_path):
+    open_new_session(qtbot, window, *photos, line_pairs=_pairs())
+    before = window.model.session
+    asked = []
+    window.ask_rescale = lambda side, o, n: asked.append(side) or False
+    half = str(tmp_path / "modern_half.png")
+    _scaled_copy(photos[1], half, 0.5)
+    window.ask_path = lambda *a, **k: half
+    menu_action(window, "File", "Relink Moving Photo").trigger()
+    qtbot.waitUntil(lambda: window.model.photos["moving"].path == half, timeout=SLOW_MS)
+    wait_for_state(qtbot, window)
+    assert asked == ["moving"] and window.model.session.line_pairs == before.line_pairs
+    # a picture of another shape (a crop) is not the same picture: a word in the status bar, no question
+    img = cv2.imread(photos[1], cv2.IMREAD_COLOR)
+    assert img is not None
+    crop = str(tmp_path / "modern_crop.png")
+    cv2.imwrite(crop, img[:, : img.shape[1] // 2])
+    window.ask_path = lambda *a, **k: crop
+    said = []
+    window.statusBar().messageChanged.connect(said.append)
+    menu_action(window, "File", "Relink Moving Photo").trigger()
+    qtbot.waitUntil(lambda: window.model.photos["moving"].path == crop, timeout=SLOW_MS)
+    assert asked == ["moving"]
+    assert any("not the old one" in m for m in said), said
