@@ -146,5 +146,8 @@ def window(qtbot, settings):
     win.show()
     qtbot.waitExposed(win, timeout=SLOW_MS)
     yield win
+    # closing the window asks about its perspective windows' unsaved work: nobody is there to answer
+    for other in list(getattr(win, "perspective_windows", ())):
+        other.ask_unsaved = lambda: "discard"
     win.close()
     win.shutdown()
