@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from ..errors import ConstraintError
 from ..solve.constraints import DIRECTION_KINDS
 from .homography import _hom, _normaliser, correspondences, fit_homography
-from .transform import LatticeTransform, apply_homography, constraint_residuals, split_constraints
+from .transform import LatticeTransform, Transform, apply_homography, constraint_residuals, split_constraints
 
 __all__ = ["TPSMethod", "APAPMethod", "line_samples"]
 
@@ -99,7 +100,8 @@ class APAPMethod:
 
     def _rows(self, lines, pts):
         src, dst, _, _, _ = correspondences(lines, pts)
-        lsrc, ldst = [], []
+        line_src: list[np.ndarray] = []
+        line_dst: list[np.ndarray] = []
         for c in lines:
             if c.kind in DIRECTION_KINDS:
                 continue
@@ -110,10 +112,10 @@ class APAPMethod:
                 continue
             d = rb - ra
             n = np.array([-d[1], d[0]]) / math.hypot(*d)
-            lsrc.append(a * (1 - t) + b * t)
-            ldst.append(np.tile([n[0], n[1], -float(n @ ra)], (len(t), 1)))
-        lsrc = np.concatenate(lsrc) if lsrc else np.zeros((0, 2))
-        ldst = np.concatenate(ldst) if ldst else np.zeros((0, 3))
+            line_src.append(a * (1 - t) + b * t)
+            line_dst.append(np.tile([n[0], n[1], -float(n @ ra)], (len(t), 1)))
+        lsrc = np.concatenate(line_src) if line_src else np.zeros((0, 2))
+        ldst = np.concatenate(line_dst) if line_dst else np.zeros((0, 3))
         Ts = _normaliser(np.concatenate([src, lsrc]))
         Td = _normaliser(dst)
         ps, pd = _hom(src) @ Ts.T, _hom(dst) @ Td.T
@@ -131,22 +133,25 @@ class APAPMethod:
         A /= np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
         return A, np.concatenate(where), Ts, Td
 
-    def solve(self, pairs, points=()):
+    def solve(self, pairs, points=()) -> Transform:
         t0 = time.perf_counter()
         lines, pts = split_constraints([*pairs, *points])
         used = [c for c in lines if c.kind not in DIRECTION_KINDS]
         A, where, Ts, Td = self._rows(used, pts)
         H_global, model = fit_homography(used, pts, refine=False)
         params = {"sigma": self.sigma, "gamma": self.gamma, "spacing": self.spacing, "tolerance": self.tolerance}
+        fn: Callable[[np.ndarray], np.ndarray]
         if model != "homography":  # too few correspondences for local homographies
-            def fn(v):
+            def global_map(v: np.ndarray) -> np.ndarray:
                 return apply_homography(H_global, np.asarray(v, dtype=float).reshape(-1, 2))
+
+            fn = global_map
         else:
             outer = (A[:, :, None] * A[:, None, :]).reshape(len(A), 81)  # (rows, 9 x 9)
             back = np.linalg.inv(Td)
             sig2 = self.sigma**2
 
-            def fn(v, chunk=4096):
+            def local_maps(v: np.ndarray, chunk: int = 4096) -> np.ndarray:
                 v = np.asarray(v, dtype=float).reshape(-1, 2)
                 out = np.empty_like(v)
                 for lo in range(0, len(v), chunk):
@@ -160,6 +165,9 @@ class APAPMethod:
                     q = np.einsum("nij,nj->ni", H, np.c_[vv, np.ones(len(vv))])
                     out[lo : lo + chunk] = q[:, :2] / q[:, 2:3]
                 return out
+
+            fn = local_maps
+
 
         # Zaragoza et al. fit one homography per cell of a 100 x 100 grid; a lattice of at most
         # 128 cells along the long side, without local refinement, is that resolution (each fit
