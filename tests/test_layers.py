@@ -30,3 +30,20 @@ def test_import_linter_contracts_hold():
         "import-linter is missing from this environment: pip install -e .[test]")
     assert out.returncode == 0, out.stdout + out.stderr
     assert " kept, 0 broken" in out.stdout
+
+
+def test_only_app_qt_imports_qt():
+    """Every app module that imports Qt lives in ``app/qt/`` (the folder says which side a module is on)."""
+    import ast
+
+    qt = ("PySide6", "shiboken6", "PyQt5", "PyQt6", "qtpy")
+    outside = []
+    for path in (ROOT / "app").rglob("*.py"):
+        if path.relative_to(ROOT / "app").parts[0] == "qt":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            if any(n.split(".")[0] in qt for n in names):
+                outside.append(str(path.relative_to(ROOT)))
+    assert outside == [], f"Qt imported outside app/qt: {sorted(set(outside))}"

@@ -60,7 +60,7 @@ def make_application(argv=None):
         # the desktop entry's name (packaging/): Wayland shells find the window's icon and menu entry by it
         app.setDesktopFileName("org.rephoto.Rephoto")
         _dark_palette(app)
-    from .. import gcguard
+    from . import gcguard
 
     gcguard.install()  # cyclic garbage (closed windows, dialogs) freed on the GUI thread, never a worker's
     return app

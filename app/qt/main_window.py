@@ -31,7 +31,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from .. import gcguard  # apart from the line others edit
+from . import gcguard  # apart from the line others edit
 from ..assets import root as resource_root
 from ..model import edits
 from ..model.document import Document

@@ -18,7 +18,7 @@ from PySide6.QtCore import QSettings, Qt, Signal
 from PySide6.QtGui import QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import QListWidgetItem, QMainWindow, QMenu, QToolBar
 
-from .. import gcguard
+from . import gcguard
 from ..model import core, edits
 from ..model.live import LiveSolve
 from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver

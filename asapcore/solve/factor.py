@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover
 _LIVE: weakref.WeakSet[SPDFactor] = weakref.WeakSet()
 #: CHOLMOD calls are serialised across threads.  This was not what crashed the GUI suite (a
 #: QThread collected while it ran, and Qt widgets destroyed by a garbage collection that a worker's
-#: allocation triggered: see app.qt.worker and app.gcguard); separate factors solved from two threads
+#: allocation triggered: see app.qt.worker and app.qt.gcguard); separate factors solved from two threads
 #: at once ran clean in a stress test.  Kept as cheap insurance: one cholespy object is not
 #: documented as safe to share between threads, and the lock costs nothing when one thread solves
 _CHOLMOD_LOCK = threading.RLock()  # re-entrant: a collection may free a factor inside a locked call

@@ -120,7 +120,7 @@ def no_thread_left_running():
         stop_all()  # so that the process does not abort on a destroyed running QThread
     _close_windows_left_open()
     # the test's windows and dialogs are cyclic garbage: free them here, on the GUI thread,
-    # not in a later test's worker thread (app.gcguard)
+    # not in a later test's worker thread (app.qt.gcguard)
     import gc
 
     gc.collect()
