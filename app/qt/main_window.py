@@ -31,14 +31,13 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from . import gcguard  # apart from the line others edit
 from ..assets import root as resource_root
 from ..model import edits
 from ..model.document import Document
 from ..model.live import LiveSolve, snapshot
 from ..model.model import COMPARISON_MODES, SessionModel, ViewOptions
 from ..model.solving import PREVIEW_PIXELS
-from . import perspective_entry
+from . import gcguard, perspective_entry
 from .actions import TOOLBAR, build_actions, build_menus, icon
 from .autosave import Autosaver
 from .canvas import PhotoView

@@ -18,12 +18,11 @@ from PySide6.QtCore import QSettings, Qt, Signal
 from PySide6.QtGui import QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import QListWidgetItem, QMainWindow, QMenu, QToolBar
 
-from . import gcguard
 from ..model import core, edits
 from ..model.live import LiveSolve
 from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver
 from ..model.perspective_state import PerspectiveState
-from . import filedialogs
+from . import filedialogs, gcguard
 from .actions import ActionSpec, build_actions, fill
 from .jobs import JobPool
 from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
