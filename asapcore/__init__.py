@@ -15,7 +15,8 @@ from .transforms.grid_warp import Warp
 
 # heavier (Pillow, tifffile): imported on first use, the modules and the names
 _LAZY = {"methods": ".methods", "photo_io": ".io.photos", "session": ".io.session"}
-_LAZY_NAMES = {"render": ".rendering.render", "Session": ".io.session"}
+_LAZY_NAMES = {"render": ".rendering.render", "Session": ".io.session",
+               "solve_session": ".methods.for_session"}  # a session solved by its own method
 
 
 def __getattr__(name):
@@ -50,6 +51,7 @@ __all__ = [
     "quad_matrices",
     "render",
     "session",
+    "solve_session",
     "square_matrix",
     "triangle_matrices",
 ]

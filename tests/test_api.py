@@ -37,5 +37,5 @@ def test_render_is_callable_at_package_level_as_the_issue_writes_it():
 
 def test_session_api_on_the_demo():
     s = asapcore.session.load(ROOT / "resources" / "demo" / "demo.rephoto.json")  # as README writes it
-    warp = s.solve()
+    warp = asapcore.solve_session(s)  # as README writes it
     assert warp.max_residual < 1e-5 and len(s.line_pairs) == 24

@@ -24,6 +24,7 @@ from asapcore.experiments.fuzz import header_bomb
 from asapcore.io import tempfiles
 from asapcore.io.photos import PhotoError, atomic_write, image_size, read_image, write_image
 from asapcore.io.session import Session, SessionError, load, save
+from asapcore.methods.for_session import solve_session
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -106,7 +107,7 @@ def test_the_limits_themselves_load_and_solve(folder):
     data["lines"][0]["moving"] = [[10, 10], [10 + limits.MIN_SEGMENT_PX, 10]]
     path = folder / "edge.rephoto.json"
     path.write_text(json.dumps(data))
-    warp = load(path).solve()
+    warp = solve_session(load(path))
     assert warp.max_residual < 1e-3
     # the reference end lands where the file says: an independent check of the solve
     assert np.allclose(warp(np.array([[10.0, 10.0]])), [[12, 9]], atol=1e-3)
@@ -118,7 +119,7 @@ def test_relative_coordinate_limit_at_solve(folder):
     path.write_text(json.dumps(changed("lines.0.reference.1", [1e6, 83])))
     s = load(path)
     with pytest.raises(SessionError) as info:
-        s.solve()
+        solve_session(s)
     assert info.value.json_path == "lines[0].reference[1]"
     span = limits.COORDINATE_MARGIN * 200
     ok = load_text(folder, changed("lines.0.reference.1", [200 + span - 1, 83]))
@@ -146,7 +147,7 @@ def test_sample_limit_refused_before_the_factorisation(folder, monkeypatch):
     monkeypatch.setattr(solver.Warper, "__init__", factorised)
     monkeypatch.setattr(factor.SPDFactor, "__init__", factorised)
     with pytest.raises(SessionError) as info:
-        s.solve()
+        solve_session(s)
     assert info.value.json_path == "lines[0]"
     assert f"more than the {limits.MAX_SAMPLES}" in str(info.value)
 
@@ -199,7 +200,7 @@ def test_both_photos_checked_from_the_header(folder):
     for role in ("reference", "moving"):
         s = load_text(folder, changed(role, {"path": "bomb.png"}))
         with pytest.raises(PhotoError, match=f"The {role} photo 'bomb.png' is 32000 x 32000"):
-            s.solve()
+            solve_session(s)
 
 
 def test_fifo_folder_device_refused_promptly(folder):
@@ -321,7 +322,7 @@ def test_memory_error_said_in_words(folder, monkeypatch):
     monkeypatch.setattr(solver.Warper, "_solve", no_memory)
     s = load_text(folder, base())
     with pytest.raises(SessionError, match="not enough memory"):
-        s.solve()
+        solve_session(s)
     out, err = io.StringIO(), io.StringIO()
     (folder / "s.rephoto.json").write_text(json.dumps(base()))
     assert cli.main(["map", str(folder / "s.rephoto.json")], out, err, io.StringIO("1,1\n")) == 2

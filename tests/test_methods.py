@@ -123,6 +123,7 @@ EXACT: list[tuple[str, dict[str, float | str], list[Callable[[np.ndarray], np.nd
     ("asap", {}, [similarity]),
     ("two-triangle", {}, [similarity]),
     ("bilinear", {}, [similarity]),
+    ("mean-value", {}, [similarity]),
     ("tri-asap", {}, [similarity]),
     ("tri-asap", {"mesh": "equilateral"}, [similarity]),
     ("mls-affine", {}, [similarity, affine]),

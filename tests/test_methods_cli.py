@@ -94,7 +94,7 @@ def test_old_session_files_load_and_solve_as_before(demo):
     from asapcore.methods.for_session import solve_session
 
     t = solve_session(s)
-    warp = s.solve()
+    warp = s.warper().solve(s.enabled_pairs())  # the quad grid's own Warper, no registry
     assert np.allclose(t.grid_warp.vertices, warp.vertices, atol=1e-6)
 
 
@@ -113,3 +113,50 @@ def test_session_with_a_non_energy_method_needs_no_alpha_beta(demo, tmp_path):
     path.write_text(json.dumps(data))
     with pytest.raises(session.SessionError, match="method.params.precision"):
         session.load(path)
+
+
+def test_a_session_is_solved_by_its_own_method(demo):
+    """``asapcore.solve_session`` (README's way) solves with the session's method, not always the
+    grid; the session value has no solve of its own that could ignore the method."""
+    import asapcore
+
+    assert not hasattr(session.Session, "solve")
+    s = session.load(demo)
+    homography = dataclasses.replace(s, method=session.Method(name="homography"))
+    t = asapcore.solve_session(homography)
+    assert t.method == "homography" and t.grid_warp is None
+    by_hand = methods.solve("homography", image_size(s.moving_path), s.enabled_pairs())
+    np.testing.assert_allclose(t.H, by_hand.H, atol=1e-12)
+    grid = asapcore.solve_session(dataclasses.replace(s, method=session.Method.from_preset("asap")))
+    assert grid.method == "asap" and grid.params["beta"] == 3.0
+    # a new session's default is "auto": chosen per session, reported as such
+    fresh = session.Session.new(s.reference_path, s.moving_path)
+    assert fresh.method.name == "auto"
+    pairs = dataclasses.replace(fresh, line_pairs=s.line_pairs)
+    assert asapcore.solve_session(pairs).method == methods.solve(
+        "auto", image_size(s.moving_path), s.enabled_pairs()).method
+
+
+def test_mean_value_is_a_registered_method_read_by_cli_session_and_gui(demo, tmp_path):
+    """The mean-value energy is one registry entry: solved with the quadrature's alpha, listed by
+    ``rephoto methods``, taken by ``--method``, and a file naming it needs no alpha."""
+    from asapcore.mesh.energy import PRESET_NAMES, mean_value_alpha
+
+    assert "mean-value" in methods.names()
+    grid_methods = [n for n in methods.names() if methods.spec(n).build.__qualname__.startswith("_grid_preset")]
+    assert grid_methods == list(PRESET_NAMES)  # one list: the energy presets are the registry's grid methods
+    s = session.load(demo)
+    t = methods.solve("mean-value", image_size(s.moving_path), s.enabled_pairs())
+    assert t.params["alpha"] == pytest.approx(mean_value_alpha()) and t.params["beta"] == 0.25
+    assert t.params["alpha"] == pytest.approx(62 / 725, rel=1e-3)  # the paper's rounding
+    code, text, _ = run("methods")
+    assert code == 0 and "mean-value" in [line.split()[0] for line in text.splitlines() if line[:1].strip()]
+    code, text, err = run("info", demo, "--method", "mean-value")
+    assert code == 0, err
+    assert f"method     mean-value (alpha {mean_value_alpha():g}, beta 0.25)" in text
+    data = json.loads(demo.read_text())
+    data["method"] = {"name": "mean-value", "cells": 20}
+    path = tmp_path / "mv.rephoto.json"
+    path.write_text(json.dumps(data))
+    loaded = session.load(path)
+    assert (loaded.method.alpha, loaded.method.beta) == (pytest.approx(mean_value_alpha()), 0.25)

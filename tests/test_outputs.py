@@ -114,7 +114,9 @@ def test_converging_verticals_with_a_free_border_do_not_write_a_blank_photo(demo
     path = tmp_path / "verticals.rephoto.json"
     sessions.save(s2, path)
     out = tmp_path / "out.png"
-    warp = s2.solve()
+    from asapcore import solve_session
+
+    warp = solve_session(s2)
     reason = collapse_reason(warp)
     code, text, err = run("warp", path, "-o", out)
     if reason is None:

@@ -19,6 +19,7 @@ from asapcore.io import atomic
 from asapcore.io import session as sm
 from asapcore.io.photos import PhotoError, write_image
 from asapcore.io.session import Extra, Method, Session, SessionError, load, save
+from asapcore.methods.for_session import solve_session
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 DOGMAN = DATA / "hpatches_v_dogman"
@@ -655,7 +656,7 @@ def test_solve_needs_the_moving_photo(tmp_path, photos):
     s = Session.new(*photos)
     photos[1].unlink()
     with pytest.raises(PhotoError, match=r"'now\.png'"):
-        s.solve()
+        solve_session(s)
 
 
 def test_warper_is_reused_only_when_it_fits(photos):
@@ -690,8 +691,10 @@ def test_solve_on_a_real_pair_meets_every_pair(tmp_path):
         s = edits.put_pair(s, PointPair(p, ref(p), id=f"p{k}"))
     save(s, tmp_path / "dogman.rephoto")
     s = load(tmp_path / "dogman.rephoto")
+    s = replace(s, method=Method.from_preset("aaap"))  # the grid solve, compared with a Warper by hand
 
-    warp = s.solve()
+    warp = solve_session(s).grid_warp
+    assert warp is not None
     assert warp.grid == Grid.for_image(788, 522, cells=60)
     assert set(warp.residuals) == {1, 2, 3, 4, "lin", "p0", "p1", "p2"}  # the disabled line is not used
     assert max(warp.residuals.values()) < 1e-5
@@ -706,7 +709,7 @@ def test_solve_on_a_real_pair_meets_every_pair(tmp_path):
     np.testing.assert_allclose(warp.vertices, by_hand.vertices, atol=1e-9)
     # and a kept warper gives the same answer
     w = s.warper()
-    np.testing.assert_allclose(s.solve(w).vertices, warp.vertices, atol=1e-9)
+    np.testing.assert_allclose(w.solve(s.enabled_pairs()).vertices, warp.vertices, atol=1e-9)
 
 
 def test_on_line_kind_round_trips(tmp_path):

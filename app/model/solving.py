@@ -129,9 +129,9 @@ class SolveResult:
 def uses_engine(method) -> bool:
     """True for the engine's own quad-grid presets with no method parameters: solved by the kept
     Warper (its incremental drag path); every other method goes through the registry."""
-    from asapcore.mesh.energy import PRESETS
+    from asapcore.mesh.energy import PRESET_NAMES
 
-    return (method.name in PRESETS or method.name == "mean-value" or method.name not in methods.names()) \
+    return (method.name in PRESET_NAMES or method.name not in methods.names()) \
         and not method.params
 
 

@@ -43,7 +43,7 @@ from .subscriptions import Subscriptions
 
 __all__ = ["PairTable", "MethodPanel", "METHOD_NAMES", "BetaSlider"]
 
-METHOD_NAMES = (*registry.names(), "mean-value")
+METHOD_NAMES = registry.names()
 #: Method fields shown by their own widgets; the other parameters of a method get a generated row
 _FIELD_ROWS = ("alpha", "beta", "cells", "samples_per_cell", "border")
 BETA_LOG_RANGE = (-5.0, 1.0)

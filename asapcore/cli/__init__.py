@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
         from .. import methods
 
         p.add_argument("--method", metavar="NAME",
-                       help=f"method instead of the session's: {', '.join(methods.names())} (or the mean-value energy)")
+                       help=f"method instead of the session's: {', '.join(methods.names())}")
         p.add_argument("--beta", type=float, help="beta instead of the session's")
         p.add_argument("--param", action="append", metavar="KEY=VALUE",
                        help="a parameter of the method, e.g. --param mesh=equilateral (repeatable; "

@@ -57,18 +57,10 @@ def load(path: str, method: str | None = None, beta: float | None = None, params
     if s.missing:
         names = ", ".join(f"the {role} photo {p}" for role, p in s.missing.items())
         raise CliError(f"cannot find {names} (open the session in the app to relink it)")
-    if method is not None and method not in methods.names() and method != "mean-value":
-        raise CliError(f"unknown method {method!r}; known: {', '.join(methods.names())}, mean-value")
-    if (method is not None and method in methods.names()) or params or precision is not None:
+    if method is not None and method not in methods.names():
+        raise CliError(f"unknown method {method!r}; known: {', '.join(methods.names())}")
+    if method is not None or params or precision is not None:
         s = method_options(s, method, params, precision)
-        method = None
-    if method is not None:
-        s = dataclasses.replace(
-            s,
-            method=sessions.Method.from_preset(
-                method, cells=s.method.cells, samples_per_cell=s.method.samples_per_cell, border=s.method.border
-            ),
-        )
     if beta is not None:
         s = dataclasses.replace(s, method=dataclasses.replace(s.method, beta=beta))
     return s
@@ -94,7 +86,13 @@ def solve(s):
 
 def solved(s, args, err_stream, warper=None):
     """Solve the session; contradicting pairs get a one-line warning, or exit 2 with --strict."""
-    warp = s.solve(warper) if warper is not None else solve(s)  # the registry: any method
+    if warper is None:
+        warp = solve(s)  # the registry: the session's own method
+    else:  # ``rephoto info`` on a grid preset reports the Warper's own figures
+        try:
+            warp = warper.solve(s.enabled_pairs())
+        except MemoryError:
+            raise CliError("not enough memory to solve these lines and points; use fewer cells or lines") from None
     if warp.conflicts:
         worst = sorted(warp.conflicts, key=lambda i: -warp.conflicts[i])
         names = ", ".join(f"{i} ({warp.conflicts[i]:.2g} px)" for i in worst)

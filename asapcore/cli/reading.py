@@ -52,9 +52,9 @@ def cmd_map(args, out_stream, err_stream, in_stream) -> int:
 def cmd_info(args, out_stream, err_stream) -> int:
     s = load_args(args)
     s.check_limits()
-    from ..mesh.energy import PRESETS
+    from ..mesh.energy import PRESET_NAMES
 
-    if not (s.method.name in PRESETS or s.method.name == "mean-value") or s.method.params:
+    if s.method.name not in PRESET_NAMES or s.method.params:
         return _info_of_transform(s, args, out_stream)
     t0 = time.perf_counter()
     warper = s.warper()
@@ -122,7 +122,8 @@ def cmd_methods(out_stream) -> int:
         out_stream.write(f"{s.name:<15} {s.summary}\n")
         for p in s.params:
             choices = f" ({'|'.join(map(str, p.choices))})" if p.choices else ""
-            out_stream.write(f"    {p.name}={'exact' if p.kind == 'precision' and p.default is None else p.default}"
+            default = p.default if p.default is not None else ("exact" if p.kind == "precision" else "the preset's")
+            out_stream.write(f"    {p.name}={default}"
                              f"{choices}  {p.help}\n")
     return 0
 

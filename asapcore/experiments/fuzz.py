@@ -276,6 +276,7 @@ def session_cases():
 
 def _one_case(folder: Path, text: str) -> dict:
     from ..io import session as sessions
+    from ..methods.for_session import solve_session
 
     path = folder / "case.rephoto.json"
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
@@ -285,7 +286,7 @@ def _one_case(folder: Path, text: str) -> dict:
         s = sessions.load(path)
         stage = "solve"
         if not s.missing:
-            s.solve()
+            solve_session(s)
         stage = "save"
         sessions.save(s, folder / "out.rephoto.json")
         outcome, kind, message = "ok", "", ""

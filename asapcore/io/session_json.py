@@ -11,7 +11,7 @@ from typing import Any
 
 from .. import limits
 from ..errors import ConstraintError
-from ..mesh.energy import PRESETS, preset
+from ..mesh.energy import PRESET_NAMES, preset
 from ..rendering.framing import FRAMINGS, Framing
 from ..solve.constraints import DIRECTION_KINDS, LINE_KINDS, LinePair, PointPair
 from .session_schema import (
@@ -88,10 +88,10 @@ def _method_from(value: Any) -> Method:
     # (new sessions default to "auto" through Method(), never through a missing name)
     name = _text(obj.get("name", "aaap"), "method.name")
     alpha, beta = obj.get("alpha"), obj.get("beta")
-    if (alpha is None or beta is None) and name not in PRESETS and name != "mean-value" and _registered(name):
+    if (alpha is None or beta is None) and name not in PRESET_NAMES and _registered(name):
         alpha, beta = (1.0 if alpha is None else alpha), (1e-3 if beta is None else beta)  # not an energy
     if alpha is None or beta is None:
-        if name != "mean-value" and name not in PRESETS:
+        if name not in PRESET_NAMES:
             raise _problem(f"method.{'alpha' if alpha is None else 'beta'}", f"missing, and {name!r} is not a preset")
         energy = preset(name)
         alpha = energy.alpha if alpha is None else alpha

@@ -18,7 +18,6 @@ from ..mesh.grid import Grid
 from ..rendering.framing import Framing
 from ..solve.constraints import BORDER_CONDITIONS, LinePair, PointPair
 from ..solve.solver import Warper, fixed_dofs
-from ..transforms.grid_warp import Warp
 from .session_schema import (
     FORMAT_VERSION,
     MAX_CELLS,
@@ -308,7 +307,12 @@ class Session:
         limits.check_load(self._where(), grid, self.method.samples_per_cell)
 
     def warper(self, reuse: Warper | None = None, grid: Grid | None = None) -> Warper:
-        """A Warper for this session's grid and method: ``reuse`` if it fits, else a new one.
+        """The quad-grid Warper of this session's alpha, beta, cells and border: ``reuse`` if it
+        fits, else a new one.
+
+        It is the grid energy's factorisation, whatever ``method.name`` says: callers that use it
+        (the live solve, ``rephoto info``) have checked that the method is a grid preset.  To
+        solve a session with its own method use ``asapcore.solve_session`` (the registry).
 
         Building a Warper factors the energy (the slow part); keep the one returned and pass it
         back as ``reuse`` while only pairs change.  ``grid``: the grid over the moving photo when
@@ -327,23 +331,3 @@ class Session:
             raise _problem("method.cells", f"not enough memory to set up {m.cells} cells; use fewer") from None
         except (ValueError, RuntimeError) as exc:  # e.g. the energy found not positive definite
             raise _problem("method", f"the energy (alpha {m.alpha:g}, beta {m.beta:g}) cannot be factored: {exc}") from None
-
-    def solve(self, warper: Warper | None = None) -> Warp:
-        """Warp of the moving photo that satisfies the enabled pairs.
-
-        Parameters
-        ----------
-        warper : a Warper to reuse when it matches (see :meth:`warper`); otherwise one is built.
-
-        Raises
-        ------
-        PhotoError : the moving photo cannot be found or read.
-        ConstraintError, ConstraintConflict : from the solver, naming the pairs concerned.
-        SessionError : beyond the limits of :meth:`check_limits`, or out of memory.
-        """
-        self.check_limits()  # before the factorisation: refusing should be quick
-        chosen = self.warper(reuse=warper)
-        try:
-            return chosen.solve(self.enabled_pairs())
-        except MemoryError:
-            raise _problem("lines", "not enough memory to solve these lines and points; use fewer cells or lines") from None

@@ -24,6 +24,7 @@ __all__ = [
     "FOURIER_B",
     "EnergyPreset",
     "PRESETS",
+    "PRESET_NAMES",
     "square_matrix",
     "quad_matrices",
     "triangle_matrices",
@@ -210,6 +211,10 @@ def _presets() -> dict[str, EnergyPreset]:
 
 PRESETS: dict[str, EnergyPreset] = _presets()
 
+#: every energy preset :func:`preset` knows: the constant ones, then the mean-value map's, whose
+#: alpha is computed by quadrature on first use (the registry's grid methods are these)
+PRESET_NAMES: tuple[str, ...] = (*PRESETS, "mean-value")
+
 
 def preset(name: str) -> EnergyPreset:
     """Look up a named preset; ``"mean-value"`` is computed by quadrature on first use."""
@@ -218,5 +223,5 @@ def preset(name: str) -> EnergyPreset:
     try:
         return PRESETS[name]
     except KeyError:
-        names = ", ".join([*PRESETS, "mean-value"])
+        names = ", ".join(PRESET_NAMES)
         raise ValueError(f"unknown energy preset {name!r}; known: {names}") from None

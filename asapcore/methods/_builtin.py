@@ -12,14 +12,16 @@ PRECISION = Param("precision", "precision", None, "line precision in px (None/ex
 TOLERANCE = Param("tolerance", "float", 0.25, "bound on the lattice interpolation error, px", 1e-3, 10, log=True)
 
 
-def _grid_preset(name: str, label: str, summary: str, alpha: float, beta: float) -> None:
+def _grid_preset(name: str, label: str, summary: str, alpha: float | None, beta: float) -> None:
+    # alpha None: the preset's own, computed when the method is prepared (the mean-value quadrature)
     def build(image_size, **p):
         from .grid_methods import GridMethod
 
         return GridMethod(image_size, name, **p)
 
     register(MethodSpec(name, label, summary, (
-        Param("alpha", "float", alpha, "weight of the non-affine part a", 1e-9, 1e9, log=True),
+        Param("alpha", "float", alpha, "weight of the non-affine part a"
+              + ("" if alpha is not None else " (None: the preset's, by quadrature)"), 1e-9, 1e9, log=True),
         Param("beta", "float", beta, "weight of the non-similar part b", 1e-9, 1e9, log=True),
         CELLS, BORDER, SAMPLES, PRECISION,
     ), build))
@@ -29,6 +31,7 @@ _grid_preset("aaap", "AAAP", "As-Affine-As-Possible quad grid (the paper, beta -
 _grid_preset("asap", "ASAP", "As-Similar-As-Possible quad grid (the paper's Fig. 6 ASAP)", 1.0, 3.0)
 _grid_preset("two-triangle", "Two-triangle", "quad grid, conformal energy of the two-triangle map", 0.25, 0.25)
 _grid_preset("bilinear", "Bilinear", "quad grid, conformal energy of the bilinear map", 1.0 / 12.0, 0.25)
+_grid_preset("mean-value", "Mean-value", "quad grid, conformal energy of the mean-value map", None, 0.25)
 
 
 def _build_homography(image_size, **p):

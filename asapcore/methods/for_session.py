@@ -31,13 +31,35 @@ def prepare_session(session, image_size):
 
 
 def solve_session(session, image_size=None):
-    """The transform of a session's enabled pairs with its method."""
-    if image_size is None:
-        from ..io.photos import image_size as read_size
+    """The transform of ``session``'s enabled pairs, solved by the session's own method.
 
-        image_size = read_size(session.moving_path)
+    The one way to solve a session (``asapcore.solve_session``): the method named in the
+    session (``auto``, ``homography``, a grid preset, ...) through the registry.
+
+    Parameters
+    ----------
+    session : :class:`~asapcore.io.session.Session`.
+    image_size : (width, height) of the moving photo when known; else read from its header.
+
+    Raises
+    ------
+    PhotoError : the moving photo cannot be found or read.
+    SessionError : beyond the limits of ``Session.check_limits`` (checked first: refusing
+        should be quick), or out of memory.
+    ConstraintError, ConstraintConflict : from the solver, naming the pairs concerned.
+    """
+    from .. import limits
+    from ..io.session_schema import _problem
+
+    session.check_limits()
+    if image_size is None:
+        image_size = limits.photo_size(session.moving_path, "moving")
     name, params = registry_call(session.method)
-    return solve(name, image_size, session.enabled_pairs(), (), **params)
+    try:
+        return solve(name, image_size, session.enabled_pairs(), (), **params)
+    except MemoryError:
+        raise _problem("lines", "not enough memory to solve these lines and points; "
+                       "use fewer cells or lines") from None
 
 
 def method_with(method, name: str, **params):
@@ -45,14 +67,15 @@ def method_with(method, name: str, **params):
     fields; a grid preset's alpha and beta come from the preset unless given."""
     from dataclasses import replace
 
-    from ..mesh.energy import PRESETS
+    from ..mesh.energy import PRESET_NAMES, preset
 
     s = spec(name)
     known = {p.name for p in s.params}
     fields = {f: params.pop(f) for f in _FIELDS if f in params}
-    if name in PRESETS:
-        fields.setdefault("alpha", PRESETS[name].alpha)
-        fields.setdefault("beta", PRESETS[name].beta)
+    if name in PRESET_NAMES and not ("alpha" in fields and "beta" in fields):
+        energy = preset(name)  # the mean-value preset's alpha is computed here, once
+        fields.setdefault("alpha", energy.alpha)
+        fields.setdefault("beta", energy.beta)
     extra = {k: v for k, v in dict(method.params).items() if k in known and k not in _FIELDS}
     extra.update(params)
     from . import check_params

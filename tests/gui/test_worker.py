@@ -139,7 +139,7 @@ def test_a_shrunk_preview_source_renders_the_same_picture(photos):
     session = core.Session.new(ref, mov)
     for p in _pairs():
         session = edits.put_pair(session, p)
-    warp = session.solve()
+    warp = session.warper().solve(session.enabled_pairs())  # the grid Warp scaled_warp resizes
     full = load_photo(mov)
     h, w = full.display.shape[:2]
     factor = 0.5
