@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
-from types import MappingProxyType
 
 import numpy as np
 
 from ..solve.constraints import DIRECTION_KINDS, LinePair
+from ..transforms.transform import HomographyTransform as _Homography
 
 __all__ = ["HomographyTransform", "upright_homography", "apply_homography", "target_direction"]
 
@@ -70,38 +69,27 @@ def _normalised(H0: np.ndarray, centre: np.ndarray) -> np.ndarray:
     return H / H[2, 2]
 
 
-@dataclass(frozen=True, eq=False)
-class HomographyTransform:
-    """A homography as a transform value: ``__call__``, ``inverse``, ``residuals``, ``conflicts``.
+class HomographyTransform(_Homography):
+    """The upright homography: the one homography transform
+    (:class:`asapcore.transforms.transform.HomographyTransform`) with the camera it stands for.
 
     Attributes
     ----------
-    matrix : 3 x 3, photo pixels -> corrected pixels (``x' ~ H x``).
+    matrix : 3 x 3, photo pixels -> corrected pixels (``x' ~ H x``), as solved (``H`` is it
+        scaled to unit norm).
     residuals : constraint id -> how far (px) its far end lies off the straight line of the
         wanted direction through its near end.
     angles : (pitch, yaw, roll) in degrees of the virtual camera rotation, and ``focal`` (px).
     """
 
-    matrix: np.ndarray
-    residuals: Mapping = field(default_factory=dict)
-    angles: tuple = (0.0, 0.0, 0.0)
-    focal: float = float("nan")
-
-    def __post_init__(self) -> None:
-        H = np.array(self.matrix, dtype=float)
+    def __init__(self, matrix, residuals: Mapping | None = None, angles: tuple = (0.0, 0.0, 0.0),
+                 focal: float = float("nan")):
+        super().__init__(matrix, method="upright", residuals=residuals)
+        H = np.array(matrix, dtype=float)
         H.setflags(write=False)
-        object.__setattr__(self, "matrix", H)
-        object.__setattr__(self, "residuals", MappingProxyType(dict(self.residuals)))
-
-    @property
-    def conflicts(self) -> Mapping:
-        return MappingProxyType({})
-
-    def __call__(self, points) -> np.ndarray:
-        return apply_homography(self.matrix, points)
-
-    def inverse(self, points) -> np.ndarray:
-        return apply_homography(np.linalg.inv(self.matrix), points)
+        self.matrix = H
+        self.angles = tuple(angles)
+        self.focal = float(focal)
 
     def as_warp(self, grid):
         """The grid warp through this homography's images of the grid vertices (for rendering)."""

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import RephotoError
 from ..transforms.grid_warp import Warp
+from ..transforms.transform import TransformLike
 from ._raster import CellSet, rasterise_band
 from .preview import PREVIEW_STEP, output_frame, preview_source, transform_preview_source
 from .preview import bands as _bands
@@ -112,12 +113,12 @@ def _cells(warp: Warp, shift: float, factor: float) -> CellSet:
     return CellSet((warp.quads - shift) * factor, origin, g.cell_size)
 
 
-def _photo_box(warp: Warp, image_shape) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Lower and upper corner of the source area: the photo's pixels and the grid."""
+def _photo_box(grid: Warp | None, image_shape) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Lower and upper corner of the source area: the photo's pixels and ``grid``'s cells."""
     h, w = image_shape[:2]
-    if not isinstance(warp, Warp):  # any transform: the photo's area only
+    if grid is None:  # a transform without a grid: the photo's area only
         return (-0.5, -0.5), (w - 0.5, h - 0.5)
-    x0, y0, x1, y1 = warp.grid.extent
+    x0, y0, x1, y1 = grid.grid.extent
     lo = (max(-0.5, x0), max(-0.5, y0))
     hi = (min(w - 0.5, x1), min(h - 0.5, y1))
     return lo, hi
@@ -174,9 +175,15 @@ def _exact_source(warp: Warp, height: int, width: int, scale: float, tile: int |
     return _bands(height, rows), band
 
 
-def _grid_warp(warp):
-    """The quad-grid Warp behind ``warp`` (itself, or a transform's ``grid_warp``), or None."""
-    return warp if isinstance(warp, Warp) else getattr(warp, "grid_warp", None)
+def _grid_warp(transform, quality: str) -> Warp | None:
+    """The quad-grid Warp the render takes its fast path through, or None for the transform's
+    own ``sample_map``: the interface's optional ``grid_warp`` capability
+    (:mod:`asapcore.transforms.transform`; a Warp is its own).  A transform that renders
+    "exact" through its own sampling map (``exact_render``: a lattice re-solved against its map
+    where the lattice is rough) is asked for it."""
+    if quality == "exact" and getattr(transform, "exact_render", False):
+        return None
+    return getattr(transform, "grid_warp", None)
 
 
 def _transform_source(transform, height: int, width: int, scale: float, tile: int | None, quality: str = "exact"):
@@ -195,12 +202,12 @@ def _transform_source(transform, height: int, width: int, scale: float, tile: in
     return _bands(height, rows), band
 
 
-def _map_source(warp, height, width, quality, scale, tile, box):
-    if not isinstance(warp, Warp):
-        return _transform_source(warp, height, width, float(scale), tile, quality)
+def _map_source(transform, grid: Warp | None, height, width, quality, scale, tile, box):
+    if grid is None:
+        return _transform_source(transform, height, width, float(scale), tile, quality)
     if quality == "preview":
-        return preview_source(warp, height, width, float(scale), box)
-    return _exact_source(warp, height, width, float(scale), tile)
+        return preview_source(grid, height, width, float(scale), box)
+    return _exact_source(grid, height, width, float(scale), tile)
 
 
 def _mask_of(map_xy: np.ndarray, box) -> np.ndarray:
@@ -209,7 +216,7 @@ def _mask_of(map_xy: np.ndarray, box) -> np.ndarray:
     return cv2.inRange(map_xy, lo, hi)
 
 
-def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0, image_shape=None,
+def sample_map(warp: TransformLike, out_shape, quality: str = "exact", scale: float = 1.0, image_shape=None,
                tile: int | None = None):
     """Where each output pixel samples the moving photo.
 
@@ -229,12 +236,15 @@ def sample_map(warp: Warp, out_shape, quality: str = "exact", scale: float = 1.0
     mask : bool ndarray of shape (height, width), as for :func:`render`.
     """
     height, width = _check_args(out_shape, quality, scale, tile)
-    exact_own = quality == "exact" and getattr(warp, "exact_render", False)  # as render_with_info
-    warp = (None if exact_own else _grid_warp(warp)) or warp
-    if image_shape is None and not isinstance(warp, Warp):
+    grid = _grid_warp(warp, quality)
+    if image_shape is None and grid is None:
         raise ValueError("sample_map of a transform without a grid needs image_shape")
-    box = _photo_box(warp, image_shape) if image_shape is not None else (warp.grid.extent[:2], warp.grid.extent[2:])
-    bands, band_map = _map_source(warp, height, width, quality, scale, tile, box)
+    if image_shape is not None:
+        box = _photo_box(grid, image_shape)
+    else:
+        assert grid is not None
+        box = (grid.grid.extent[:2], grid.grid.extent[2:])
+    bands, band_map = _map_source(warp, grid, height, width, quality, scale, tile, box)
     map_x = np.empty((height, width), dtype=np.float32)
     map_y = np.empty((height, width), dtype=np.float32)
     mask = np.empty((height, width), dtype=bool)
@@ -317,7 +327,7 @@ def _run_bands(bands, job, threads: int, height: int, progress, cancel) -> tuple
 
 def render_with_info(
     moving_image: np.ndarray,
-    warp: Warp,
+    warp: TransformLike,
     out_shape,
     quality: str = "exact",
     interpolation: str = "bilinear",
@@ -329,19 +339,16 @@ def render_with_info(
     """:func:`render`, also returning a :class:`RenderInfo`."""
     t0 = time.perf_counter()
     height, width = _check_args(out_shape, quality, scale, tile)
-    # the grid fast path when there is a grid; a transform that renders "exact" through its own
-    # sampling map (a lattice re-solved against its map where the lattice is rough) is asked for it
-    exact_own = quality == "exact" and getattr(warp, "exact_render", False)
-    transform, warp = warp, ((None if exact_own else _grid_warp(warp)) or warp)
+    transform, grid = warp, _grid_warp(warp, quality)  # the grid fast path when there is a grid
     if interpolation not in INTERPOLATIONS:
         raise ValueError(f"interpolation must be one of {tuple(INTERPOLATIONS)}, got {interpolation!r}")
     shape_in = np.shape(moving_image)
     image = _check_image(moving_image)
     flags = INTERPOLATIONS[interpolation]
-    box = _photo_box(warp, image.shape)
+    box = _photo_box(grid, image.shape)
     if cancel is not None and cancel():
         raise RenderCancelled("the render was cancelled")
-    bands, band_map = _map_source(warp, height, width, quality, scale, tile, box)
+    bands, band_map = _map_source(transform, grid, height, width, quality, scale, tile, box)
     out_image = np.zeros((height, width) + image.shape[2:], dtype=image.dtype)
     out_mask = np.empty((height, width), dtype=bool)
 
@@ -367,7 +374,7 @@ def render_with_info(
 
 def render(
     moving_image: np.ndarray,
-    warp: Warp,
+    warp: TransformLike,
     out_shape,
     quality: str = "exact",
     interpolation: str = "bilinear",

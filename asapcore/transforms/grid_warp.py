@@ -206,6 +206,27 @@ class Warp:
         out[ok, 1] = g.origin[1] + (cj + v[ok]) * g.cell_size
         return out.reshape(shape)
 
+    # --- the transform interface (asapcore.transforms.transform) -----------------------------
+    @property
+    def grid_warp(self) -> Warp:
+        """The quad-grid capability of the interface: a Warp is its own grid (the render's fast path)."""
+        return self
+
+    def sample_map(self, r0: int, r1: int, width: int, scale: float = 1.0) -> np.ndarray:
+        """Moving-photo positions sampled by output rows ``r0:r1``: float32 (rows, width, 2).
+
+        NaN where no cell covers the pixel centre; the output pixel ``(x_o, y_o)`` shows the
+        reference point ``((x_o + 0.5) / scale - 0.5, (y_o + 0.5) / scale - 0.5)``.  The renderer
+        rasterises the cells instead (the same positions, faster); this is the interface's
+        per-point answer.
+        """
+        xs = (np.arange(width) + 0.5) / scale - 0.5
+        ys = (np.arange(r0, r1) + 0.5) / scale - 0.5
+        q = np.empty((r1 - r0, width, 2))
+        q[..., 0] = xs[None, :]
+        q[..., 1] = ys[:, None]
+        return self.inverse(q).astype(np.float32)
+
     @cached_property
     def _buckets(self):
         """A uniform bucket grid over the deformed cells' bounding boxes."""
