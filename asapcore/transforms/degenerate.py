@@ -33,16 +33,15 @@ def _area(quads: np.ndarray) -> np.ndarray:
 def collapse_reason(warp, mask: np.ndarray | None = None) -> str | None:
     """Why ``warp`` (and its render ``mask``, when given) is no result, or None when it is fine.
 
-    ``warp`` may be a transform of :mod:`asapcore.methods`: its quad grid is judged when it has
-    one, otherwise only the render.
+    ``warp`` is any transform (:mod:`asapcore.transforms.transform`): its quad grid (the
+    interface's ``grid_warp``; a Warp is its own) is judged when it has one, otherwise only the render.
     """
-    if not hasattr(warp, "grid") or not hasattr(warp, "quads"):
-        inner = getattr(warp, "grid_warp", None)
-        if inner is None:
-            if mask is not None and not np.any(mask):
-                return "the warped photo covers no pixel of the reference frame; " + _ADVICE
-            return None
-        warp = inner
+    inner = getattr(warp, "grid_warp", None)
+    if inner is None:
+        if mask is not None and not np.any(mask):
+            return "the warped photo covers no pixel of the reference frame; " + _ADVICE
+        return None
+    warp = inner
     verts = np.asarray(warp.vertices, dtype=float)
     if not np.all(np.isfinite(verts)):
         return "the warp has no finite solution"
