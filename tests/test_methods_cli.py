@@ -160,3 +160,19 @@ def test_mean_value_is_a_registered_method_read_by_cli_session_and_gui(demo, tmp
     path.write_text(json.dumps(data))
     loaded = session.load(path)
     assert (loaded.method.alpha, loaded.method.beta) == (pytest.approx(mean_value_alpha()), 0.25)
+
+
+def test_solve_session_refuses_a_grid_with_no_free_vertex_in_a_sentence(demo):
+    """Found by the fuzzer: 1 cell with the sliding border leaves nothing to solve; the registry's
+    solve must say so as a SessionError (as Session.solve did), not crash in the factorisation."""
+    import asapcore
+
+    s = session.load(demo)
+    one = dataclasses.replace(s, method=session.Method.from_preset("asap", cells=1, border="sliding"))
+    with pytest.raises(session.SessionError, match="no grid vertex is free to move") as info:
+        asapcore.solve_session(one)
+    assert info.value.json_path == "method.cells"
+    session.save(one, demo.parent / "one.rephoto.json")
+    code, _, err = run("warp", demo.parent / "one.rephoto.json", "-o", demo.parent / "x.png")
+    assert code == 2 and "no grid vertex is free to move" in err
+    assert not (demo.parent / "x.png").exists()

@@ -1,7 +1,7 @@
 """A session's method as a registry call: which method, with which parameters."""
 from __future__ import annotations
 
-from . import names, prepare, solve, spec
+from . import check_params, names, prepare, solve, spec
 
 __all__ = ["registry_call", "solve_session", "prepare_session", "method_with"]
 
@@ -49,6 +49,7 @@ def solve_session(session, image_size=None):
     ConstraintError, ConstraintConflict : from the solver, naming the pairs concerned.
     """
     from .. import limits
+    from ..errors import RephotoError
     from ..io.session_schema import _problem
 
     session.check_limits()
@@ -56,10 +57,35 @@ def solve_session(session, image_size=None):
         image_size = limits.photo_size(session.moving_path, "moving")
     name, params = registry_call(session.method)
     try:
+        check_params(name, params)
+    except ValueError as exc:
+        raise _problem("method", str(exc)) from None
+    if "border" in params:  # a grid method: some vertex must be free to move
+        _check_free_vertex(image_size, params["cells"], params["border"])
+    try:
         return solve(name, image_size, session.enabled_pairs(), (), **params)
     except MemoryError:
-        raise _problem("lines", "not enough memory to solve these lines and points; "
+        raise _problem("lines", "not enough memory to set up and solve these cells, lines and points; "
                        "use fewer cells or lines") from None
+    except RuntimeError as exc:  # e.g. the energy found not positive definite by the factorisation
+        if isinstance(exc, RephotoError):
+            raise
+        m = session.method
+        energy = f"the energy (alpha {m.alpha:g}, beta {m.beta:g})" if "alpha" in params else f"the method {name!r}"
+        raise _problem("method", f"{energy} cannot be solved: {exc}") from None
+
+
+def _check_free_vertex(image_size, cells: int, border: str) -> None:
+    import numpy as np
+
+    from ..io.session_schema import _problem
+    from ..mesh.grid import Grid
+    from ..solve.solver import fixed_dofs
+
+    grid = Grid.for_image(int(image_size[0]), int(image_size[1]), cells=int(cells))
+    if len(np.unique(fixed_dofs(grid, border))) >= 2 * grid.n_vertices:
+        raise _problem("method.cells", f"with {grid.nx} x {grid.ny} cells and the {border} border no grid "
+                       "vertex is free to move; use more cells or the free border")
 
 
 def method_with(method, name: str, **params):
@@ -78,8 +104,6 @@ def method_with(method, name: str, **params):
         fields.setdefault("beta", energy.beta)
     extra = {k: v for k, v in dict(method.params).items() if k in known and k not in _FIELDS}
     extra.update(params)
-    from . import check_params
-
     checked = check_params(name, {**{f: getattr(method, f) for f in _FIELDS if f in known}, **fields, **extra})
     return replace(method, name=name, **fields,
                    params={k: checked[k] for k in extra})
