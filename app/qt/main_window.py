@@ -44,7 +44,8 @@ from .canvas import PhotoView
 from .compare_toolbar import CompareToolbar
 from .dialogs import WelcomePage
 from .jobs import JobPool
-from .panels import MethodPanel, PairTable
+from .method_panel import MethodPanel
+from .pair_table import PairTable
 from .preferences import Preferences
 from .statusbar import SolveStatus
 from .window_edits import EditMenu
@@ -74,6 +75,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
     """
 
     resultShown = Signal(object)
+    interrupted = False  #: closed by Ctrl+C in the terminal (``rephoto gui`` then exits with 130)
 
     def __init__(self, settings: QSettings | None = None, preview_pixels: int = PREVIEW_PIXELS, parent=None):
         super().__init__(parent)
@@ -88,6 +90,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
         self.jobs = JobPool(self)
         self.document = Document(self.model, self.jobs.run)
         self.document.events.photo_failed.connect(self._photo_failed)
+        self.document.events.photo_resized.connect(self._photo_resized)
         self._linking = False
         self.errors_shown: list[tuple[str, str]] = []
 
@@ -289,7 +292,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
             act.setChecked(bool(value))
 
     def _update_actions(self) -> None:
-        has, ready = self.model.session is not None, self.model.ready
+        has, ready = self.model.session is not None, self.model.solvable
         for a in (self.act_save, self.act_save_as, self.act_close, self.act_relink_ref, self.act_relink_mov):
             a.setEnabled(has)
         for a in (self.act_export, self.act_export_comp):
@@ -315,7 +318,7 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
     # =================================================================== live solving
     def request_solve(self) -> int | None:
         """Hand a frozen snapshot of the session to the worker; returns the request id."""
-        if not self.model.ready:
+        if not self.model.solvable:  # not while a replaced photo is read: its arrival asks again
             return None
         return self.live.submit(lambda rid, gen: snapshot(self.model, rid, gen, self.preview_pixels))
 
@@ -436,9 +439,11 @@ class MainWindow(FileMenu, EditMenu, ExportMenu, QMainWindow):
             self.commit(before, session_with_method(before, name), f"Method {name}")
 
     def closeEvent(self, event) -> None:
-        if not self.live.closed and not self.maybe_save():
+        # the perspective windows' work is asked about first (a Cancel anywhere keeps every window open)
+        if not self.live.closed and not (perspective_entry.may_close_all(self) and self.maybe_save()):
             event.ignore()
             return
+        perspective_entry.close_all(self)
         if getattr(self, "compare_dialog", None) is not None:
             self.compare_dialog.close()
         self.prefs.save_layout(self.saveGeometry(), self.saveState(), self.splitter.saveState())
