@@ -20,12 +20,11 @@ from PySide6.QtWidgets import QListWidgetItem, QMainWindow, QMenu, QToolBar
 
 from asapcore.io.photos import Photo
 
-from .. import gcguard
 from ..model import core, edits
 from ..model.live import LiveSolve
 from ..model.perspective_live import PerspectiveRequest, PerspectiveSolver
 from ..model.perspective_state import PerspectiveState
-from . import filedialogs
+from . import filedialogs, gcguard
 from .actions import ActionSpec, build_actions, fill
 from .jobs import JobPool
 from .perspective_canvas import KIND_COLOURS, PerspectiveCanvas
