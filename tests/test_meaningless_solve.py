@@ -59,10 +59,6 @@ def test_street_b_sixteen_linear_lines_is_a_real_warp(street_b):
     assert float(np.abs(soft.vertices - warp.vertices).max()) < 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="issue 8 item 3 open: the refinement (GMRES) now meets rows 1e-3 px apart "
-                   "exactly, so this exact solve folds (647 cells, vertices 14,794 px) without being meaningless, and "
-                   "the fold-triggered retry (guards.RETRY_FOLDS) is off: it gave false conflicts on consistent "
-                   "held-border scenes")
 @pytest.mark.parametrize("beta", [1e-2, 1e-3])
 def test_noisy_lines_sharing_an_end_share_the_miss_instead_of_folding(beta):
     # two linear lines whose moving ends are 1e-3 px apart, their reference ends (1, -1) px apart:

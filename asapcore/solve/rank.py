@@ -66,14 +66,17 @@ def pivoted_cholesky(A: np.ndarray, rtol: float | None = None) -> tuple[np.ndarr
 
 
 def factor_rows(A: np.ndarray, shift: float, c_rows: RowMatrix, gap: float | None = None,
-                keep_unresolved: bool = True, force: np.ndarray | None = None
+                keep_unresolved: bool = True, force: np.ndarray | None = None,
+                demote: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, DenseSolve, bool | None]:
     """Rank-revealing factor of ``A`` (+ ``shift I``): kept rows, dependent rows, a solver.
 
     Returns ``(kept, dropped, a_solve, unresolved)``; ``unresolved`` (None for soft rows, whose
     rank comes from ``A + shift I`` alone) says whether ``A`` could not resolve some rows the
     Gram rank calls independent.  ``gap``: rows nearer than this to others count as dependent
-    (None: rounding); ``force``: rows shown independent after all (see :func:`independent_rows`).
+    (None: rounding); ``force``: rows shown independent after all (see :func:`independent_rows`);
+    ``demote``: rows no photo-scale warp can hold, counted as dependent (see
+    :func:`asapcore.solve.reach.unreachable_rows`).
     """
     unresolved = None
     if shift:
@@ -92,6 +95,9 @@ def factor_rows(A: np.ndarray, shift: float, c_rows: RowMatrix, gap: float | Non
         _, kg, dg = pivoted_cholesky(G, rtol=None if gap is None else gap**2 / max(1, G.shape[0]))
         if force is not None:
             kg, dg = np.r_[kg, force], dg[~np.isin(dg, force)]
+        if demote is not None and len(demote):
+            given_up = np.isin(kg, demote)
+            kg, dg = kg[~given_up], np.r_[dg, kg[given_up]]
         rows = np.sort(np.r_[kg, np.arange(C.shape[0], m)])  # a gauge row is independent
         Ar = A[np.ix_(rows, rows)]
         U, ka, da = pivoted_cholesky(Ar, rtol=RANK_RTOL**2)

@@ -190,12 +190,14 @@ class Refinement:
                 self.delta = self.delta + yi * dd
             self.final_miss = system.row_residual(self.delta)
 
-    def settle(self, resolve: Callable[[np.ndarray], Saddle], too_far: Callable[[np.ndarray], bool]) -> bool:
+    def settle(self, resolve: Callable[[np.ndarray], Saddle], too_far: Callable[[np.ndarray], bool],
+               given_up: np.ndarray | None = None) -> bool:
         """Refine, promote dependent rows that are independent after all, share contradictions.
 
         ``resolve(force)`` is the saddle solved again with the rows ``force`` counted
-        independent; ``too_far(delta)`` says a displacement is meaningless.  Returns whether
-        rows were promoted (the row split changed).
+        independent; ``too_far(delta)`` says a displacement is meaningless; ``given_up``: rows
+        counted dependent by the reach rule (:mod:`asapcore.solve.reach`), never promoted.
+        Returns whether rows were promoted (the row split changed).
         """
         # Iterative refinement: K^-1 is applied with the rounding of an ill-conditioned factor
         # (beta -> 0), so the rows may miss by more than we accept.  Each step costs one
@@ -213,6 +215,8 @@ class Refinement:
             # within rounding of the others' span (a point pinned twice) stays dependent.
             dropped = self.sol.dropped
             missing = dropped[(np.abs(self.final_miss[dropped]) > tol) & (dropped < mc)]
+            if given_up is not None:
+                missing = missing[~np.isin(missing, given_up)]  # independent, but out of reach
             promote = independent_rows(self.system.C, self.sol.kept, missing, mc) if len(missing) else missing
             if len(promote):
                 first = self.snapshot()

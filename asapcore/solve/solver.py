@@ -57,6 +57,7 @@ from .guards import VISIBLE_PX as VISIBLE_PX
 from .rank import PROMOTE_RTOL as PROMOTE_RTOL
 from .rank import RANK_RTOL as RANK_RTOL
 from .rank import DenseSolve, factor_rows
+from .reach import OutOfReach, beyond_photo, unreachable_rows
 from .rows import Rows, Samples, fixed_dofs, samples
 from .rows import constraint_rows as constraint_rows
 from .saddle import REFINE_STEPS as REFINE_STEPS
@@ -124,6 +125,8 @@ class Warper:
     _keep_unresolved = True
     #: the last exact factor had such rows
     _a_unresolved = False
+    #: rows the reach rule gave up (counted dependent, never promoted); None: the rule may run
+    _given_up: np.ndarray | None = None
 
     def __init__(
         self,
@@ -277,6 +280,8 @@ class Warper:
         with _single_thread_blas():
             try:
                 return self._solve(constraints, strict, shift)
+            except OutOfReach as out:
+                return self._solve_within_reach(constraints, strict, shift, out.rows)
             except guards.NearDependent:
                 pass
             except UnstableSolve:
@@ -301,6 +306,38 @@ class Warper:
                 return self._solve(constraints, strict, shift)
             finally:
                 self._gap = None
+
+    def _solve_within_reach(self, constraints: list[Constraint], strict: bool, shift: float,
+                            given_up: np.ndarray) -> Warp:
+        """The exact solve again with the rows ``given_up`` counted dependent (reach rule).
+
+        Their disagreement is then shared in least squares and named in ``conflicts``.  Should
+        that solve be meaningless, the exact solve stands (solved again, the rule off).
+        """
+        self._drags.forget()  # the drag's factor has the old split
+        self._given_up = given_up
+        try:
+            return self._solve(constraints, strict, shift)
+        except UnstableSolve:
+            self._given_up = np.zeros(0, dtype=np.int64)
+            return self._solve(constraints, strict, shift)
+        finally:
+            self._given_up = None
+
+    def _out_of_reach(self, system: RowSystem, delta: np.ndarray) -> None:
+        """Raise :class:`OutOfReach` when no photo-scale warp meets the rows exactly.
+
+        The rule of :mod:`asapcore.solve.reach`: only when this exact solve moves a vertex
+        beyond the photo's diagonal is the rows' minimum-norm reach computed; if that is beyond
+        the diagonal too, the directions out of reach are given up.
+        """
+        diagonal = beyond_photo(self.grid.extent, delta)
+        if diagonal is None:
+            return
+        found = unreachable_rows(system.C(), system.r[: system.mc], diagonal)
+        self.last_stats["reach_px"] = found.before
+        if len(found.rows):
+            raise OutOfReach(found.rows)
 
     def _solve(self, constraints: Iterable[Constraint], strict: bool = False, shift: float = 0.0) -> Warp:
         t_start = time.perf_counter()
@@ -337,6 +374,8 @@ class Warper:
         nnull = self._N.shape[1]
         owners = np.repeat(np.arange(len(compiled)), system.sizes)
         drag = self._drags.plan(compiled, keys, system, shift, self.drag_min_rows)
+        if self._given_up is not None and len(self._given_up):
+            drag = None  # the drag's factor holds the rows given up
         if nnull and mc and collapses(compiled):
             # No collapse: the constraints are met by the photo shrunk to one point, so they
             # leave its scale open and the least energy is at scale 0.  Hold the warp's
@@ -350,7 +389,7 @@ class Warper:
         ref = Refinement(system, self._saddle(system, drag, shift), shift)
         t_dense = time.perf_counter()
         if ref.settle(lambda promote: self._saddle(system, None, shift, force=promote),
-                      lambda d: guards.too_far(self.grid, d)):
+                      lambda d: guards.too_far(self.grid, d), self._given_up):
             self._drags.state = None  # rows were promoted: the drag's factor has the old split
         sol = ref.sol
         delta, lam, final_miss, kept = ref.delta, ref.lam, ref.final_miss, ref.kept
@@ -398,6 +437,8 @@ class Warper:
         held = ref.system_residual()[kept] if m and kept.any() else np.zeros(0)
         guards.check_meaningful(self.grid, vertices, held, conflicts, compiled, owners,
                                 system.C if shift == 0.0 else None)
+        if shift == 0.0 and mc and self._given_up is None and self._gap is None and self._keep_unresolved:
+            self._out_of_reach(system, delta)
         if conflicts and strict:
             guards.raise_conflict(conflicts, self.border, bool(len(sol.kept)))
         return Warp(
@@ -428,7 +469,7 @@ class Warper:
                 assert self._drags.state is not None  # a DragStep comes with its factor
                 return drag_factor(self._drags.state, drag, system)
             kept, dropped, a_solve, unresolved = factor_rows(system.A(), shift, system.C, self._gap,
-                                                             self._keep_unresolved, force)
+                                                             self._keep_unresolved, force, self._given_up)
             if unresolved is not None:
                 self._a_unresolved = unresolved
             return kept, dropped, a_solve
