@@ -151,12 +151,16 @@ def independent_rows(c_rows: RowMatrix, kept: np.ndarray, rows: np.ndarray, mc: 
     return np.asarray(out, dtype=np.int64)
 
 
-def dependency(c_rows: RowMatrix, kept: np.ndarray, dropped: np.ndarray, mc: int) -> np.ndarray | None:
+def dependency(c_rows: RowMatrix, kept: np.ndarray, dropped: np.ndarray, mc: int,
+               loose: bool = False) -> np.ndarray | None:
     """``W^T`` with ``C_d = W C_k``, from the rows themselves (px metric), or None.
 
     Computed on the kept rows that share a coordinate with the dependent ones (a snapped
     vertex, a point pinned twice): there ``W`` is exact to rounding, whereas ``A``'s factor
-    would give it with ``cond(A) eps`` (1e-5) of noise spread over every row.
+    would give it with ``cond(A) eps`` (1e-5) of noise spread over every row.  ``loose``: some
+    dropped rows were given up by the reach rule, dependent only nearly; their local least-squares
+    fit is taken as it is (``A``'s metric would spread their miss over rows far away: 0.06 px
+    on lines 200 px from two points 1e-3 px apart).
     """
     C = c_rows()
     d_rows = dropped[dropped < mc]
@@ -173,7 +177,7 @@ def dependency(c_rows: RowMatrix, kept: np.ndarray, dropped: np.ndarray, mc: int
     Ak = Ck[:, used].toarray().T
     Ad = Cd[:, used].toarray().T
     Wl, *_ = np.linalg.lstsq(Ak, Ad, rcond=None)
-    if float(np.abs(Ak @ Wl - Ad).max()) > 1e-9 * max(1.0, float(np.abs(Ad).max())):
+    if not loose and float(np.abs(Ak @ Wl - Ad).max()) > 1e-9 * max(1.0, float(np.abs(Ad).max())):
         return None  # not a local dependency: use A's metric
     Wt = np.zeros((len(kept), len(dropped)))
     Wt[local] = Wl

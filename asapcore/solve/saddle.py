@@ -42,7 +42,7 @@ class Saddle:
 
 
 def solve_saddle(factor: RowFactor, A_cols: Callable[[np.ndarray, np.ndarray], np.ndarray], B: np.ndarray,
-                 r: np.ndarray, c_rows: RowMatrix, mc: int) -> Saddle:
+                 r: np.ndarray, c_rows: RowMatrix, mc: int, given_up: np.ndarray | None = None) -> Saddle:
     """Solve ``[[A, B], [B^T, 0]] [lam; a] = [t; 0]`` on the independent rows.
 
     The rank-revealing ``factor`` splits the rows into independent (kept) and dependent ones
@@ -85,7 +85,8 @@ def solve_saddle(factor: RowFactor, A_cols: Callable[[np.ndarray, np.ndarray], n
         """Right-hand side of the kept rows that shares the dependent rows' misses ``e``."""
         target = r.copy()
         if len(order_kept):
-            Wt = dependency(c_rows, order_kept, dropped, mc)
+            loose = given_up is not None and bool(np.isin(dropped, given_up).any())
+            Wt = dependency(c_rows, order_kept, dropped, mc, loose)
             if Wt is None:
                 Wt = a_solve(A_cols(order_kept, dropped))  # (kept, dropped): W^T in A's metric
             y = np.linalg.solve(np.eye(len(dropped)) + Wt.T @ Wt, e)

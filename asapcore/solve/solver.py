@@ -335,7 +335,6 @@ class Warper:
         if diagonal is None:
             return
         found = unreachable_rows(system.C(), system.r[: system.mc], diagonal)
-        self.last_stats["reach_px"] = found.before
         if len(found.rows):
             raise OutOfReach(found.rows)
 
@@ -424,6 +423,7 @@ class Warper:
             "new_vertices": new_vertices,
             "fresh_blocks": fresh_blocks,
             "refinements": ref.refinements,
+            "given_up": 0 if self._given_up is None else len(self._given_up),  # rows out of reach (reach rule)
             "ms_compile": (t_compile - t_start) * 1e3,
             "ms_green": (t_gamma - t_compile) * 1e3,
             "ms_blocks": (t_blocks - t_gamma) * 1e3,
@@ -474,4 +474,4 @@ class Warper:
                 self._a_unresolved = unresolved
             return kept, dropped, a_solve
 
-        return solve_saddle(factor, system.A_cols, system.B, system.r, system.C, system.mc)
+        return solve_saddle(factor, system.A_cols, system.B, system.r, system.C, system.mc, self._given_up)
