@@ -81,7 +81,11 @@ def test_auto_marks_pairs_that_contradict_and_says_it_is_choosing(qtbot, window,
     result = win.model.result
     assert result.warp.info["auto"]["choice"] != "aaap"  # soft lines or least squares: nothing refused
     c = dict(result.warp.conflicts)
-    assert set(c) == {7, 8} and result.conflict_ids == {7, 8}
+    # and pair 6, which crosses them: as flexible lines, 7 and 8 pin each shared sample at the
+    # crossing of their two reference lines, and holding 6 exactly beside that needed vertices
+    # 11,861 px away; the exact solve gives up its row there (the reach rule, issue 8), and in
+    # the warp shown 6 misses by ~3.9 px
+    assert set(c) == {6, 7, 8} and result.conflict_ids == {6, 7, 8}
     assert all(v > 1.0 for v in c.values())  # each a visible share of the 30 px
     status = win.error_label.text()
     assert "Pairs" in status and "contradict" in status and "px" in status
@@ -90,7 +94,7 @@ def test_auto_marks_pairs_that_contradict_and_says_it_is_choosing(qtbot, window,
     def marked():
         return [table.item(r, 2).text() for r in range(table.rowCount()) if table.item(r, 2).text().startswith("conflict")]
 
-    assert len(marked()) == 2 and all(t.endswith(" px") for t in marked())
+    assert len(marked()) == 3 and all(t.endswith(" px") for t in marked())
     # drag pair 8's reference end onto pair 7's with the mouse: they agree again
     view = win.reference_view
     drag(view, line((280, 290), (250, 290), steps=8), release=False)
