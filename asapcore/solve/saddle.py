@@ -42,7 +42,7 @@ class Saddle:
 
 
 def solve_saddle(factor: RowFactor, A_cols: Callable[[np.ndarray, np.ndarray], np.ndarray], B: np.ndarray,
-                 r: np.ndarray, c_rows: RowMatrix, mc: int) -> Saddle:
+                 r: np.ndarray, c_rows: RowMatrix, mc: int, given_up: np.ndarray | None = None) -> Saddle:
     """Solve ``[[A, B], [B^T, 0]] [lam; a] = [t; 0]`` on the independent rows.
 
     The rank-revealing ``factor`` splits the rows into independent (kept) and dependent ones
@@ -85,7 +85,8 @@ def solve_saddle(factor: RowFactor, A_cols: Callable[[np.ndarray, np.ndarray], n
         """Right-hand side of the kept rows that shares the dependent rows' misses ``e``."""
         target = r.copy()
         if len(order_kept):
-            Wt = dependency(c_rows, order_kept, dropped, mc)
+            loose = given_up is not None and bool(np.isin(dropped, given_up).any())
+            Wt = dependency(c_rows, order_kept, dropped, mc, loose)
             if Wt is None:
                 Wt = a_solve(A_cols(order_kept, dropped))  # (kept, dropped): W^T in A's metric
             y = np.linalg.solve(np.eye(len(dropped)) + Wt.T @ Wt, e)
@@ -190,12 +191,14 @@ class Refinement:
                 self.delta = self.delta + yi * dd
             self.final_miss = system.row_residual(self.delta)
 
-    def settle(self, resolve: Callable[[np.ndarray], Saddle], too_far: Callable[[np.ndarray], bool]) -> bool:
+    def settle(self, resolve: Callable[[np.ndarray], Saddle], too_far: Callable[[np.ndarray], bool],
+               given_up: np.ndarray | None = None) -> bool:
         """Refine, promote dependent rows that are independent after all, share contradictions.
 
         ``resolve(force)`` is the saddle solved again with the rows ``force`` counted
-        independent; ``too_far(delta)`` says a displacement is meaningless.  Returns whether
-        rows were promoted (the row split changed).
+        independent; ``too_far(delta)`` says a displacement is meaningless; ``given_up``: rows
+        counted dependent by the reach rule (:mod:`asapcore.solve.reach`), never promoted.
+        Returns whether rows were promoted (the row split changed).
         """
         # Iterative refinement: K^-1 is applied with the rounding of an ill-conditioned factor
         # (beta -> 0), so the rows may miss by more than we accept.  Each step costs one
@@ -213,6 +216,8 @@ class Refinement:
             # within rounding of the others' span (a point pinned twice) stays dependent.
             dropped = self.sol.dropped
             missing = dropped[(np.abs(self.final_miss[dropped]) > tol) & (dropped < mc)]
+            if given_up is not None:
+                missing = missing[~np.isin(missing, given_up)]  # independent, but out of reach
             promote = independent_rows(self.system.C, self.sol.kept, missing, mc) if len(missing) else missing
             if len(promote):
                 first = self.snapshot()
