@@ -315,7 +315,7 @@ def is_consistent(scene: Scene, grid: Grid) -> bool:
 
 def _empty_counts() -> dict:
     return {"cases": 0, "false_conflicts": 0, "misses": 0, "errors": 0, "folded": 0, "worst_px": 0.0,
-            "inconsistent": 0, "failures": []}
+            "inconsistent": 0, "refused_inconsistent": 0, "failures": []}
 
 
 def _merge(total: dict, part: dict) -> None:
@@ -354,6 +354,12 @@ def run_group(seed: int, indices: list[int], max_cells: int = 201) -> dict:
         try:
             warp = warper.solve(sc.pairs)
         except Exception as exc:  # noqa: BLE001 - counted and reported, the run goes on
+            # a refusal is a failure only where an exact solution exists (the oracle's call,
+            # as for misses and conflicts); on the others it is counted on its own line
+            if not is_consistent(sc, grid):
+                counts["inconsistent"] += 1
+                counts["refused_inconsistent"] += 1
+                continue
             counts["errors"] += 1
             counts["failures"].append((index, cells, beta, sc.border, sc.kind, repr(exc)))
             continue
@@ -378,6 +384,31 @@ def run_group(seed: int, indices: list[int], max_cells: int = 201) -> dict:
 
 def _run_group_args(args):
     return run_group(*args)
+
+
+def run_case(seed: int, index: int, max_cells: int = 201) -> dict:
+    """Case ``index`` of run ``seed`` alone, with a Warper of its own: what it is, what the
+    solver did, and the oracle's ``(miss, reach)`` (for reproducing one failure of a run)."""
+    sc, cells, beta = draw_case(seed, index, max_cells)
+    grid = Grid.for_image(sc.width, sc.height, cells=cells)
+    out: dict = {"index": index, "kind": sc.kind, "cells": cells, "beta": beta, "border": sc.border,
+                 "constraints": len(sc.pairs)}
+    t0 = time.perf_counter()
+    try:
+        warp = Warper(grid, 1.0, beta, border=sc.border).solve(sc.pairs)
+    except Exception as exc:  # noqa: BLE001 - reported
+        out["error"] = repr(exc)
+    else:
+        misses = constraint_misses(warp, sc.pairs, grid.cell_size)
+        out["worst_px"] = max(misses.values(), default=0.0)
+        out["worst_id"] = max(misses, key=misses.__getitem__) if misses else None
+        out["conflicts"] = dict(warp.conflicts)
+        out["folded_cells"] = len(warp.folded_cells)
+        out["rank"], out["rows"] = warp.info.get("rank"), warp.info.get("rows")
+    out["seconds"] = time.perf_counter() - t0
+    out["oracle_miss_px"], out["oracle_reach_px"] = rows_consistent(sc, grid)
+    out["consistent"] = is_consistent(sc, grid)
+    return out
 
 
 def run(cases: int, seed: int = 0, progress=None, max_seconds: float | None = None, max_cells: int = 201,
@@ -431,9 +462,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-seconds", type=float, default=None, help="stop after this long and report what ran")
     parser.add_argument("--max-cells", type=int, default=201, help="largest grid (cells on the long side; default 201)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--case", type=int, action="append", default=None, metavar="INDEX",
+                        help="run only case INDEX of the seed, alone, and describe it (repeatable)")
     args = parser.parse_args(argv)
+    if args.case:
+        bad = 0
+        for index in args.case:
+            res = run_case(args.seed, index, args.max_cells)
+            print(" ".join(f"{k}={v!r}" for k, v in res.items()), flush=True)
+            failed = "error" in res or res.get("conflicts") or res.get("worst_px", 0.0) > HOLD_PX
+            bad += bool(failed and res["consistent"])
+        return 1 if bad else 0
 
     def progress(c):
+        shown = getattr(progress, "shown", 0)
+        for f in c["failures"][shown:]:  # as they come: a run cut short still names them
+            print("  failure:", f, file=sys.stderr, flush=True)
+        progress.shown = len(c["failures"])  # type: ignore[attr-defined]
         if c["cases"] // 250 == getattr(progress, "last", -1):
             return
         progress.last = c["cases"] // 250  # type: ignore[attr-defined]
@@ -443,12 +488,13 @@ def main(argv: list[str] | None = None) -> int:
     counts = run(args.cases, args.seed, progress, args.max_seconds, args.max_cells, args.workers)
     print(f"{counts['cases']} consistent scenes (beta 1e-4..10, grids 10..{args.max_cells} cells, free/fixed/sliding borders) "
           f"in {counts['seconds']:.0f} s (seed {args.seed})")
-    print(f"scenes with no exact grid solution within the photo's size (oracle, not counted): {counts['inconsistent']}")
+    print(f"scenes with no exact grid solution within the photo's size (oracle, not counted): {counts['inconsistent']}"
+          f" (of which refused with an error: {counts['refused_inconsistent']})")
     print(f"false conflicts: {counts['false_conflicts']}")
     print(f"constraints missing by more than {HOLD_PX:g} px: {counts['misses']}  (worst {counts['worst_px']:.2e} px)")
     print(f"errors raised: {counts['errors']}")
     print(f"scenes with a folded cell (allowed, for information): {counts['folded']}")
-    for f in counts["failures"][:20]:
+    for f in counts["failures"][:50]:
         print("  failure:", f)
     return 0 if not (counts["false_conflicts"] or counts["misses"] or counts["errors"]) else 1
 
