@@ -20,7 +20,7 @@ __all__ = ["ROW_TOLERANCE", "REFINE_STEPS", "Saddle", "solve_saddle", "Refinemen
 
 #: largest miss (px) of a constraint row accepted without another refinement step
 ROW_TOLERANCE = 2e-6
-#: most refinement (GMRES) steps before the dependent rows are judged
+#: GMRES steps that must halve the refinement's residual, else it has stalled at rounding
 REFINE_STEPS = 24
 
 #: ``() -> (kept rows in factor order, dependent rows, a_solve)``
@@ -130,23 +130,37 @@ class Refinement:
         """What the rows still miss of their aim (``target``, soft rows: ``- shift lam``)."""
         return self.final_miss + (self.sol.target - self.system.r) - self.shift * self.lam
 
-    def refine(self, limit: int) -> None:
-        """At most ``limit`` GMRES steps on the kept rows (see the module's docstring)."""
+    def refine(self, limit: int | None = None) -> None:
+        """GMRES on the kept rows until they hold or it stalls (see the module's docstring).
+
+        ``limit`` bounds the steps; by default as many as there are kept rows (where GMRES
+        ends in exact arithmetic), at least ``REFINE_STEPS``.
+        """
         # GMRES on the kept rows, right-preconditioned by the dense factor: z -> C K^-1 C^T
         # applied through the sparse factor (one back-substitution per step) after the
         # dense solve.  Plain refinement is the first step of it; where the dense factor
         # is far from the sparse one (rows near-dependent, cond(A) near 1/eps) plain
         # refinement contracted by 0.98 a step (6e-3 px after 4, 1e-3 after 100), while
-        # the Krylov space holds the few directions the dense factor gets wrong.
+        # the Krylov space holds the directions the dense factor gets wrong.  How many
+        # those are depends on the scene, so no fixed count of steps is right: a cap of 24
+        # left consistent scenes at 1e-5..5e-5 px (a junction scene at beta 3 on 60 cells
+        # needs 32 steps, a facade at beta 10 on 90 cells 46).  GMRES therefore runs until
+        # the rows hold or it stalls: REFINE_STEPS steps that do not halve its residual, or
+        # a restart from the true residual that did not halve it (the floor set by the
+        # back-substitution's own rounding, where more steps cannot help).
         system, shift, tol = self.system, self.shift, self.tol
         m, r = system.m, system.r
+        if limit is None:
+            limit = max(REFINE_STEPS, int(self.kept.sum()))
         steps = 0
         goal = tol
         last_dep = np.inf
+        last_res = np.inf
         while m and self.kept.any() and steps < limit:
             sol, kept = self.sol, self.kept
             res = self.system_residual()[kept]
-            if float(np.abs(res).max()) <= goal:
+            res_max = float(np.abs(res).max())
+            if res_max <= goal:
                 # Dependent rows follow the kept ones, C_d = W C_k: through a large W
                 # (near-dependent kept rows) a kept miss of 2e-6 px became a dependent
                 # one of 1.3e-4 px on a consistent facade.  Hold the kept rows tighter
@@ -156,12 +170,20 @@ class Refinement:
                     return
                 last_dep = dep
                 goal = max(goal * 0.3 * tol / dep, 1e-13)
-                if float(np.abs(res).max()) <= goal:
+                last_res = np.inf
+                if res_max <= goal:
                     continue
+            elif res_max > 0.5 * last_res:
+                return  # the last run of GMRES did not halve the miss: rounding's floor
+            last_res = res_max
             assert sol.dense_solve is not None  # m > 0
             beta0 = float(np.linalg.norm(res))
             V = [res / beta0]
-            H = np.zeros((limit - steps + 1, limit - steps))
+            cols: list[np.ndarray] = []  # the Hessenberg matrix's columns, rotated to triangular
+            cs: list[float] = []
+            sn: list[float] = []
+            g = [beta0]  # the rotated right-hand side: after step j, |g[j]| is the residual's norm
+            norms = [beta0]
             dirs = []
             j = 0
             while steps < limit:
@@ -171,31 +193,49 @@ class Refinement:
                 dd = system.back_substitute(dlam, da)
                 dirs.append((dlam, dd))
                 w = ((r - system.row_residual(dd)) + shift * dlam)[kept]
-                for i in range(j + 1):
-                    H[i, j] = float(V[i] @ w)
-                    w = w - H[i, j] * V[i]
-                H[j + 1, j] = float(np.linalg.norm(w))
+                h = np.zeros(j + 2)
+                for i in range(j + 1):  # modified Gram-Schmidt
+                    h[i] = float(V[i] @ w)
+                    w = w - h[i] * V[i]
+                h[j + 1] = float(np.linalg.norm(w))
                 steps += 1
                 self.refinements += 1
-                e1 = np.zeros(j + 2)
-                e1[0] = beta0
-                y, *_ = np.linalg.lstsq(H[: j + 2, : j + 1], e1, rcond=None)
-                est = float(np.linalg.norm(e1 - H[: j + 2, : j + 1] @ y))
+                breakdown = h[j + 1] <= 1e-300
+                if not breakdown:
+                    V.append(w / h[j + 1])
+                for i in range(j):  # the earlier Givens rotations, then a new one
+                    h[i], h[i + 1] = cs[i] * h[i] + sn[i] * h[i + 1], -sn[i] * h[i] + cs[i] * h[i + 1]
+                rho = float(np.hypot(h[j], h[j + 1]))
+                c_j, s_j = (h[j] / rho, h[j + 1] / rho) if rho > 0 else (1.0, 0.0)
+                cs.append(c_j)
+                sn.append(s_j)
+                h[j], h[j + 1] = rho, 0.0
+                cols.append(h)
+                g.append(-s_j * g[j])
+                g[j] = c_j * g[j]
                 j += 1
-                if est <= 0.1 * goal or H[j, j - 1] <= 1e-300:
+                norms.append(abs(g[j]))
+                if norms[j] <= 0.1 * goal or breakdown:
                     break
-                V.append(w / H[j, j - 1])
+                if j >= REFINE_STEPS and norms[j] > 0.5 * norms[j - REFINE_STEPS]:
+                    break  # REFINE_STEPS steps without halving: stalled at rounding
+            y = np.zeros(j)
+            for i in range(j - 1, -1, -1):  # back-substitution in the rotated (triangular) Hessenberg
+                acc = g[i] - sum(cols[k][i] * y[k] for k in range(i + 1, j))
+                y[i] = acc / cols[i][i] if cols[i][i] != 0 else 0.0
             for yi, (dlam, dd) in zip(y, dirs):
                 self.lam = self.lam + yi * dlam
                 self.delta = self.delta + yi * dd
             self.final_miss = system.row_residual(self.delta)
 
-    def settle(self, resolve: Callable[[np.ndarray], Saddle], too_far: Callable[[np.ndarray], bool]) -> bool:
+    def settle(self, resolve: Callable[[np.ndarray], Saddle], too_far: Callable[[np.ndarray], bool],
+               may_promote: bool = True) -> bool:
         """Refine, promote dependent rows that are independent after all, share contradictions.
 
         ``resolve(force)`` is the saddle solved again with the rows ``force`` counted
-        independent; ``too_far(delta)`` says a displacement is meaningless.  Returns whether
-        rows were promoted (the row split changed).
+        independent; ``too_far(delta)`` says a displacement is meaningless; ``may_promote`` False
+        keeps the row split as it is (rows were counted dependent on purpose, see
+        ``DEPENDENT_GAP``).  Returns whether rows were promoted (the row split changed).
         """
         # Iterative refinement: K^-1 is applied with the rounding of an ill-conditioned factor
         # (beta -> 0), so the rows may miss by more than we accept.  Each step costs one
@@ -204,8 +244,8 @@ class Refinement:
         # contradiction) and, for soft rows, at ``C delta + shift lam = target``.
         tol, shift, mc = self.tol, self.shift, self.system.mc
         promoted = False
-        self.refine(REFINE_STEPS)
-        if len(self.sol.dropped) and shift == 0.0:
+        self.refine()
+        if may_promote and len(self.sol.dropped) and shift == 0.0:
             # A row the Gram rank called dependent (within sqrt(m eps) of the others' span: the
             # Gram matrix squares distances) may still be independent in double precision; then
             # meeting the kept rows leaves it missing by (its distance) x (how far the warp moves),
@@ -217,7 +257,7 @@ class Refinement:
             if len(promote):
                 first = self.snapshot()
                 self.adopt(resolve(promote))
-                self.refine(REFINE_STEPS)
+                self.refine()
                 if (not (self.kept.any() and float(np.abs(self.system_residual()[self.kept]).max()) <= tol)
                         or too_far(self.delta)):
                     # the enlarged factor could not hold them, or only by a meaningless stretch
@@ -233,5 +273,5 @@ class Refinement:
                 e = np.where(np.abs(e) > tol, e, 0.0)  # rows already held stay out of it
                 assert sol.share is not None  # rows were dropped, so there are rows
                 sol.target = sol.share(e)
-                self.refine(6)
+                self.refine()
         return promoted

@@ -349,8 +349,10 @@ class Warper:
 
         ref = Refinement(system, self._saddle(system, drag, shift), shift)
         t_dense = time.perf_counter()
+        # rows the DEPENDENT_GAP retry counts dependent stay so: promoting them again (they are
+        # farther than rounding from the others' span) brought back the meaningless solve
         if ref.settle(lambda promote: self._saddle(system, None, shift, force=promote),
-                      lambda d: guards.too_far(self.grid, d)):
+                      lambda d: guards.too_far(self.grid, d), may_promote=self._gap is None):
             self._drags.state = None  # rows were promoted: the drag's factor has the old split
         sol = ref.sol
         delta, lam, final_miss, kept = ref.delta, ref.lam, ref.final_miss, ref.kept
