@@ -1,0 +1,50 @@
+"""Named regressions from the issue-8 acceptance run (``python -m asapcore.experiments.robustness
+--cases 10000 --seed 0``): each case is drawn exactly as the run draws it and solved by a Warper of
+its own (``--case INDEX`` reproduces it from the command line)."""
+import numpy as np
+import pytest
+
+from asapcore import Grid, Warper
+from asapcore.experiments.robustness import HOLD_PX, constraint_misses, draw_case, is_consistent, rows_consistent
+from asapcore.solve.guards import VISIBLE_PX
+
+
+def solve_case(index):
+    sc, cells, beta = draw_case(0, index)
+    grid = Grid.for_image(sc.width, sc.height, cells=cells)
+    warp = Warper(grid, 1.0, beta, border=sc.border).solve(sc.pairs)
+    return sc, grid, warp, constraint_misses(warp, sc.pairs, grid.cell_size)
+
+
+@pytest.mark.parametrize("index", [
+    2381,  # junctions, beta 3.2, 60 cells: 3.2e-5 px after 24 GMRES steps (1.8e-4 in the run); 32 steps hold it
+    3919,  # junctions, beta 3e-3, 135 cells: 1.3e-5 px after 24 steps
+    5861,  # facade, beta 10, 90 cells: 1.1e-5 px after 24 steps; 46 hold it
+])
+def test_consistent_case_holds_once_gmres_runs_until_it_stalls(index):
+    # near-dependent rows (lines 1-3 px apart, T-junctions): the dense factor is only a
+    # preconditioner and is wrong in tens of directions, so a fixed cap of 24 GMRES steps
+    # stopped short; the refinement now runs until the rows hold or it stops making progress
+    sc, grid, warp, misses = solve_case(index)
+    assert is_consistent(sc, grid)
+    assert warp.conflicts == {}
+    assert max(misses.values()) < HOLD_PX, {k: v for k, v in misses.items() if v >= HOLD_PX}
+
+
+def test_case_3023_near_coincident_lines_degrade_instead_of_refusing():
+    # two linear lines 0.2 px apart asked to different places (a junction scene at beta 1e-4 on
+    # 20 cells): the rows have no exact solution (the oracle's least squares misses by ~1 px), and
+    # the exact solve sends the photo 2e3 sizes away.  The retry that counts rows within
+    # DEPENDENT_GAP as dependent used to promote those very rows back (they are farther than
+    # rounding from the others' span) and raised UnstableSolve; now it shares their misses
+    miss, _reach = rows_consistent(*solve_inputs(3023))
+    assert miss > VISIBLE_PX  # truly contradictory: a conflict is the right answer
+    sc, grid, warp, misses = solve_case(3023)
+    assert np.all(np.isfinite(warp.vertices))
+    assert {4, 7} <= set(warp.conflicts)  # the two near-coincident lines are named
+    assert all(misses[k] < VISIBLE_PX for k in misses if k not in warp.conflicts)
+
+
+def solve_inputs(index):
+    sc, cells, _beta = draw_case(0, index)
+    return sc, Grid.for_image(sc.width, sc.height, cells=cells)
