@@ -39,7 +39,9 @@ def collapses(compiled: Sequence[CompiledConstraint]) -> bool:
     theta, *_ = np.linalg.lstsq(G, d, rcond=None)
     if float(np.abs(G @ theta - d).max()) > VISIBLE_PX:
         return False  # no similarity meets the rows: they fix the shape, not only its scale
-    _, sv, vt = np.linalg.svd(G, full_matrices=True)
+    # full matrices only with fewer than 4 rows (vt must be 4 x 4): the full U of a tall G is
+    # (rows x rows), 703^2 at 201^2, and was computed on every solve to be thrown away
+    _, sv, vt = np.linalg.svd(G, full_matrices=G.shape[0] < 4)
     rank = int(np.sum(sv > 1e-9 * scale))
     free = vt[rank:]  # (4 - rank, 4): similarity parameters the rows leave free
     if free.shape[0] and float(np.abs(free[:, 2:]).max()) > 1e-9:
