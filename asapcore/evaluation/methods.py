@@ -17,6 +17,7 @@ Local methods
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -63,7 +64,7 @@ class HomographyTransform:
 
 @dataclass(frozen=True)
 class TPSTransform:
-    rbf: object
+    rbf: Callable[[np.ndarray], np.ndarray]  # scipy's RBFInterpolator
 
     def __call__(self, points):
         return self.rbf(np.asarray(points, dtype=float).reshape(-1, 2))
@@ -162,9 +163,10 @@ def solve(name: str, image_size, pairs, points=(), **params):
             warper = _warper(image_size, beta, cells, spc)
             if sigma > 0 and not _engine_has_precision(warper):
                 pass  # an engine without soft rows: the evaluation's own solve below
+            elif sigma > 0:
+                return warper.solve(list(pairs) + list(points), precision=sigma)
             else:
-                kw = {"precision": sigma} if sigma > 0 else {}
-                return warper.solve(list(pairs) + list(points), **kw)
+                return warper.solve(list(pairs) + list(points))
         model = _model(image_size, beta, cells, spc)
         C, d, _ = model.rows(pairs, points)
         prep = model.prepare(C)

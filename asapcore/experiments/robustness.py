@@ -77,9 +77,14 @@ def _random_h(rng, w, h, strength):
     return homography(src, dst)
 
 
+def _point(p: np.ndarray) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
+
+
 def _line(a, b, H, kind, pid):
     a, b = np.asarray(a, float), np.asarray(b, float)
-    return LinePair((tuple(a), tuple(b)), tuple(map(tuple, apply_homography(H, [a, b]))), kind=kind, id=pid)
+    ra, rb = apply_homography(H, np.array([a, b]))
+    return LinePair((_point(a), _point(b)), (_point(ra), _point(rb)), kind=kind, id=pid)
 
 
 def _box_segments(rng, w, h):
@@ -229,6 +234,8 @@ def constraint_misses(warp, pairs, cell_size: float, samples_per_cell: float = 1
         if isinstance(c, PointPair):
             out[c.id] = float(np.hypot(*(warp(np.array([c.moving]))[0] - c.reference)))
             continue
+        if c.reference is None:  # a direction line: nothing in the reference frame to measure against
+            raise ValueError(f"constraint {c.id!r} ({c.kind}) has no reference segment to measure a miss from")
         cc = compile_constraint(c, box, cell_size, samples_per_cell)
         img = warp(cc.samples)
         ra, rb = (np.asarray(p, float) for p in c.reference)
