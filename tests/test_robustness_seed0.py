@@ -48,3 +48,29 @@ def test_case_3023_near_coincident_lines_degrade_instead_of_refusing():
 def solve_inputs(index):
     sc, cells, _beta = draw_case(0, index)
     return sc, Grid.for_image(sc.width, sc.height, cells=cells)
+
+
+def test_the_run_counts_a_refusal_as_a_failure_only_where_an_exact_solution_exists(monkeypatch):
+    from asapcore.errors import UnstableSolve
+    from asapcore.experiments import robustness
+
+    def refuse(self, pairs, **kwargs):
+        raise UnstableSolve("refused for the test", ())
+
+    monkeypatch.setattr(robustness.Warper, "solve", refuse)
+    # 3023: no exact grid solution (the oracle's least squares misses by ~1 px)
+    counts = robustness.run_group(0, [3023])
+    assert (counts["errors"], counts["refused_inconsistent"], counts["inconsistent"]) == (0, 1, 1)
+    # 2381: an exact solution exists, so a refusal is a failure, named with its index
+    counts = robustness.run_group(0, [2381])
+    assert (counts["errors"], counts["refused_inconsistent"]) == (1, 0)
+    assert counts["failures"][0][0] == 2381 and "UnstableSolve" in counts["failures"][0][-1]
+
+
+def test_case_flag_reproduces_one_case_from_the_command_line(capsys):
+    from asapcore.experiments.robustness import main
+
+    assert main(["--case", "3023", "--seed", "0"]) == 0  # its conflicts are right: not a failure
+    out = capsys.readouterr().out
+    assert out.startswith("index=3023 kind='junctions' cells=20 beta=0.0001 border='free'")
+    assert "consistent=False" in out and "conflicts={" in out and "error=" not in out
