@@ -172,7 +172,7 @@ def fig5(out: Path, quick=False):
             except RephotoError:
                 # the linearly sampled lines cross inside one cell and contradict each other
                 # there; the exact solve refuses them, so solve them softly (0.5 px)
-                from ..evaluation.softsolve import GridModel
+                from ..methods.softsolve import GridModel
 
                 model = GridModel(grid, 1.0, 1e-3)
                 C, d, _ = model.rows(pairs)
@@ -314,9 +314,7 @@ def fig7(out: Path, quick=False):
     src1, dst2 = src1[ok], pix2[ok]
     cfgs: list[tuple[str, dict[str, float | str]]] = [("homography", {}), ("aaap", {}), ("aaap", {"kind": "linear"}), ("asap", {}), ("tps", {}),
             ("aaap-h", {"precision": 1.0}), ("aaap", {"precision": 1.0}), ("auto", {})]
-    reg = M._registry()
-    if reg is not None:
-        cfgs += [(n, {}) for n in REGISTRY_EXTRA if n in reg.names()]
+    cfgs += [(n, {}) for n in REGISTRY_EXTRA if n in M.registry.names()]
     h, w = truth.shape[:2]
     panels = [_label(first.copy(), "first view (moving)"), _label(truth.copy(), "second view (truth)")]
     for _k, (p, q) in enumerate(edges):
@@ -325,9 +323,11 @@ def fig7(out: Path, quick=False):
     M.clear_cache()
     for name, params in cfgs:
         label = name + "".join(f" {k}={v}" for k, v in params.items())
-        for beta in (1e-3, 3.0):  # the grid's factorisation is built once per photo in the app
-            M._warper((w, h), beta, 60, 1.0)
-            M._model((w, h), beta, 60, 1.0)
+        # the method is prepared (its factorisation built) once per photo in the app: not timed
+        try:
+            M.registry_prepared(M.registry, name, (w, h), {k: v for k, v in params.items() if k != "kind"})
+        except (TypeError, ValueError):
+            pass  # the timed solve reports it
         t0 = time.perf_counter()
         try:
             tr = M.solve(name, (w, h), pairs, **params)
