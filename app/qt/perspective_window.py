@@ -15,8 +15,10 @@ from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QSettings, Qt, Signal
-from PySide6.QtGui import QKeySequence, QUndoCommand, QUndoStack
+from PySide6.QtGui import QAction, QKeySequence, QUndoCommand, QUndoStack
 from PySide6.QtWidgets import QListWidgetItem, QMainWindow, QMenu, QToolBar
+
+from asapcore.io.photos import Photo
 
 from .. import gcguard
 from ..model import core, edits
@@ -73,7 +75,7 @@ MENUS = (
     ("&Tools", tuple(f"tool_{t[0]}" for t in TOOLS)),
     ("&View", ("act_beside", "act_over", "act_compare")),
 )
-TOOLBAR = ("act_undo", "act_redo", "-", *(f"tool_{t[0]}" for t in TOOLS), "-", "act_verticals", "act_horizontals",
+TOOLBAR = ("tb_undo", "tb_redo", "-", *(f"tool_{t[0]}" for t in TOOLS), "-", "act_verticals", "act_horizontals",
            "act_both", "-", "act_export")
 
 
@@ -115,9 +117,9 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         self.saved_state = self.state if path else None
         self.selected = None
         self.result = None
-        self.photo = None
-        self.photo_size = None
-        self.display = None
+        self.photo: Photo | None = None
+        self.photo_size: tuple[int, int] | None = None
+        self.display: np.ndarray | None = None
         self.errors_shown: list[tuple[str, str]] = []
         self.exported: list[str] = []
         self.method = "homography" if session.view.get("perspective_method") == "homography" else "grid"
@@ -149,6 +151,18 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         self.act_redo.setShortcuts([QKeySequence("Ctrl+Shift+Z"), QKeySequence("Ctrl+Y")])
         self.act_redo.setObjectName("act_redo")
         self.actions_by_name.update(act_undo=self.act_undo, act_redo=self.act_redo)
+        # the toolbar's Undo / Redo keep their short label, the step in the tooltip: the menu's
+        # "Undo Make verticals vertical" on the toolbar moved every button and pushed Export off its end
+        for name, text, action, can, said in (
+                ("tb_undo", "Undo", self.undo_stack.undo, self.undo_stack.canUndoChanged, self.undo_stack.undoTextChanged),
+                ("tb_redo", "Redo", self.undo_stack.redo, self.undo_stack.canRedoChanged, self.undo_stack.redoTextChanged)):
+            short = QAction(text, self)
+            short.setObjectName(name)
+            short.setEnabled(False)
+            short.triggered.connect(action)
+            can.connect(short.setEnabled)
+            said.connect(lambda step, a=short, t=text: a.setToolTip(f"{t} {step}".strip()))
+            self.actions_by_name[name] = short
         self.tool_actions = {t[0]: self.actions_by_name[f"tool_{t[0]}"] for t in TOOLS}
         self.tool_actions["select"].setChecked(True)
         self.canvas.toolChanged.connect(lambda t: self.tool_actions[t].setChecked(True))
@@ -344,12 +358,13 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
 
     # =================================================================== solving
     def request_solve(self) -> int | None:
-        if self.photo_size is None:
+        size = self.photo_size
+        if size is None:
             return None
         s = self.state.session
         m = s.method
         return self.live.submit(lambda rid, gen: PerspectiveRequest(
-            rid, self.photo_size, tuple(s.enabled_pairs()), m.alpha, m.beta, m.cells, m.border,
+            rid, size, tuple(s.enabled_pairs()), m.alpha, m.beta, m.cells, m.border,
             m.samples_per_cell, s.framing, self.method, self.preview, self.preview_factor,
             compare=self.canvas.compare))
 
@@ -371,6 +386,7 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         self._shown_id = result.request_id
         self.canvas.set_result(result.image, None if result.compare is None else result.compare.image)
         c = result.crop
+        assert self.photo_size is not None  # a result answers a request, made only once the photo is read
         w, h = self.photo_size
         kept = 100.0 * c.area / (w * h) if c is not None else 0.0
         how = "homography" if self.method == "homography" else self.state.session.method.name.upper()
@@ -392,13 +408,14 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
 
     def _on_job_done(self, job, value) -> None:
         if job.objectName() == "rephoto-detect":
-            if not self.state.suggestions:
-                self._set_suggestions(value, undoable=False)
+            self.detection_landed(job, value)
         elif job.objectName() == "rephoto-export" and value:
             self.exported.append(value)
             self.statusBar().showMessage(f"Exported {value}", 8000)
 
     def _on_job_failed(self, job, message: str) -> None:
+        if job is self.detection:
+            self.detection = None
         what = "Export failed" if job.objectName() == "rephoto-export" else "Segment detection failed"
         self.show_error(what, f"{message}\n\nThe session is unchanged.")
 
@@ -437,8 +454,16 @@ class PerspectiveWindow(PerspectiveEdits, PerspectiveFiles, QMainWindow):
         if self.worker.isRunning():
             self.worker.stop()
 
+    _answered = False  # the main window asked about this window's work before closing it
+
+    def close_without_asking(self) -> None:
+        """Close after the question was answered elsewhere (the main window quitting)."""
+        self._answered = True
+        if not self.close():
+            self._answered = False
+
     def closeEvent(self, event) -> None:
-        if not self.maybe_save():
+        if not self._answered and not self.maybe_save():
             event.ignore()
             return
         self.shutdown()

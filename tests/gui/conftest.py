@@ -138,6 +138,7 @@ def window(qtbot, settings):
 
     win = MainWindow(settings=settings, preview_pixels=300_000)
     win.ask_unsaved = lambda: "discard"
+    win.ask_rescale = lambda side, old, new: False  # a test that replaces a photo by a resized one says so
     win.errors = []
     win.show_error = lambda title, text: win.errors.append((title, text))
     qtbot.addWidget(win)
@@ -145,5 +146,8 @@ def window(qtbot, settings):
     win.show()
     qtbot.waitExposed(win, timeout=SLOW_MS)
     yield win
+    # closing the window asks about its perspective windows' unsaved work: nobody is there to answer
+    for other in list(getattr(win, "perspective_windows", ())):
+        other.ask_unsaved = lambda: "discard"
     win.close()
     win.shutdown()
