@@ -20,6 +20,7 @@ from asapcore.perspective import correct as P
 from asapcore.rendering.framing import Framing, PixelRect, border_outline, fit_rect, output_rect
 from asapcore.rendering.render import render
 from asapcore.transforms.grid_warp import Warp
+from asapcore.transforms.transform import TransformLike
 
 __all__ = ["PerspectiveRequest", "PerspectiveResult", "PerspectiveSolver", "scaled_warp"]
 
@@ -122,6 +123,7 @@ class PerspectiveSolver:
         w, h = req.size
         try:
             warper = self.warper(req)
+            transform: TransformLike  # the homography, or the grid warp itself
             if method == "homography":
                 transform = P.solve_homography(req.constraints, w, h)
                 warp = transform.as_warp(warper.grid)
