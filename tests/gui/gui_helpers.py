@@ -91,6 +91,23 @@ def open_focused_session(qtbot, win, reference, moving, line_pairs=()):
 SLOW_MS = 60000
 
 
+def open_from_welcome(qtbot, window, photo_path, *, discard_unsaved: bool = True):
+    """A perspective window opened from the welcome page's button, its errors collected;
+    its "Save changes?" question answered "discard" unless ``discard_unsaved`` is false
+    (for tests of that question's real dialog)."""
+    window.ask_path = lambda *a, **k: photo_path
+    button = window.welcome.new_perspective_button
+    QTest.mouseClick(button, LEFT, pos=button.rect().center())
+    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=SLOW_MS)
+    win = window.perspective_windows[0]
+    win.errors = []
+    win.show_error = lambda title, text: win.errors.append((title, text))
+    if discard_unsaved:
+        win.ask_unsaved = lambda: "discard"
+    qtbot.waitExposed(win, timeout=SLOW_MS)
+    return win
+
+
 def wait_for_state(qtbot, win, timeout=SLOW_MS):
     """Wait until the overlay on screen was solved from the model's current session.
 

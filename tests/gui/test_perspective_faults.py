@@ -12,7 +12,7 @@ import threading
 
 import cv2
 import pytest
-from gui_helpers import SLOW_MS
+from gui_helpers import SLOW_MS, open_from_welcome
 from journey_helpers import on_next_modal, press_button
 from PySide6.QtCore import Qt
 from PySide6.QtTest import QTest
@@ -34,16 +34,9 @@ def photo_path(tmp_path):
 
 
 def _open(qtbot, window, photo_path):
-    """A perspective window opened from the welcome page's button."""
-    window.ask_path = lambda *a, **k: photo_path
-    button = window.welcome.new_perspective_button
-    QTest.mouseClick(button, LEFT, pos=button.rect().center())
-    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=SLOW_MS)
-    win = window.perspective_windows[0]
-    win.errors = []
-    win.show_error = lambda title, text: win.errors.append((title, text))
-    qtbot.waitExposed(win, timeout=SLOW_MS)
-    return win
+    """A perspective window opened from the welcome page's button; its unsaved-work question
+    is left to the real dialog (these tests press its buttons)."""
+    return open_from_welcome(qtbot, window, photo_path, discard_unsaved=False)
 
 
 def _click(button) -> None:

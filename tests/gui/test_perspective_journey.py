@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import cv2
+import gui_helpers
 import numpy as np
 import pytest
 from gui_helpers import SLOW_MS
@@ -65,15 +66,7 @@ def reject_all(qtbot, win):
 
 
 def open_from_welcome(qtbot, window, photo_path):
-    window.ask_path = lambda *a, **k: photo_path
-    button = window.welcome.new_perspective_button
-    QTest.mouseClick(button, LEFT, pos=button.rect().center())
-    qtbot.waitUntil(lambda: len(window.perspective_windows) == 1, timeout=SLOW_MS)
-    win = window.perspective_windows[0]
-    win.errors = []
-    win.show_error = lambda title, text: win.errors.append((title, text))
-    win.ask_unsaved = lambda: "discard"
-    qtbot.waitExposed(win, timeout=SLOW_MS)
+    win = gui_helpers.open_from_welcome(qtbot, window, photo_path)
     activate(qtbot, win)  # the new window has the keyboard, as a window manager would give it
     return win
 
