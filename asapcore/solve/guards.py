@@ -123,15 +123,21 @@ def near_dependent_ids(c_rows: RowMatrix, owners: np.ndarray, compiled: Sequence
     return [compiled[k].id for k in ks]
 
 
-def raise_conflict(conflicts: dict, border: str, any_kept: bool) -> None:
+def raise_conflict(conflicts: dict, border: str, any_kept: bool, folds: int = 0) -> None:
     """Raise :class:`ConstraintConflict` for ``conflicts`` ({id: miss px}), said in words.
 
     ``any_kept``: whether some row was independent (else a lone constraint only asks what a
-    held ``border`` forbids).
+    held ``border`` forbids).  ``folds``: the pairs could all hold, but only by folding this
+    many cells (the fold rule, :mod:`asapcore.solve.fold_rule`).
     """
     ids = sorted(conflicts, key=lambda i: -conflicts[i])
     miss = max(conflicts.values())
     names = ", ".join(str(i) for i in ids)
+    if folds:
+        noun = "constraint" if len(ids) == 1 else "constraints"
+        msg = (f"{noun} {names} can only hold exactly by folding the photo ({folds} cells): "
+               f"held within {miss:.2g} px instead")
+        raise ConstraintConflict(msg, tuple(ids), float(miss))
     if border != "free" and len(ids) == 1:
         if not any_kept:
             msg = f"constraint {names} asks to move a point that the {border} border holds in place"

@@ -65,7 +65,7 @@ def pivoted_cholesky(A: np.ndarray, rtol: float | None = None) -> tuple[np.ndarr
     return np.triu(c[:rank, :rank]), piv[:rank], piv[rank:]
 
 
-def factor_rows(A: np.ndarray, shift: float, c_rows: RowMatrix, gap: float | None = None,
+def factor_rows(A: np.ndarray, shift: float | np.ndarray, c_rows: RowMatrix, gap: float | None = None,
                 keep_unresolved: bool = True, force: np.ndarray | None = None,
                 demote: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, DenseSolve, bool | None]:
@@ -73,13 +73,16 @@ def factor_rows(A: np.ndarray, shift: float, c_rows: RowMatrix, gap: float | Non
 
     Returns ``(kept, dropped, a_solve, unresolved)``; ``unresolved`` (None for soft rows, whose
     rank comes from ``A + shift I`` alone) says whether ``A`` could not resolve some rows the
-    Gram rank calls independent.  ``gap``: rows nearer than this to others count as dependent
-    (None: rounding); ``force``: rows shown independent after all (see :func:`independent_rows`);
-    ``demote``: rows no photo-scale warp can hold, counted as dependent (see
-    :func:`asapcore.solve.reach.unreachable_rows`).
+    Gram rank calls independent.  ``shift``: ``precision^2`` of every row (a number), or of each
+    row (an array over ``A``'s rows, 0 for the rows held exactly: a mixed solve, see
+    :mod:`asapcore.solve.fold_rule`); only exact rows can be dependent.  ``gap``: rows nearer
+    than this to others count as dependent (None: rounding); ``force``: rows shown independent
+    after all (see :func:`independent_rows`); ``demote``: rows no photo-scale warp can hold,
+    counted as dependent (see :func:`asapcore.solve.reach.unreachable_rows`).
     """
     unresolved = None
-    if shift:
+    per_row = np.ndim(shift) > 0
+    if not per_row and shift:
         A = A + shift * np.eye(A.shape[0])
         U, kept, dropped = pivoted_cholesky(A)
     else:
@@ -89,10 +92,21 @@ def factor_rows(A: np.ndarray, shift: float, c_rows: RowMatrix, gap: float | Non
         # from the Gram matrix C C^T; A is then factored on the independent rows, stopping
         # only at pivots that are zero to its own rounding squared.
         C = c_rows()
-        G = (C @ C.T).toarray()
         m = A.shape[0]
+        if per_row:
+            # soft rows are never dependent (their shift makes A + shift positive on them):
+            # the rank is the exact rows' own
+            row_shift = np.asarray(shift, dtype=float)
+            soft = np.flatnonzero(row_shift[: C.shape[0]] > 0)
+            exact = np.flatnonzero(row_shift[: C.shape[0]] == 0)
+            Ce = C[exact]
+            G = (Ce @ Ce.T).toarray()
+        else:
+            G = (C @ C.T).toarray()
         # (a pivot of G is a squared distance of a row from the span of the rows before it)
         _, kg, dg = pivoted_cholesky(G, rtol=None if gap is None else gap**2 / max(1, G.shape[0]))
+        if per_row:
+            kg, dg = np.r_[exact[kg], soft], exact[dg]
         if force is not None:
             kg, dg = np.r_[kg, force], dg[~np.isin(dg, force)]
         if demote is not None and len(demote):
@@ -100,6 +114,8 @@ def factor_rows(A: np.ndarray, shift: float, c_rows: RowMatrix, gap: float | Non
             kg, dg = kg[~given_up], np.r_[dg, kg[given_up]]
         rows = np.sort(np.r_[kg, np.arange(C.shape[0], m)])  # a gauge row is independent
         Ar = A[np.ix_(rows, rows)]
+        if per_row:
+            Ar = Ar + np.diag(row_shift[rows])
         U, ka, da = pivoted_cholesky(Ar, rtol=RANK_RTOL**2)
         unresolved = bool(len(da) and len(ka))
         if len(da) and len(ka) and keep_unresolved and gap is None:

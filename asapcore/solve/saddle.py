@@ -101,13 +101,16 @@ def solve_saddle(factor: RowFactor, A_cols: Callable[[np.ndarray, np.ndarray], n
 class Refinement:
     """The solve's state while it is refined: the saddle, ``lam``, ``delta``, the rows' misses.
 
-    ``shift`` is ``precision^2`` for soft rows (0 for exact ones): the kept rows then aim at
-    ``C delta + shift lam = target``.
+    ``shift`` is ``precision^2`` for soft rows (0 for exact ones), one number for every row or
+    an array over the rows (a mixed solve): the kept rows then aim at ``C delta + shift lam =
+    target``.
     """
 
-    def __init__(self, system: RowSystem, sol: Saddle, shift: float):
+    def __init__(self, system: RowSystem, sol: Saddle, shift: float | np.ndarray):
         self.system = system
         self.shift = shift
+        #: some rows are held exactly: dependent rows (all exact) must follow the kept ones
+        self.exact = bool(np.any(np.asarray(shift) == 0.0))
         self.tol = ROW_TOLERANCE
         self.refinements = 0
         self.adopt(sol)
@@ -166,7 +169,7 @@ class Refinement:
                 # (near-dependent kept rows) a kept miss of 2e-6 px became a dependent
                 # one of 1.3e-4 px on a consistent facade.  Hold the kept rows tighter
                 # while that helps; a contradiction's miss does not shrink, and stops it.
-                dep = float(np.abs(self.final_miss[sol.dropped]).max()) if len(sol.dropped) and shift == 0.0 else 0.0
+                dep = float(np.abs(self.final_miss[sol.dropped]).max()) if len(sol.dropped) and self.exact else 0.0
                 if dep <= tol or dep > 0.5 * last_dep or goal < 1e-12:
                     return
                 last_dep = dep
@@ -244,10 +247,10 @@ class Refinement:
         # back-substitution and is skipped when the rows already hold.  The kept rows aim at
         # ``sol.target`` (their own right-hand side, moved by the least-squares share of any
         # contradiction) and, for soft rows, at ``C delta + shift lam = target``.
-        tol, shift, mc = self.tol, self.shift, self.system.mc
+        tol, mc = self.tol, self.system.mc
         promoted = False
         self.refine()
-        if may_promote and len(self.sol.dropped) and shift == 0.0:
+        if may_promote and len(self.sol.dropped) and self.exact:
             # A row the Gram rank called dependent (within sqrt(m eps) of the others' span: the
             # Gram matrix squares distances) may still be independent in double precision; then
             # meeting the kept rows leaves it missing by (its distance) x (how far the warp moves),

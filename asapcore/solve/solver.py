@@ -34,6 +34,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from contextlib import AbstractContextManager
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -48,6 +49,8 @@ from . import guards
 from .constraints import CompiledConstraint, Constraint, check_ids, compile_constraint
 from .drag import DragFactor, DragStep, DragTracker, drag_factor
 from .factor import SPDFactor
+from .fold_rule import HAND_PX as HAND_PX
+from .fold_rule import degrade as degrade_folding
 from .gamma import GreensCache
 from .gauge import collapses
 from .guards import DEPENDENT_GAP as DEPENDENT_GAP
@@ -108,6 +111,11 @@ class Warper:
         energy (e.g. :func:`asapcore.mesh.assembly.assemble_triangles` on the grid's triangulation,
         the triangle ASAP the paper compares with).  Its null space must be the similarity
         motions; alpha and beta are then only labels.
+    precision : None (exact rows) or the px of soft rows for every solve.
+    fold_rule : hold exact rows exactly unless that folds the photo while the same rows at the
+        hand's precision ``HAND_PX`` do not; then the fewest pairs are solved softly (named in
+        ``warp.conflicts``, see :mod:`asapcore.solve.fold_rule`).  False: the paper's exact
+        minimiser of problem (4), folds and all.
 
     Notes
     -----
@@ -127,6 +135,8 @@ class Warper:
     _a_unresolved = False
     #: rows the reach rule gave up (counted dependent, never promoted); None: the rule may run
     _given_up: np.ndarray | None = None
+    #: the fold rule's own solves are running (they leave the drag's state alone)
+    _fold_pass = False
 
     def __init__(
         self,
@@ -138,9 +148,13 @@ class Warper:
         backend: str | None = None,
         matrix=None,
         precision: float | None = None,
+        fold_rule: bool = True,
     ) -> None:
         t0 = time.perf_counter()
         self.precision = _check_precision(precision)
+        #: degrade an exact solve that folds while the rows at hand precision do not (the fold
+        #: rule, :mod:`asapcore.solve.fold_rule`); False: the paper's exact minimiser, folds and all
+        self.fold_rule = bool(fold_rule)
         if not (np.isfinite(alpha) and alpha > 0):
             raise ValueError(f"alpha must be positive, got {alpha}")
         if not (np.isfinite(beta) and beta > 0):
@@ -265,11 +279,18 @@ class Warper:
             energy plus ``|C x - d|^2 / precision^2`` is minimised), or omitted to use the
             Warper's own ``precision``.
 
+        Notes
+        -----
+        Exact rows whose exact warp folds while the same rows at ``HAND_PX`` do not are
+        degraded by the fold rule (unless the Warper was made with ``fold_rule=False``): the
+        fewest pairs are solved softly, the rest held exactly; ``warp.info["fold_rule"]`` says
+        what it did and ``warp.conflicts`` names the pairs held only within a visible miss.
+
         Raises
         ------
         ConstraintError : a constraint is malformed (message names it).
         ConstraintConflict : only with ``strict``: the constraints cannot all hold (``ids``
-            names those that miss visibly, largest miss first).
+            names those that miss visibly, largest miss first), or only by folding the photo.
         """
         # The dense work is a few hundred rows: multi-threaded BLAS only adds hand-over cost
         # there, and under load (the GUI thread rendering) it was 10x slower (25 ms vs 1.8 ms
@@ -278,34 +299,64 @@ class Warper:
         shift = 0.0 if prec is None else prec * prec
         constraints = list(constraints)
         with _single_thread_blas():
-            try:
-                return self._solve(constraints, strict, shift)
-            except OutOfReach as out:
-                return self._solve_within_reach(constraints, strict, shift, out.rows)
-            except guards.NearDependent:
-                pass
-            except UnstableSolve:
-                if shift:
-                    raise
-                if self._a_unresolved:
-                    # rows A could not resolve were kept (see rank.factor_rows) and the result is
-                    # meaningless: they are only independent by a hair; count them dependent
-                    self._keep_unresolved = False
-                    try:
-                        return self._solve(constraints, strict, shift)
-                    except UnstableSolve:
-                        pass
-                    finally:
-                        self._keep_unresolved = True
-            # The exact solve was meaningless (see guards.check_meaningful): rows the rounding-level
-            # rank rule kept as independent were too close to hold.  Solve once more with rows
-            # nearer than DEPENDENT_GAP counted as dependent: their misses are then shared in
-            # least squares and named in ``conflicts``; if even that fails, the error stands.
-            self._gap = guards.DEPENDENT_GAP
-            try:
-                return self._solve(constraints, strict, shift)
-            finally:
-                self._gap = None
+            warp = self._solve_rows(constraints, strict, shift)
+            if shift == 0.0 and self.fold_rule and len(warp.folded_cells):
+                warp = self._fold_rule(constraints, strict, warp)
+        return warp
+
+    def _solve_rows(self, constraints: list[Constraint], strict: bool, shift: float) -> Warp:
+        """The solve of the rows as they are (exact or soft), with the reach rule and the
+        retries of a meaningless solve; the fold rule comes after it (see :meth:`solve`)."""
+        try:
+            return self._solve(constraints, strict, shift)
+        except OutOfReach as out:
+            return self._solve_within_reach(constraints, strict, shift, out.rows)
+        except guards.NearDependent:
+            pass
+        except UnstableSolve:
+            if shift:
+                raise
+            if self._a_unresolved:
+                # rows A could not resolve were kept (see rank.factor_rows) and the result is
+                # meaningless: they are only independent by a hair; count them dependent
+                self._keep_unresolved = False
+                try:
+                    return self._solve(constraints, strict, shift)
+                except UnstableSolve:
+                    pass
+                finally:
+                    self._keep_unresolved = True
+        # The exact solve was meaningless (see guards.check_meaningful): rows the rounding-level
+        # rank rule kept as independent were too close to hold.  Solve once more with rows
+        # nearer than DEPENDENT_GAP counted as dependent: their misses are then shared in
+        # least squares and named in ``conflicts``; if even that fails, the error stands.
+        self._gap = guards.DEPENDENT_GAP
+        try:
+            return self._solve(constraints, strict, shift)
+        finally:
+            self._gap = None
+
+    def _fold_rule(self, constraints: list[Constraint], strict: bool, exact: Warp) -> Warp:
+        """The fold rule (:mod:`asapcore.solve.fold_rule`) on the folding exact warp ``exact``.
+
+        Returns ``exact`` (its ``info["fold_rule"]`` says why it stands) or the degraded warp;
+        with ``strict`` a degraded result raises :class:`ConstraintConflict` instead.
+        """
+        t0 = time.perf_counter()
+        stats = self.last_stats
+        shift = HAND_PX**2
+        self._fold_pass = True
+        try:
+            out = degrade_folding(exact, lambda soft_ids: self._solve(constraints, False, shift, soft_ids))
+        finally:
+            self._fold_pass = False
+        ms = (time.perf_counter() - t0) * 1e3
+        info = dict(out.info(), ms=ms)
+        self.last_stats = dict(stats, fold_rule=info)  # the exact solve's figures, and the rule's
+        warp = exact if out.warp is None else out.warp
+        if out.warp is not None and strict and warp.conflicts:
+            guards.raise_conflict(dict(warp.conflicts), self.border, True, folds=out.folded_before)
+        return replace(warp, info=dict(warp.info, fold_rule=info), solve_time_ms=exact.solve_time_ms + ms)
 
     def _solve_within_reach(self, constraints: list[Constraint], strict: bool, shift: float,
                             given_up: np.ndarray) -> Warp:
@@ -338,7 +389,10 @@ class Warper:
         if len(found.rows):
             raise OutOfReach(found.rows)
 
-    def _solve(self, constraints: Iterable[Constraint], strict: bool = False, shift: float = 0.0) -> Warp:
+    def _solve(self, constraints: Iterable[Constraint], strict: bool = False, shift: float = 0.0,
+               soft_ids: frozenset | None = None) -> Warp:
+        """One solve of the rows.  ``soft_ids``: a mixed solve (the fold rule's): the pairs with
+        these ids are soft at ``precision^2 = shift``, every other pair is held exactly."""
         t_start = time.perf_counter()
         self._a_unresolved = False
         items = check_ids(constraints)
@@ -372,7 +426,9 @@ class Warper:
         mc = system.mc  # constraint rows; a gauge row (see gauge.collapses) may follow them
         nnull = self._N.shape[1]
         owners = np.repeat(np.arange(len(compiled)), system.sizes)
-        drag = self._drags.plan(compiled, keys, system, shift, self.drag_min_rows)
+        mixed = soft_ids is not None and shift > 0.0
+        # the fold rule's solves leave the drag alone: the drag's factor is the exact rows'
+        drag = None if self._fold_pass else self._drags.plan(compiled, keys, system, shift, self.drag_min_rows)
         if self._given_up is not None and len(self._given_up):
             drag = None  # the drag's factor holds the rows given up
         if nnull and mc and collapses(compiled):
@@ -381,17 +437,28 @@ class Warper:
             # component along the scaling motion at the identity's: one more row, n_s^T delta = 0.
             system.add_scale_gauge(*self._scale_gauge())
             drag = None
-            self._drags.forget()
+            if not self._fold_pass:
+                self._drags.forget()
         m = system.m
         gauge = m > mc
+        row_shift: float | np.ndarray = shift
+        if mixed:
+            assert soft_ids is not None
+            row_shift = np.zeros(m)  # the gauge row, if any, is exact
+            for k, cc in enumerate(compiled):
+                if cc.id in soft_ids:
+                    row_shift[system.offsets[k] : system.offsets[k + 1]] = shift
+            drag = None
+        exact_rows = shift == 0.0 or mixed  # some rows are held exactly
 
-        ref = Refinement(system, self._saddle(system, drag, shift), shift)
+        ref = Refinement(system, self._saddle(system, drag, row_shift), row_shift)
         t_dense = time.perf_counter()
         # rows the DEPENDENT_GAP retry counts dependent stay so: promoting them again (they are
         # farther than rounding from the others' span) brought back the meaningless solve
-        if ref.settle(lambda promote: self._saddle(system, None, shift, force=promote),
+        if ref.settle(lambda promote: self._saddle(system, None, row_shift, force=promote),
                       lambda d: guards.too_far(self.grid, d), self._given_up, may_promote=self._gap is None):
-            self._drags.state = None  # rows were promoted: the drag's factor has the old split
+            if not self._fold_pass:
+                self._drags.state = None  # rows were promoted: the drag's factor has the old split
         sol = ref.sol
         delta, lam, final_miss, kept = ref.delta, ref.lam, ref.final_miss, ref.kept
         if nnull:
@@ -410,8 +477,9 @@ class Warper:
             for k, cc in enumerate(compiled)
         }
         conflicts = {}
-        if shift == 0.0 and len(sol.dropped):
+        if (shift == 0.0 and len(sol.dropped)) or mixed:
             # only a contradiction can make a row miss visibly: the consistent part is exact
+            # (a mixed solve: the soft pairs, and exact ones only through a contradiction)
             conflicts = {cid: miss for cid, miss in residuals.items() if miss > guards.VISIBLE_PX}
         # at the minimiser M delta = C^T lam, so delta^T M delta = lam . (C delta) = lam . (r - miss):
         # an m-vector product instead of a sparse one over the grid (rounding can dip below 0)
@@ -438,7 +506,7 @@ class Warper:
             raise guards.NearDependent()
         held = ref.system_residual()[kept] if m and kept.any() else np.zeros(0)
         guards.check_meaningful(self.grid, vertices, held, conflicts, compiled, owners,
-                                system.C if shift == 0.0 else None)
+                                system.C if exact_rows else None)
         if shift == 0.0 and mc and self._given_up is None and self._gap is None and self._keep_unresolved:
             self._out_of_reach(system, delta)
         if conflicts and strict:
@@ -450,14 +518,14 @@ class Warper:
             residuals=residuals,
             solve_time_ms=(t_end - t_start) * 1e3,
             info=dict(self.last_stats, alpha=self.alpha, beta=self.beta, border=self.border,
-                      precision=None if shift == 0.0 else float(np.sqrt(shift))),
+                      precision=None if exact_rows else float(np.sqrt(shift))),
             conflicts=conflicts,
         )
 
     #: below this many rows a fresh factorisation is as quick as the bookkeeping of a drag
     drag_min_rows = 64
 
-    def _saddle(self, system: RowSystem, drag: DragStep | None, shift: float,
+    def _saddle(self, system: RowSystem, drag: DragStep | None, shift: float | np.ndarray,
                 force: np.ndarray | None = None) -> Saddle:
         """The dense saddle solve of ``system``'s rows (:func:`asapcore.solve.saddle.solve_saddle`).
 
