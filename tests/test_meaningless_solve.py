@@ -80,8 +80,16 @@ def test_lines_a_tenth_of_a_pixel_apart_are_still_met_exactly():
     # 0.1 px is 7.5e-3 of a cell: beyond the dependent gap, the rows are independent and held
     a = LinePair(((100.0, 100.0), (300.0, 130.0)), ((102.0, 101.0), (305.0, 128.0)), kind="linear", id="a")
     b = LinePair(((100.1, 100.0), (120.0, 400.0)), ((103.0, 100.0), (118.0, 405.0)), kind="linear", id="b")
-    warp = Warper(Grid.for_image(800, 600, cells=60), beta=1e-2).solve([a, b])
-    assert warp.conflicts == {} and max(warp.residuals.values()) < 1e-4
+    grid = Grid.for_image(800, 600, cells=60)
+    exact = Warper(grid, beta=1e-2, fold_rule=False).solve([a, b])
+    assert exact.conflicts == {} and max(exact.residuals.values()) < 1e-4
+    # held exactly, the ends 0.1 px apart asked 1 px apart fold 75 cells while the rows at the
+    # hand's precision fold none: the fold rule solves one of them softly (named), holds the other
+    assert len(exact.folded_cells) > 0
+    warp = Warper(grid, beta=1e-2).solve([a, b])
+    assert len(warp.folded_cells) == 0 and warp.info["fold_rule"]["acted"]
+    assert len(warp.conflicts) == 1 and 0.3 < max(warp.conflicts.values()) < 2.0
+    assert min(warp.residuals.values()) < 1e-5
 
 
 def test_a_still_meaningless_result_raises_naming_the_pairs(street_b, monkeypatch):

@@ -23,6 +23,8 @@ from asapcore.experiments.robustness import (
     noisy_facade,
 )
 from asapcore.solve.constraints import check_ids, compile_constraint
+from asapcore.solve.fold_rule import HAND_PX
+from asapcore.solve.guards import VISIBLE_PX
 from asapcore.solve.reach import unreachable_rows
 from asapcore.solve.rows import constraint_rows, fixed_dofs
 
@@ -139,31 +141,53 @@ def test_a_consistent_facade_with_one_noisy_shared_end_names_only_that_pair(seed
     assert np.all(np.isfinite(warp.vertices)) and len(warp.folded_cells) == 0
 
 
-# --- noisy facades -------------------------------------------------------------------------------
+# --- noisy facades ---------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("seed, before", [(3, 280.7), (6, 244.1), (7, 170.4)])
 def test_noisy_facades_out_of_reach_come_back_within_the_photo(seed, before):
+    # the reach rule on its own (fold_rule=False: the fold rule acts after it, see below).
     # 1 px of hand noise on every distinct endpoint; these three need 1,116-16,060 px of motion
     # (minimum-norm) to be met exactly, and the exact warp strays `before` px (RMS, held-out)
     sc = noisy_facade(np.random.default_rng(seed))
     grid = Grid.for_image(sc.width, sc.height, cells=60)
-    warp = Warper(grid, beta=1e-2).solve(sc.pairs)
+    warp = Warper(grid, beta=1e-2, fold_rule=False).solve(sc.pairs)
     assert warp.info["given_up"] >= 1 and warp.conflicts
     assert all(miss > 0.01 for miss in warp.conflicts.values())
     assert np.all(np.isfinite(warp.vertices))
     assert float(np.abs(warp.vertices - grid.vertices).max()) < math.hypot(sc.width, sc.height)
     assert held_out_error(warp, sc) < before / 5  # measured: 33.0, 23.6, 20.7 px
+    assert len(warp.folded_cells) > 0  # still folded (128-201 cells): the fold rule's part
 
 
-@pytest.mark.xfail(strict=True, reason="issue 8 item 5 open: noisy facades whose exact solution is within the "
-                   "photo's reach are consistent by the oracle's rule (rows_consistent), like generated consistent "
-                   "facades that fold just as much; the reach rule leaves both exact (docs/architecture.md)")
-def test_noisy_facades_are_fold_free_within_1_5x_of_the_soft_solve():
-    for seed in range(4):
-        sc = noisy_facade(np.random.default_rng(seed))
-        grid = Grid.for_image(sc.width, sc.height, cells=60)
-        warper = Warper(grid, beta=1e-2)
-        hard, soft = warper.solve(sc.pairs), warper.solve(sc.pairs, precision=1.0)
-        assert len(hard.folded_cells) == 0
-        assert held_out_error(hard, sc) <= 1.5 * held_out_error(soft, sc)
+@pytest.mark.parametrize("beta", [1e-2, 1e-3])
+@pytest.mark.parametrize("seed", range(4))
+def test_noisy_facades_are_fold_free_within_1_5x_of_the_soft_solve(seed, beta):
+    # the fold rule (asapcore/solve/fold_rule.py): the exact warp folds 90-808 cells, the rows at
+    # the hand's precision (HAND_PX) fold none, so the fewest pairs are solved softly and the
+    # rest held exactly (measured held-out / soft: 0.99-1.02 at beta 1e-2, 1.02-1.05 at 1e-3)
+    sc = noisy_facade(np.random.default_rng(seed))
+    grid = Grid.for_image(sc.width, sc.height, cells=60)
+    exact = Warper(grid, beta=beta, fold_rule=False).solve(sc.pairs)
+    assert len(exact.folded_cells) > 50  # what the rule is for
+    warper = Warper(grid, beta=beta)
+    warp, soft = warper.solve(sc.pairs), warper.solve(sc.pairs, precision=HAND_PX)
+    assert len(soft.folded_cells) == 0
+    rule = warp.info["fold_rule"]
+    assert rule["acted"] and rule["folded_before"] == len(exact.folded_cells) and rule["folded_after"] == 0
+    assert np.all(np.isfinite(warp.vertices)) and len(warp.folded_cells) == 0
+    assert held_out_error(warp, sc) <= 1.5 * held_out_error(soft, sc)
+    # the right ids: exactly the pairs left visibly inexact, measured on the warp itself
+    misses = constraint_misses(warp, sc.pairs, grid.cell_size)
+    assert warp.conflicts and set(warp.conflicts) == {i for i, v in misses.items() if v > VISIBLE_PX}
+    assert set(warp.conflicts) <= set(rule["softened"])
+    for pid, miss in warp.conflicts.items():  # a row's miss is along x or y, an end's miss a distance
+        assert miss * (1 - 1e-9) <= misses[pid] <= math.sqrt(2) * miss * (1 + 1e-9)
+    # ... and every pair it did not soften is held exactly: the consistent part is met
+    assert len(rule["softened"]) < len(sc.pairs)
+    for pid in set(misses) - set(rule["softened"]):
+        assert misses[pid] < HOLD_PX, (pid, misses[pid])
+    with pytest.raises(ConstraintConflict) as err:
+        Warper(grid, beta=beta).solve(sc.pairs, strict=True)
+    if not exact.conflicts:  # (else the reach rule's contradiction is what strict reports)
+        assert set(err.value.ids) == set(warp.conflicts) and "folding the photo" in str(err.value)

@@ -9,6 +9,8 @@ from hypothesis import strategies as st
 
 from asapcore import ConstraintConflict, Grid, LinePair, PointPair, Warper
 from asapcore.experiments.robustness import HOLD_PX, consistent_scene, constraint_misses, is_consistent
+from asapcore.solve.fold_rule import HAND_PX
+from asapcore.solve.guards import VISIBLE_PX
 
 # --- the issue's smallest refused cases, now solved --------------------------------------------
 
@@ -134,7 +136,16 @@ def test_consistent_scenes_solve_exactly(seed, kind, cells, log_beta):
     sc = consistent_scene(rng, kind)
     grid = Grid.for_image(sc.width, sc.height, cells=cells)
     warp = Warper(grid, 1.0, 10**log_beta, border=sc.border).solve(sc.pairs)
-    worst = max(constraint_misses(warp, sc.pairs, grid.cell_size).values())
+    misses = constraint_misses(warp, sc.pairs, grid.cell_size)
+    worst = max(misses.values())
+    rule = warp.info.get("fold_rule")
+    if rule is not None and rule["acted"]:
+        # consistent only through a fold (the exact warp folds, the rows at HAND_PX do not):
+        # degraded like a contradiction, and the rule keeps its promise
+        check_fold_rule_result(warp, misses)
+        return
+    if rule is not None:  # the soft warp folds too: the energy's folds, the exact warp stands
+        assert rule["folded_soft"] != 0 and len(warp.folded_cells) == rule["folded_before"]
     if warp.conflicts or worst > HOLD_PX:
         # only a scene with no exact grid solution within the photo may miss or be reported
         # as a conflict (the oracle decides)
@@ -142,12 +153,41 @@ def test_consistent_scenes_solve_exactly(seed, kind, cells, log_beta):
             assert warp.conflicts == {} and worst < HOLD_PX, (dict(warp.conflicts), worst)
 
 
+def check_fold_rule_result(warp, misses):
+    """The fold rule's promise: nothing folds, ``conflicts`` names exactly the pairs left visibly
+    inexact (measured on the warp), and every pair it did not solve softly holds to HOLD_PX."""
+    rule = warp.info["fold_rule"]
+    assert len(warp.folded_cells) == 0 and rule["folded_after"] == 0 and rule["folded_before"] > 0
+    assert np.all(np.isfinite(warp.vertices))
+    assert set(warp.conflicts) == {i for i, v in misses.items() if v > VISIBLE_PX}
+    assert all(miss > VISIBLE_PX for miss in warp.conflicts.values())
+    kept = set(misses) - set(rule["softened"])
+    assert all(misses[i] < HOLD_PX for i in kept), {i: misses[i] for i in kept if misses[i] >= HOLD_PX}
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["box", "facade", "junctions", "border"]),
+       cells=st.integers(10, 60), log_beta=st.floats(-4, 1))
+def test_scenes_consistent_only_through_a_fold_are_degraded_to_a_fold_free_warp(seed, kind, cells, log_beta):
+    # the category by its definition: the exact warp folds and the rows at HAND_PX do not
+    sc = consistent_scene(np.random.default_rng(seed), kind)
+    grid = Grid.for_image(sc.width, sc.height, cells=cells)
+    warper = Warper(grid, 1.0, 10**log_beta, border=sc.border, fold_rule=False)
+    exact = warper.solve(sc.pairs)
+    if exact.conflicts or not len(exact.folded_cells) or len(warper.solve(sc.pairs, precision=HAND_PX).folded_cells):
+        return  # not in the category (a contradiction, fold-free, or the energy's folds)
+    warp = Warper(grid, 1.0, 10**log_beta, border=sc.border).solve(sc.pairs)
+    assert warp.info["fold_rule"]["acted"]
+    check_fold_rule_result(warp, constraint_misses(warp, sc.pairs, grid.cell_size))
+
+
 def test_regression_junctions_seed_17496508_holds_to_the_issues_bound():
     # rows near-dependent (the exact solution moves vertices 503 px): plain iterative refinement
-    # with the dense factor contracted by 0.98 a step and stalled at 6e-3 px; GMRES holds it
+    # with the dense factor contracted by 0.98 a step and stalled at 6e-3 px; GMRES holds it.
+    # (The exact solve: its warp folds 27 cells, so by default the fold rule degrades it.)
     sc = consistent_scene(np.random.default_rng(17496508), "junctions")
     grid = Grid.for_image(sc.width, sc.height, cells=29)
-    warp = Warper(grid, 1.0, 1.0, border=sc.border).solve(sc.pairs)
+    warp = Warper(grid, 1.0, 1.0, border=sc.border, fold_rule=False).solve(sc.pairs)
     assert is_consistent(sc, grid)
     assert warp.conflicts == {}
     assert max(constraint_misses(warp, sc.pairs, grid.cell_size).values()) < HOLD_PX

@@ -9,10 +9,10 @@ from asapcore.experiments.robustness import HOLD_PX, constraint_misses, draw_cas
 from asapcore.solve.guards import VISIBLE_PX
 
 
-def solve_case(index):
+def solve_case(index, fold_rule=True):
     sc, cells, beta = draw_case(0, index)
     grid = Grid.for_image(sc.width, sc.height, cells=cells)
-    warp = Warper(grid, 1.0, beta, border=sc.border).solve(sc.pairs)
+    warp = Warper(grid, 1.0, beta, border=sc.border, fold_rule=fold_rule).solve(sc.pairs)
     return sc, grid, warp, constraint_misses(warp, sc.pairs, grid.cell_size)
 
 
@@ -24,11 +24,18 @@ def solve_case(index):
 def test_consistent_case_holds_once_gmres_runs_until_it_stalls(index):
     # near-dependent rows (lines 1-3 px apart, T-junctions): the dense factor is only a
     # preconditioner and is wrong in tens of directions, so a fixed cap of 24 GMRES steps
-    # stopped short; the refinement now runs until the rows hold or it stops making progress
-    sc, grid, warp, misses = solve_case(index)
+    # stopped short; the refinement now runs until the rows hold or it stops making progress.
+    # The exact solve (fold_rule=False): all three exact warps fold (99, 275, 105 cells) while
+    # the rows at HAND_PX do not, so by default the fold rule degrades them (the run counts them
+    # as "consistent only through a fold")
+    sc, grid, warp, misses = solve_case(index, fold_rule=False)
     assert is_consistent(sc, grid)
     assert warp.conflicts == {}
     assert max(misses.values()) < HOLD_PX, {k: v for k, v in misses.items() if v >= HOLD_PX}
+    assert len(warp.folded_cells) > 0
+    _, _, ruled, ruled_misses = solve_case(index)
+    assert ruled.info["fold_rule"]["acted"] and len(ruled.folded_cells) == 0
+    assert set(ruled.conflicts) == {k for k, v in ruled_misses.items() if v > VISIBLE_PX}
 
 
 def test_case_3023_near_coincident_lines_degrade_instead_of_refusing():
@@ -39,10 +46,16 @@ def test_case_3023_near_coincident_lines_degrade_instead_of_refusing():
     # rounding from the others' span) and raised UnstableSolve; now it shares their misses
     miss, _reach = rows_consistent(*solve_inputs(3023))
     assert miss > VISIBLE_PX  # truly contradictory: a conflict is the right answer
-    sc, grid, warp, misses = solve_case(3023)
+    sc, grid, warp, misses = solve_case(3023, fold_rule=False)
     assert np.all(np.isfinite(warp.vertices))
     assert {4, 7} <= set(warp.conflicts)  # the two near-coincident lines are named
     assert all(misses[k] < VISIBLE_PX for k in misses if k not in warp.conflicts)
+    # that least-squares warp folds 64 cells; the fold rule solves the pairs the soft warp
+    # misses most softly instead (0 and 3) and holds the rest, the near-coincident lines included
+    assert len(warp.folded_cells) > 0
+    sc, grid, warp, misses = solve_case(3023)
+    assert len(warp.folded_cells) == 0 and warp.info["fold_rule"]["acted"]
+    assert set(warp.conflicts) == {k for k, v in misses.items() if v > VISIBLE_PX}
 
 
 def solve_inputs(index):

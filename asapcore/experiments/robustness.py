@@ -22,6 +22,8 @@ import numpy as np
 
 from ..mesh.grid import Grid
 from ..solve.constraints import LinePair, PointPair, check_ids, compile_constraint
+from ..solve.fold_rule import HAND_PX
+from ..solve.guards import VISIBLE_PX
 from ..solve.solver import Warper
 
 __all__ = [
@@ -321,13 +323,23 @@ def is_consistent(scene: Scene, grid: Grid) -> bool:
 
 
 def _empty_counts() -> dict:
-    return {"cases": 0, "false_conflicts": 0, "misses": 0, "errors": 0, "folded": 0, "worst_px": 0.0,
-            "inconsistent": 0, "refused_inconsistent": 0, "failures": []}
+    return {"cases": 0, "false_conflicts": 0, "misses": 0, "errors": 0, "folded": 0, "fold_free": 0, "worst_px": 0.0,
+            "inconsistent": 0, "refused_inconsistent": 0, "degraded_inconsistent": 0,
+            # consistent only through a fold (the fold rule's category): count, degraded, largest miss,
+            # broken promises (a fold left, a pair named wrongly, a pair it keeps exact missing)
+            "through_fold": 0, "through_fold_degraded": 0, "through_fold_worst_px": 0.0, "through_fold_failures": 0,
+            # the old definition (every oracle-consistent scene held exactly, folds and all)
+            "old_false_conflicts": 0, "old_misses": 0, "old_worst_px": 0.0,
+            "failures": []}
+
+
+#: counts merged by taking the largest
+_MAXED = ("worst_px", "through_fold_worst_px", "old_worst_px")
 
 
 def _merge(total: dict, part: dict) -> None:
     for k, v in part.items():
-        if k == "worst_px":
+        if k in _MAXED:
             total[k] = max(total[k], v)
         elif k == "failures":
             total[k] += v
@@ -370,23 +382,80 @@ def run_group(seed: int, indices: list[int], max_cells: int = 201) -> dict:
             counts["errors"] += 1
             counts["failures"].append((index, cells, beta, sc.border, sc.kind, repr(exc)))
             continue
-        worst = max(constraint_misses(warp, sc.pairs, grid.cell_size).values(), default=0.0)
+        misses = constraint_misses(warp, sc.pairs, grid.cell_size)
+        worst = max(misses.values(), default=0.0)
         if len(warp.folded_cells):
             counts["folded"] += 1
+        else:
+            counts["fold_free"] += 1
+        rule = warp.info.get("fold_rule") or {}
+        if rule.get("acted"):
+            # the exact warp folds and the rows at the hand's precision do not: consistent only
+            # through a fold (if consistent at all), degraded by the rule like a contradiction
+            if not is_consistent(sc, grid):
+                counts["inconsistent"] += 1
+                counts["degraded_inconsistent"] += 1
+                continue
+            _through_fold(counts, warper, sc, warp, misses, (index, cells, beta, sc.border, sc.kind))
+            continue
         if warp.conflicts or worst > HOLD_PX:
             if not is_consistent(sc, grid):
                 counts["inconsistent"] += 1
                 continue
             counts["worst_px"] = max(counts["worst_px"], worst)
+            counts["old_worst_px"] = max(counts["old_worst_px"], worst)
             if warp.conflicts:
                 counts["false_conflicts"] += 1
+                counts["old_false_conflicts"] += 1
                 counts["failures"].append((index, cells, beta, sc.border, sc.kind, f"conflicts {dict(warp.conflicts)}"))
             if worst > HOLD_PX:
                 counts["misses"] += 1
+                counts["old_misses"] += 1
                 counts["failures"].append((index, cells, beta, sc.border, sc.kind, f"miss {worst:.3g} px"))
         else:
             counts["worst_px"] = max(counts["worst_px"], worst)
+            counts["old_worst_px"] = max(counts["old_worst_px"], worst)
     return counts
+
+
+def fold_rule_broken(warp, misses: dict) -> str:
+    """What the fold rule's warp breaks of its promise ("" if nothing): it folds nothing, names
+    exactly the pairs it leaves visibly inexact (miss over ``VISIBLE_PX``, measured on the warp),
+    and holds every pair it did not soften to ``HOLD_PX``."""
+    softened = set(warp.info["fold_rule"]["softened"])
+    named = {i for i, v in misses.items() if v > VISIBLE_PX}
+    if len(warp.folded_cells):
+        return f"fold rule: {len(warp.folded_cells)} cells still folded"
+    if set(warp.conflicts) != named:
+        return f"fold rule: conflicts {sorted(map(str, warp.conflicts))} but visible misses {sorted(map(str, named))}"
+    loose = {i: v for i, v in misses.items() if i not in softened and v > HOLD_PX}
+    if loose:
+        return f"fold rule: pairs kept exact miss {loose}"
+    return ""
+
+
+def _through_fold(counts: dict, warper: Warper, sc: Scene, warp, misses: dict, where: tuple) -> None:
+    """Count a consistent scene the fold rule degraded, check its promise, and count the old
+    definition's figures on the exact warp (solved again with the rule off)."""
+    counts["through_fold"] += 1
+    counts["through_fold_degraded"] += 1
+    counts["through_fold_worst_px"] = max(counts["through_fold_worst_px"], max(warp.conflicts.values(), default=0.0))
+    broken = fold_rule_broken(warp, misses)
+    if broken:
+        counts["through_fold_failures"] += 1
+        counts["failures"].append((*where, broken))
+    warper.fold_rule = False
+    try:
+        exact = warper.solve(sc.pairs)
+    except Exception:  # noqa: BLE001 - the old definition's refusal: counted as its error
+        counts["old_false_conflicts"] += 1
+        return
+    finally:
+        warper.fold_rule = True
+    worst = max(constraint_misses(exact, sc.pairs, warper.grid.cell_size).values(), default=0.0)
+    counts["old_worst_px"] = max(counts["old_worst_px"], worst)
+    counts["old_false_conflicts"] += bool(exact.conflicts)
+    counts["old_misses"] += worst > HOLD_PX
 
 
 def _run_group_args(args):
@@ -412,6 +481,7 @@ def run_case(seed: int, index: int, max_cells: int = 201) -> dict:
         out["conflicts"] = dict(warp.conflicts)
         out["folded_cells"] = len(warp.folded_cells)
         out["rank"], out["rows"] = warp.info.get("rank"), warp.info.get("rows")
+        out["fold_rule"] = warp.info.get("fold_rule")
     out["seconds"] = time.perf_counter() - t0
     out["oracle_miss_px"], out["oracle_reach_px"] = rows_consistent(sc, grid)
     out["consistent"] = is_consistent(sc, grid)
@@ -497,13 +567,21 @@ def main(argv: list[str] | None = None) -> int:
           f"in {counts['seconds']:.0f} s (seed {args.seed})")
     print(f"scenes with no exact grid solution within the photo's size (oracle, not counted): {counts['inconsistent']}"
           f" (of which refused with an error: {counts['refused_inconsistent']})")
+    print(f"consistent only through a fold (exact warp folds, the rows at {HAND_PX:g} px do not; not counted "
+          f"below): {counts['through_fold']}, degraded by the fold rule: {counts['through_fold_degraded']}, "
+          f"largest miss {counts['through_fold_worst_px']:.3g} px, broken promises {counts['through_fold_failures']} "
+          f"(of the oracle's inconsistent scenes the rule degraded {counts['degraded_inconsistent']})")
     print(f"false conflicts: {counts['false_conflicts']}")
     print(f"constraints missing by more than {HOLD_PX:g} px: {counts['misses']}  (worst {counts['worst_px']:.2e} px)")
     print(f"errors raised: {counts['errors']}")
-    print(f"scenes with a folded cell (allowed, for information): {counts['folded']}")
+    print(f"old definition (every oracle-consistent scene held exactly, folds and all): false conflicts "
+          f"{counts['old_false_conflicts']}, misses > {HOLD_PX:g} px {counts['old_misses']} (worst {counts['old_worst_px']:.2e} px)")
+    print(f"returned warps fold-free: {counts['fold_free']}, with a folded cell (the energy's folds, allowed): "
+          f"{counts['folded']}")
     for f in counts["failures"][:50]:
         print("  failure:", f)
-    return 0 if not (counts["false_conflicts"] or counts["misses"] or counts["errors"]) else 1
+    return 0 if not (counts["false_conflicts"] or counts["misses"] or counts["errors"]
+                     or counts["through_fold_failures"]) else 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -76,8 +76,20 @@ def softening_order(soft: Warp) -> list[Hashable]:
     return sorted(ids, key=lambda i: -float(soft.residuals[i]))
 
 
+#: a mixed warp is accepted only if holding its pairs exactly costs at most this many times the
+#: soft warp's energy (None: any fold-free mixed warp is accepted)
+ENERGY_FACTOR: float | None = 2.0
+
+
 def _folds(warp: Warp | None) -> bool:
     return warp is None or len(warp.folded_cells) > 0
+
+
+def _acceptable(trial: Warp | None, soft: Warp) -> bool:
+    if _folds(trial):
+        return False
+    assert trial is not None
+    return ENERGY_FACTOR is None or not trial.energy > ENERGY_FACTOR * soft.energy
 
 
 def degrade(exact: Warp, solve: MixedSolve) -> FoldOutcome:
@@ -106,7 +118,7 @@ def degrade(exact: Warp, solve: MixedSolve) -> FoldOutcome:
         except UnstableSolve:
             trial = None
         solves += 1
-        if _folds(trial):
+        if not _acceptable(trial, soft):
             lo = mid
         else:
             assert trial is not None
