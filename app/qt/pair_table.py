@@ -19,6 +19,7 @@ from PySide6.QtWidgets import (
 from asapcore import LinePair, PointPair
 from asapcore.io.session import Session
 from asapcore.rendering.agreement import Agreement
+from asapcore.solve.fold_rule import held_against_folding
 
 from ..model import edits
 from ..model.model import Selection, SessionModel
@@ -136,8 +137,12 @@ class PairTable(QTableWidget):
                 if pid in bad:
                     miss = dict(getattr(warp, "conflicts", {}) or {}).get(pid) if warp is not None else None
                     text = "conflict" if miss is None else f"conflict {miss:.2g} px"
-                    tip = ("This pair contradicts others: the warp cannot hold it"
-                           + ("." if miss is None else f"; it misses by {miss:.2g} px."))
+                    if held_against_folding(warp):
+                        tip = ("Held only this close: holding this pair exactly would fold the photo"
+                               + ("." if miss is None else f"; it misses by {miss:.2g} px."))
+                    else:
+                        tip = ("This pair contradicts others: the warp cannot hold it"
+                               + ("." if miss is None else f"; it misses by {miss:.2g} px."))
                     colour = QColor("red")
                 item.setText(text)
                 item.setToolTip(tip)

@@ -7,6 +7,8 @@ import math
 
 from PySide6.QtWidgets import QLabel, QStatusBar
 
+from asapcore.solve.fold_rule import held_against_folding
+
 from ..model.exporting import collapse_reason
 from ..model.model import SessionModel
 
@@ -25,6 +27,8 @@ def problem_text(result) -> str:
     conflicts = getattr(result.warp, "conflicts", None) if result.warp is not None else None
     if conflicts:
         names = ", ".join(str(i) for i in sorted(conflicts, key=lambda i: -conflicts[i]))
+        if held_against_folding(result.warp):  # they could hold exactly, but only by folding the photo
+            return f"Pairs {names} are held within {max(conflicts.values()):.2g} px to avoid folding the photo."
         return (f"Pairs {names} contradict each other (up to {max(conflicts.values()):.2g} px): "
                 "met as closely as they allow.")
     return ""

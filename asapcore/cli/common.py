@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 from ..errors import RephotoError
+from ..solve.fold_rule import held_against_folding
 
 __all__ = ["CliError", "load_args", "load", "method_options", "check_output", "solve", "solved"]
 
@@ -96,7 +97,10 @@ def solved(s, args, err_stream, warper=None):
     if warp.conflicts:
         worst = sorted(warp.conflicts, key=lambda i: -warp.conflicts[i])
         names = ", ".join(f"{i} ({warp.conflicts[i]:.2g} px)" for i in worst)
-        line = f"pairs {names} contradict each other; they are met in the least-squares sense"
+        if held_against_folding(warp):
+            line = f"pairs {names} are held only within those misses: holding them exactly would fold the photo"
+        else:
+            line = f"pairs {names} contradict each other; they are met in the least-squares sense"
         if getattr(args, "strict", False):
             raise CliError(f"{line} (--strict: nothing written)")
         print(f"rephoto: warning: {line}", file=err_stream)

@@ -328,6 +328,7 @@ def _empty_counts() -> dict:
             # consistent only through a fold (the fold rule's category): count, degraded, largest miss,
             # broken promises (a fold left, a pair named wrongly, a pair it keeps exact missing)
             "through_fold": 0, "through_fold_degraded": 0, "through_fold_worst_px": 0.0, "through_fold_failures": 0,
+            "through_fold_misses": [], "through_fold_softened": [],  # per scene: largest miss, share softened
             # the old definition (every oracle-consistent scene held exactly, folds and all)
             "old_false_conflicts": 0, "old_misses": 0, "old_worst_px": 0.0,
             "failures": []}
@@ -341,7 +342,7 @@ def _merge(total: dict, part: dict) -> None:
     for k, v in part.items():
         if k in _MAXED:
             total[k] = max(total[k], v)
-        elif k == "failures":
+        elif isinstance(v, list):
             total[k] += v
         else:
             total[k] += v
@@ -439,7 +440,10 @@ def _through_fold(counts: dict, warper: Warper, sc: Scene, warp, misses: dict, w
     definition's figures on the exact warp (solved again with the rule off)."""
     counts["through_fold"] += 1
     counts["through_fold_degraded"] += 1
-    counts["through_fold_worst_px"] = max(counts["through_fold_worst_px"], max(warp.conflicts.values(), default=0.0))
+    worst = max(warp.conflicts.values(), default=0.0)
+    counts["through_fold_worst_px"] = max(counts["through_fold_worst_px"], worst)
+    counts["through_fold_misses"].append(worst)
+    counts["through_fold_softened"].append(len(warp.info["fold_rule"]["softened"]) / max(1, len(misses)))
     broken = fold_rule_broken(warp, misses)
     if broken:
         counts["through_fold_failures"] += 1
@@ -571,6 +575,10 @@ def main(argv: list[str] | None = None) -> int:
           f"below): {counts['through_fold']}, degraded by the fold rule: {counts['through_fold_degraded']}, "
           f"largest miss {counts['through_fold_worst_px']:.3g} px, broken promises {counts['through_fold_failures']} "
           f"(of the oracle's inconsistent scenes the rule degraded {counts['degraded_inconsistent']})")
+    if counts["through_fold_misses"]:
+        q = np.percentile(counts["through_fold_misses"], [50, 90, 99])
+        print(f"  their largest miss per scene: median {q[0]:.3g} px, 90% {q[1]:.3g} px, 99% {q[2]:.3g} px; pairs "
+              f"solved softly: median {100 * float(np.median(counts['through_fold_softened'])):.0f}% of a scene's pairs")
     print(f"false conflicts: {counts['false_conflicts']}")
     print(f"constraints missing by more than {HOLD_PX:g} px: {counts['misses']}  (worst {counts['worst_px']:.2e} px)")
     print(f"errors raised: {counts['errors']}")

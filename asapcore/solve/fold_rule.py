@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from ..errors import UnstableSolve
 from ..transforms.grid_warp import Warp
 
-__all__ = ["HAND_PX", "FoldOutcome", "softening_order", "degrade"]
+__all__ = ["HAND_PX", "FoldOutcome", "softening_order", "degrade", "held_against_folding"]
 
 #: the precision (px) of a line placed by hand at 100% zoom: a person puts an endpoint on the
 #: pixel they mean, so about one photo pixel.  The soft solves of the rule use it.
@@ -124,3 +124,11 @@ def degrade(exact: Warp, solve: MixedSolve) -> FoldOutcome:
             assert trial is not None
             hi, best = mid, trial
     return FoldOutcome(best, folded, 0, tuple(order[:hi]), solves)
+
+
+def held_against_folding(transform: object) -> bool:
+    """Whether the conflicts of ``transform`` (a Warp, or a method's transform carrying its
+    ``info``) are the fold rule's: pairs held only within their miss so that the photo does not
+    fold, rather than pairs that contradict each other."""
+    rule = (getattr(transform, "info", None) or {}).get("fold_rule") or {}
+    return bool(rule.get("acted"))
