@@ -272,7 +272,11 @@ class Solver:
             self._check_load(session, grid)  # memory of the solve, before it
         # not strict (issue 8): contradicting pairs are met in least squares and that warp is
         # shown, never a blank one; warp.conflicts marks them in red and the status bar says so
-        if key[0] == "engine" or key[2] != "auto":
+        if key[0] == "engine":
+            # a drag frame leaves the fold rule (4-6 more solves, ~100 ms at 60 cells) to the
+            # settled solve after the release (asapcore/solve/fold_rule.py)
+            return self._warper.solve(pairs, fold_rule=None if settled else False), rebuilt
+        if key[2] != "auto":
             return self._warper.solve(pairs), rebuilt
         keep = not settled and self.auto_choice is not None
         warp = self._warper.solve(pairs, choice=self.auto_choice if keep else None)
@@ -313,6 +317,8 @@ class Solver:
         if not self.reuse_settled or not request.settled or shown is None or not _same_warp(shown.request, request) \
                 or shown.frame != self._frame(request):
             return None
+        if (getattr(shown.warp, "info", None) or {}).get("fold_rule", {}).get("deferred"):
+            return None  # the drag frame's warp folds and left the fold rule to this settled solve
         warp = shown.warp
         solve_ms = shown.solve_ms  # the figures of the picture on screen
         t0 = time.perf_counter()

@@ -266,7 +266,8 @@ class Warper:
 
     # --- the solve -------------------------------------------------------------------------
     def solve(
-        self, constraints: Iterable[Constraint], *, strict: bool = False, precision: float | None | str = "warper"
+        self, constraints: Iterable[Constraint], *, strict: bool = False, precision: float | None | str = "warper",
+        fold_rule: bool | None = None,
     ) -> Warp:
         """Solve problem (4) for the given constraints and return the warp.
 
@@ -278,6 +279,10 @@ class Warper:
         precision : None (exact rows, the paper), a positive number of px (soft rows: the
             energy plus ``|C x - d|^2 / precision^2`` is minimised), or omitted to use the
             Warper's own ``precision``.
+        fold_rule : None (the Warper's own setting), or False to leave the fold rule out of this
+            solve: a live drag frame, which must come quickly (the rule costs 4-6 more solves); an
+            exact warp that folds then carries ``info["fold_rule"]["deferred"]``, and the settled
+            solve after the drag applies the rule.
 
         Notes
         -----
@@ -301,7 +306,11 @@ class Warper:
         with _single_thread_blas():
             warp = self._solve_rows(constraints, strict, shift)
             if shift == 0.0 and self.fold_rule and len(warp.folded_cells):
-                warp = self._fold_rule(constraints, strict, warp)
+                if fold_rule is None or fold_rule:
+                    warp = self._fold_rule(constraints, strict, warp)
+                else:
+                    rule = {"acted": False, "deferred": True, "folded_before": len(warp.folded_cells)}
+                    warp = replace(warp, info=dict(warp.info, fold_rule=rule))
         return warp
 
     def _solve_rows(self, constraints: list[Constraint], strict: bool, shift: float) -> Warp:
