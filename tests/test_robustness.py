@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from asapcore import ConstraintConflict, Grid, LinePair, PointPair, Warper
-from asapcore.experiments.robustness import HOLD_PX, consistent_scene, constraint_misses, is_consistent
+from asapcore.experiments.robustness import HOLD_PX, apply_homography, consistent_scene, constraint_misses, is_consistent
 from asapcore.solve.fold_rule import HAND_PX
 from asapcore.solve.guards import VISIBLE_PX
 
@@ -254,3 +254,38 @@ def test_a_single_on_line_segment_does_not_shrink_to_a_point(border):
     ratio = np.hypot(*(b - a)) / np.hypot(*np.subtract(moving[1], moving[0]))
     assert 0.5 < ratio < 2.0
     assert warp.max_residual < HOLD_PX and len(warp.folded_cells) == 0
+
+
+# --- a drag decides dependent rows as the plain solve does (on the rows' Gram matrix) ---------------
+
+
+def test_a_drag_frame_decides_dependent_rows_like_the_plain_solve():
+    # a facade at beta 1e-4 on 20 cells, one linear line's moving end dragged with its reference end
+    # following the true map.  The drag kept the other rows' factor with A's rank rule, which
+    # called rows dependent that the Gram matrix keeps: its frames named pairs 4 and 23 as
+    # conflicting (0.14-0.23 px) and sent vertices 1.8e4-2.9e4 px from the plain solve's warp,
+    # which meets every row.  Now the drag's factor is built on the Gram rank's rows, and a
+    # dependent row the drag's Schur complement finds must be one the Gram rank finds too
+    rng = np.random.default_rng(18)
+    sc = consistent_scene(rng, "facade")
+    grid = Grid.for_image(sc.width, sc.height, cells=20)
+    warper = Warper(grid, 1.0, 1e-4, border=sc.border, fold_rule=False)
+    warper.drag_min_rows = 0
+    pairs = list(sc.pairs)
+    k = int(rng.integers(len(pairs)))
+    base = pairs[k]
+    assert base.kind == "linear" and base.id == 22
+    warper.solve(pairs)
+    dragged = 0
+    for e in range(1, 6):
+        a, b = base.moving
+        b2 = (b[0] + 0.5 * e, b[1] + 0.3 * e)
+        ref_b = tuple(apply_homography(sc.H, np.array([b2]))[0])
+        pairs[k] = LinePair((a, b2), (base.reference[0], ref_b), kind=base.kind, id=base.id)
+        warp = warper.solve(pairs)
+        dragged += warper._drag is not None
+        plain = Warper(grid, 1.0, 1e-4, border=sc.border, fold_rule=False).solve(pairs)
+        assert warp.conflicts == {} == plain.conflicts
+        assert max(constraint_misses(warp, pairs, grid.cell_size).values()) < HOLD_PX
+        assert float(np.abs(warp.vertices - plain.vertices).max()) < 1.0  # (was 1.8e4 px)
+    assert dragged >= 3  # the frames took the drag's path

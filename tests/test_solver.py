@@ -37,7 +37,9 @@ def test_matches_plain_kkt(cells, border):
     grid = Grid(cells, cells, 10.0)
     size = cells * 10
     pairs = random_lines(rng, size, 5) + [PointPair((0.5 * size, 0.3 * size), (0.52 * size, 0.31 * size), id="p")]
-    warper = Warper(grid, 1.0, 1e-3, border=border)
+    # the paper's exact minimiser (fold_rule=False): at 60 cells it folds, and the fold rule
+    # (issue 8) would solve a pair softly instead
+    warper = Warper(grid, 1.0, 1e-3, border=border, fold_rule=False)
     warp = warper.solve(pairs)
     truth = kkt_solve(grid, pairs, 1.0, 1e-3, border)
     assert np.abs(warp.vertices - truth).max() < 1e-5
@@ -169,7 +171,7 @@ def test_reference_side_edit_needs_no_new_solves_and_is_exact():
     rng = np.random.default_rng(5)
     grid = Grid(40, 40, 10.0)
     pairs = random_lines(rng, 400, 6)
-    warper = Warper(grid)
+    warper = Warper(grid, fold_rule=False)  # the exact minimiser is compared (its warp folds)
     warper.solve(pairs)
     edited = list(pairs)
     p = edited[2]
@@ -186,7 +188,7 @@ def test_reference_side_edit_needs_no_new_solves_and_is_exact():
     assert warper.last_stats["fresh_blocks"] == len(edited)
     assert np.abs(warp.vertices - kkt_solve(grid, edited)).max() < 1e-5
     # and a fresh warper agrees
-    assert np.abs(Warper(grid).solve(edited).vertices - warp.vertices).max() < 1e-7
+    assert np.abs(Warper(grid, fold_rule=False).solve(edited).vertices - warp.vertices).max() < 1e-7
 
 
 def test_shared_endpoint_is_fine_but_two_places_for_one_point_is_a_conflict():

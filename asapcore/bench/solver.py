@@ -68,7 +68,10 @@ def run_size(cells: int, edits: int, baseline_edits: int) -> dict:
     grid = Grid.for_image(PHOTO, PHOTO, cells=cells)
     lines = bench_lines()
     t0 = time.perf_counter()
-    warper = Warper(grid, alpha=1.0, beta=1e-3)
+    # the paper's exact solve is what is timed (and what a drag frame runs): these random lines
+    # fold 181-600 cells when met exactly, so the fold rule would act on every edit; its cost on
+    # a settled solve is measured on its own below
+    warper = Warper(grid, alpha=1.0, beta=1e-3, fold_rule=False)
     build_ms = (time.perf_counter() - t0) * 1e3
     first_ms = _timed(lambda: warper.solve(lines))
     out = {
@@ -107,6 +110,14 @@ def run_size(cells: int, edits: int, baseline_edits: int) -> dict:
         current[k] = _moved(current[k], "moving", rng.uniform(-80, 80, 2))
         jumps.append(_timed(lambda: warper.solve(current)))
     out["jump_ms"] = statistics.median(jumps)
+    # a settled solve of the bench's lines (warm caches), exact and with the fold rule
+    exact_ms = [_timed(lambda: warper.solve(lines)) for _ in range(3)]
+    out["folded_exact"] = len(warper.solve(lines).folded_cells)
+    warper.fold_rule = True
+    rule_ms = [_timed(lambda: warper.solve(lines)) for _ in range(3)]
+    out["fold_rule_acted"] = bool(warper.solve(lines).info.get("fold_rule", {}).get("acted"))
+    warper.fold_rule = False
+    out["settled_exact_ms"], out["settled_fold_rule_ms"] = statistics.median(exact_ms), statistics.median(rule_ms)
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
 
@@ -126,6 +137,11 @@ def print_solver_table(rows: list[dict]) -> None:
             f"{r['moving_ms']:9.3f} {r['moving_baseline_ms']:9.1f} {r['moving_baseline_ms'] / r['moving_ms']:6.0f} "
             f"{r['moving_new_vertices']:5.0f} | {r['jump_ms']:9.1f} | {r['peak_rss_mb']:7.0f}"
         )
+    for r in rows:
+        if "settled_fold_rule_ms" in r:
+            print(f"{r['grid']:>6} settled solve of the bench's lines (exact: {r['folded_exact']} cells folded): exact "
+                  f"{r['settled_exact_ms']:.1f} ms, with the fold rule {r['settled_fold_rule_ms']:.1f} ms "
+                  f"({r['settled_fold_rule_ms'] / r['settled_exact_ms']:.1f}x; acted: {r['fold_rule_acted']})")
     print(
         "ref edit: one reference-side endpoint moved 2 px; mov drag: one moving-side endpoint moved 2 px;\n"
         "mov jump: moved up to 80 px at once; new v: vertices whose Green's function had to be solved;\n"

@@ -4,6 +4,13 @@
 once, ``A11 = U11^T U11``, and the coupling ``P = U11^-T T1 A0[others, k]`` kept while only the
 dragged constraint's reference side moves; each event factors only the Schur complement
 ``S = A22 - W^T W`` (``W = P T_k^T``), whose size is one constraint's rows.
+
+Which rows are dependent is decided as in the plain solve (:func:`asapcore.solve.rank.factor_rows`),
+on the rows' Gram matrix ``C C^T``: ``A11`` is factored on the other rows the Gram rank keeps
+(once per drag), and when the Schur complement ``S`` finds a dependent row of the dragged
+constraint, the Gram matrix's own Schur complement must find the same ones; where the two
+disagree (or ``A11`` cannot resolve a row the Gram rank keeps) the frame takes the plain
+factorisation instead.
 """
 from __future__ import annotations
 
@@ -33,6 +40,12 @@ class DragFactor:
     diag_max: float  # of the whole A (+ shift): the rank rule is relative to it
     pkey: object = None  # moving-side key of k for which P holds
     P: np.ndarray | None = None
+    #: exact rows: the Gram factor of the other rows it keeps (``Ug``, in its pivot order), those
+    #: rows of ``C`` (positions of A), and the other rows' Gram matrix's largest diagonal entry
+    Ug: np.ndarray | None = None
+    gram_local: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # among the others
+    gram_diag: float = 0.0
+    gram_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # rows of A, this solve
     kept1: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # rows of A
     dropped1: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
@@ -86,15 +99,59 @@ class DragTracker:
             A = system.A()
             diag_max = float(np.max(np.diag(A))) + shift
             A11 = A[np.ix_(rows_other, rows_other)] + shift * np.eye(len(rows_other))
-            U11, local1, local_dropped1 = pivoted_cholesky(A11)
-            dc = DragFactor(k, others, U11, local1, local_dropped1, shift, diag_max)
+            if shift:  # soft rows: the rank of A + shift I, as in the plain solve
+                U11, local1, local_dropped1 = pivoted_cholesky(A11)
+                dc = DragFactor(k, others, U11, local1, local_dropped1, shift, diag_max)
+            else:
+                dc = _exact_factor(k, others, A11, rows_other, system, diag_max)
+                if dc is None:  # A cannot resolve rows the Gram rank keeps: plain factorisations
+                    self.state = None
+                    return None
             self.state = dc
         dc.kept1 = rows_other[dc.local1]
         dc.dropped1 = rows_other[dc.local_dropped1]
+        dc.gram_rows = rows_other[dc.gram_local]  # (the dragged rows' count can change: positions move)
         sk = slice(sample_off[k], sample_off[k + 1])
         Tk = compiled[k].T
         A22 = Tk @ system.a0_full[sk, sk] @ Tk.T + shift * np.eye(len(rows_k))
         return DragStep(rows_k, Tk, sk, keys[k], A22)
+
+
+def _exact_factor(k: int, others: list, A11: np.ndarray, rows_other: np.ndarray, system: RowSystem,
+                  diag_max: float) -> DragFactor | None:
+    """The kept factor of exact rows: the Gram rank on the other rows, ``A11`` on those it keeps.
+
+    None when ``A11`` finds a kept row dependent after all (the plain solve then keeps it with a
+    shifted factor, see :func:`asapcore.solve.rank.factor_rows`, which a drag does not do).
+    """
+    C = system.C()
+    Co = C[rows_other[rows_other < system.mc]]
+    if len(rows_other) != Co.shape[0]:
+        return None  # a gauge row: the plain solve
+    Go = (Co @ Co.T).toarray()
+    Ug, kg, dg = pivoted_cholesky(Go)
+    gram_diag = float(np.max(np.diag(Go), initial=0.0))
+    rows = np.sort(kg)  # A11's own order: with no dependent row, the factor of all of A11 as before
+    U11, ka, da = pivoted_cholesky(A11[np.ix_(rows, rows)], rtol=RANK_RTOL**2)
+    if len(da):
+        return None
+    return DragFactor(k, others, U11, rows[ka], dg, 0.0, diag_max, Ug=Ug, gram_local=kg, gram_diag=gram_diag)
+
+
+def _gram_dependent(dc: DragFactor, step: DragStep, system: RowSystem) -> np.ndarray:
+    """Positions (among the dragged rows) the Gram rank calls dependent on all the other rows."""
+    C = system.C()
+    Ck = C[step.rows_k]
+    G12 = np.asarray((C[dc.gram_rows] @ Ck.T).todense())
+    assert dc.Ug is not None
+    Wg = trsolve(dc.Ug, G12, trans=1)
+    Gk = np.asarray((Ck @ Ck.T).todense())
+    Sg = Gk - Wg.T @ Wg
+    # the plain solve's rule on the whole Gram matrix: a pivot below m eps max(diag G) is zero
+    tol = RANK_RTOL * system.mc * max(dc.gram_diag, float(np.max(np.diag(Gk), initial=0.0)))
+    _, piv, rank, info = lapack.dpstrf(Sg, tol=tol, lower=0)
+    check_info("dpstrf", info)
+    return np.sort(piv[rank : len(step.rows_k)] - 1)
 
 
 def coupling(dc: DragFactor, step: DragStep, system: RowSystem) -> np.ndarray:
@@ -106,11 +163,13 @@ def coupling(dc: DragFactor, step: DragStep, system: RowSystem) -> np.ndarray:
     return dc.P @ step.Tk.T
 
 
-def drag_factor(dc: DragFactor, step: DragStep, system: RowSystem) -> tuple[np.ndarray, np.ndarray, DenseSolve]:
+def drag_factor(dc: DragFactor, step: DragStep, system: RowSystem
+                ) -> tuple[np.ndarray, np.ndarray, DenseSolve] | None:
     """Block factor for a drag of constraint ``k``: ``A11`` (all other rows) is kept.
 
     Returns ``(kept, dropped, a_solve)`` like :func:`asapcore.solve.rank.factor_rows`, kept
-    rows in the factor's order.
+    rows in the factor's order; None when ``S`` and the Gram rank disagree on which of the
+    dragged rows are dependent (the frame then takes the plain factorisation).
     """
     rows_k = step.rows_k
     W = coupling(dc, step, system)
@@ -119,6 +178,10 @@ def drag_factor(dc: DragFactor, step: DragStep, system: RowSystem) -> tuple[np.n
     c, piv, rank, info = lapack.dpstrf(S, tol=RANK_RTOL * (len(dc.kept1) + len(rows_k)) * dc.diag_max, lower=0)
     check_info("dpstrf", info)
     piv = piv[: len(rows_k)] - 1
+    if dc.shift == 0.0 and rank < len(rows_k):
+        # S found a dependent row: is it dependent by the rows' own (Gram) rank?
+        if not np.array_equal(np.sort(piv[rank:]), _gram_dependent(dc, step, system)):
+            return None
     U2 = np.triu(c[:rank, :rank])
     Wp = W[:, piv[:rank]]
     U11 = dc.U11

@@ -546,7 +546,10 @@ class Warper:
         def factor() -> tuple[np.ndarray, np.ndarray, DenseSolve]:
             if drag is not None:
                 assert self._drags.state is not None  # a DragStep comes with its factor
-                return drag_factor(self._drags.state, drag, system)
+                split = drag_factor(self._drags.state, drag, system)
+                if split is not None:
+                    return split
+                # the Gram rank and the drag's factor disagree on a dependent row: plain factor
             kept, dropped, a_solve, unresolved = factor_rows(system.A(), shift, system.C, self._gap,
                                                              self._keep_unresolved, force, self._given_up)
             if unresolved is not None:
