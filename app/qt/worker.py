@@ -14,13 +14,14 @@ import time
 import traceback
 import weakref
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from PySide6.QtCore import QThread, Signal
 from PySide6.QtGui import QImage
 
-from ..model.solving import Solver, SolveRequest
+from ..model.live_process import ProcessSolver
+from ..model.solving import SolveRequest
 
 __all__ = ["SolverWorker", "Job", "running_threads", "stop_all", "LivePath", "LIVE_PATHS", "use_live_path", "live_path"]
 
@@ -57,7 +58,10 @@ class LivePath:
         (:attr:`app.qt.canvas.photo_view.PhotoView.RESULT_REPAINT_MS`; 16: the mouse moves' slot).
     status_after_paint : after a drag frame the status bar and scene bounds wait for its paint
         (:attr:`app.qt.main_window.MainWindow.status_after_paint`).
-    The bench sets the last two on its window (:func:`app.qt.bench.run`).
+    live_process : the engine's solves and preview renders run in a child process
+        (:class:`app.model.live_process.ProcessSolver`), out of reach of the GUI thread's GIL;
+        False: on the worker thread.
+    The bench sets result_repaint_ms and status_after_paint on its window (:func:`app.qt.bench.run`).
     """
 
     lattice: str
@@ -67,15 +71,18 @@ class LivePath:
     skip_unchanged_limits: bool = False
     result_repaint_ms: float = 16.0
     status_after_paint: bool = False
+    live_process: bool = False
 
 
+_LAST_STOP = LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True, display_frames=True,
+                      skip_unchanged_limits=True, result_repaint_ms=4.0, status_after_paint=True)
 #: "before": the loop as it was before issue 9 (for ``python -m app.qt.bench --compare``);
-#: "last-stop": as the previous stop of issue 9 left it; "after": what the app uses
+#: "last-stop": as the previous stop of issue 9 left it (everything on the worker thread);
+#: "after": what the app uses
 LIVE_PATHS = {
     "before": LivePath(lattice="scan", switch_interval=0.005, reuse_settled=False),
-    "last-stop": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True),
-    "after": LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True, display_frames=True,
-                      skip_unchanged_limits=True, result_repaint_ms=4.0, status_after_paint=True),
+    "last-stop": _LAST_STOP,
+    "after": replace(_LAST_STOP, live_process=True),
 }
 _live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
 
@@ -93,6 +100,8 @@ def use_live_path(name: str, *solvers) -> None:
         for flag in ("reuse_settled", "display_frames", "skip_unchanged_limits"):
             if hasattr(solver, flag):
                 setattr(solver, flag, getattr(path, flag))
+        if hasattr(solver, "use_process"):
+            solver.use_process = path.live_process
     _live_path = name
 
 
@@ -154,10 +163,13 @@ class SolverWorker(QThread):
         self._superseded = 0
         self.superseded_total = 0
         #: touched only by run() once the thread started; anything with ``run(request, skipped,
-        #: cancel)`` (the perspective window gives its PerspectiveSolver)
-        self.solver = solver if solver is not None else Solver()
+        #: cancel)`` (the perspective window gives its PerspectiveSolver); by default the
+        #: engine's solves and renders run in a child process (see LivePath.live_process)
+        self.solver = solver if solver is not None else ProcessSolver(use_process=False)
         if _live_path is None:
             use_live_path("after")
+        if hasattr(self.solver, "use_process"):
+            self.solver.use_process = LIVE_PATHS[_live_path or "after"].live_process
         self._greys: dict = {}  # id(display array) -> (array, grey): converted once per photo
         self._agreed_warp = None  # the warp of the last edge offsets sent
 
@@ -255,6 +267,9 @@ class SolverWorker(QThread):
         self.quit()
         self.wait()
         _alive.discard(self)
+        close = getattr(self.solver, "close", None)
+        if close is not None:  # the live process ends with its worker
+            close()
 
 
 class Job(QThread):
