@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from asapcore import Warp
+
 from .solving import Solver, SolveRequest, SolveResult, uses_engine
 
 __all__ = ["ProcessSolver", "serve", "dumps", "FLAGS"]
@@ -108,7 +110,7 @@ def serve(conn) -> None:
             result = solver.run(replace(request, moving_display=photo), skipped)
             warp_tag: Any = None
             if result.warp is not None:
-                warp_tag = "same" if result.warp is sent_warp else result.warp
+                warp_tag = "same" if result.warp is sent_warp else _plain(result.warp)
                 sent_warp = result.warp
             overlay_tag: Any = None
             if result.overlay is not None:
@@ -116,7 +118,7 @@ def serve(conn) -> None:
                     overlay_tag = "same"
                 else:
                     _write_overlay(outputs, out, result.overlay)
-                    overlay_tag = result.overlay.shape
+                    overlay_tag = (result.overlay.shape, result.overlay.dtype.str)
                 sent_overlay = result.overlay
             bare = replace(result, session=None, warp=None, overlay=None)
             reply = ("result", request.request_id, bare, warp_tag, overlay_tag,
@@ -130,6 +132,15 @@ def serve(conn) -> None:
         segment.close()
     for segment in outputs.values():
         segment.close()
+
+
+def _plain(warp):
+    """``warp`` without what it caches (its quads: 5x the vertices' bytes); the parent's copy
+    computes them again if it needs them."""
+    if isinstance(warp, Warp):
+        return Warp(warp.grid, warp.vertices, energy=warp.energy, residuals=warp.residuals,
+                    solve_time_ms=warp.solve_time_ms, info=warp.info, conflicts=warp.conflicts)
+    return warp
 
 
 def _attached_image(images: dict, spec) -> np.ndarray:
@@ -156,7 +167,7 @@ def _write_overlay(outputs: dict, spec, overlay: np.ndarray) -> None:
             old.close()
         outputs.clear()
         outputs[name] = shared_memory.SharedMemory(name=name)
-    target = np.ndarray(overlay.shape, dtype=np.uint8, buffer=outputs[name].buf)
+    target = np.ndarray(overlay.shape, dtype=overlay.dtype, buffer=outputs[name].buf)
     np.copyto(target, overlay)
 
 
@@ -182,6 +193,8 @@ class ProcessSolver:
         self.display_frames = True
         self.skip_unchanged_limits = True
         self.remote_runs = 0
+        #: exit code of the last child stopped (0: it left when asked; negative: a signal's number)
+        self.exitcode: int | None = None
         self._context = multiprocessing.get_context("spawn")
         self._process: Any = None
         self._conn: Any = None
@@ -289,7 +302,8 @@ class ProcessSolver:
         photo = request.moving_display
         assert photo is not None
         frames = [request.overlay_frame] + ([request.frame] if request.frame is not None else [])
-        out = self._output_for(max(h * w for h, w in (f.shape for f in frames)) * 4)
+        # 4 channels of the photo's type (BGRA uint8 in the app; any picture the renderer takes)
+        out = self._output_for(max(h * w for h, w in (f.shape for f in frames)) * 4 * max(1, photo.itemsize))
         image = self._segment_for_image(photo)
         flags = {flag: getattr(self, flag) for flag in FLAGS}
         from asapcore.rendering import preview
@@ -317,7 +331,7 @@ class ProcessSolver:
         if warp_tag is not None and warp_tag != "same":
             self._warp = warp_tag
         if overlay_tag is not None and overlay_tag != "same":
-            view = np.ndarray(overlay_tag, dtype=np.uint8, buffer=out.buf)
+            view = np.ndarray(overlay_tag[0], dtype=overlay_tag[1], buffer=out.buf)
             self._overlay = view.copy()  # the next request overwrites the segment
         return replace(bare_result, session=request.session, warp=self._warp if warp_tag is not None else None,
                        overlay=self._overlay if overlay_tag is not None else None)
@@ -351,6 +365,7 @@ class ProcessSolver:
             if process.is_alive():
                 process.kill()
                 process.join(STOP_WAIT_S)
+            self.exitcode = process.exitcode
             try:
                 process.close()
             except ValueError:  # still running after a kill: nothing more to do here
