@@ -108,7 +108,7 @@ def _close_windows_left_open() -> None:
 
 @pytest.fixture(autouse=True)
 def no_thread_left_running():
-    """Fail the test when it leaves a QThread of the app, or a Python thread, running."""
+    """Fail the test when it leaves a QThread of the app, a Python thread or a live process running."""
     before = set(threading.enumerate())
     yield
     from app.qt.worker import running_threads, stop_all
@@ -125,8 +125,15 @@ def no_thread_left_running():
 
     gc.collect()
     gc.enable()  # the core's tests after these run as a plain Python program (a window disables it again)
-    if left or extra:
-        pytest.fail(f"threads left running: {left + extra}")
+    # the live solve's child processes end with their window (app.model.live_process)
+    import multiprocessing
+
+    children = [p for p in multiprocessing.active_children() if p.name == "rephoto-live"]
+    for p in children:
+        p.kill()
+        p.join(10)
+    if left or extra or children:
+        pytest.fail(f"threads left running: {left + extra}; live processes left running: {len(children)}")
 
 
 @pytest.fixture

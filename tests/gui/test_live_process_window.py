@@ -1,0 +1,119 @@
+"""The live solve's child process in the window (issue 9): a drag with real mouse events is
+solved and drawn by the child and, after the release, the overlay on screen is the released
+state's; File > Quit ends the child, even one that no longer answers."""
+from __future__ import annotations
+
+import os
+import signal
+from dataclasses import replace
+from multiprocessing import shared_memory
+
+import numpy as np
+import pytest
+from conftest import moving_point
+from gui_helpers import SLOW_MS, line, mouse, repainted, wait_for_state
+from journey_helpers import menu_action
+
+from app.model import core
+from app.model.live_process import ProcessSolver
+from app.model.solving import Solver, SolveRequest
+from app.qt.worker import LIVE_PATHS, live_path
+from asapcore import LinePair
+
+pytestmark = pytest.mark.gui
+#: the child imports numpy, scipy and OpenCV before it answers: slow on a loaded machine
+START_MS = 120_000
+
+
+def _session(photos):
+    pairs = [LinePair(moving=(moving_point(a), moving_point(b)), reference=(a, b), id=i)
+             for i, (a, b) in enumerate([((40, 60), (440, 60)), ((60, 80), (60, 306)), ((20, 345), (460, 345))], 1)]
+    return replace(core.Session.new(*photos, core.Method.from_preset("aaap")), line_pairs=tuple(pairs))
+
+
+def _serving(qtbot, win) -> ProcessSolver:
+    """Open the session and wait until the child answers the window's requests."""
+    solver = win.worker.solver
+    assert isinstance(solver, ProcessSolver) and solver.use_process
+    win.start_session(_session(win.test_photos), None)
+    wait_for_state(qtbot, win)
+
+    def answered_by_the_child():
+        if solver.remote_runs == 0:
+            win.request_solve()  # the child started with the first request; ask until it answers
+            return False
+        return True
+
+    qtbot.waitUntil(answered_by_the_child, timeout=START_MS)
+    wait_for_state(qtbot, win)
+    return solver
+
+
+@pytest.fixture
+def win(window, photos):
+    window.test_photos = photos
+    return window
+
+
+def test_the_app_drags_in_the_child_process(win):
+    assert live_path() == "after" and LIVE_PATHS["after"].live_process
+    assert isinstance(win.worker.solver, ProcessSolver) and win.worker.solver.use_process
+
+
+def test_a_drag_is_drawn_by_the_child_and_the_release_shows_the_released_state(qtbot, win):
+    view = win.reference_view
+    solver = _serving(qtbot, win)
+    shown = []
+    win.resultShown.connect(shown.append)
+    runs0, local0 = solver.remote_runs, solver.local.solves
+    start = win.model.session.find(1).reference[1]
+    points = line(start, (start[0] - 40, start[1] + 30), steps=30)
+    mouse(view, "press", points[0])
+    first_drag = None
+    for k, p in enumerate(points[1:]):
+        mouse(view, "move", p)
+        if k == 0:
+            qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.request_id == win.last_request_id,
+                            timeout=SLOW_MS)
+            first_drag = win.model.result
+        else:
+            qtbot.wait(3)  # let the event loop deliver results between moves, as a real mouse does
+    mouse(view, "release", points[-1])
+    released = win.model.session
+    assert released.find(1).reference[1] != start and win.model.phase == "changed"
+    wait_for_state(qtbot, win)
+    qtbot.waitUntil(lambda: not win.worker.busy, timeout=SLOW_MS)
+    repainted(qtbot, view, view.viewport().update)
+    final = win.model.good_result
+    # every frame of the drag came from the child, none from the thread
+    drag_frames = [r for r in shown if r.session is not released]
+    assert drag_frames and solver.remote_runs >= runs0 + len(drag_frames) and solver.local.solves == local0
+    assert final.session is released and view.overlay_item.drawn_request_id == final.request_id
+    ids = [r.request_id for r in shown]
+    assert ids == sorted(ids) and len(set(ids)) == len(ids)  # never an older result after a newer one
+    # the picture on screen is the released state's: a fresh solve of it here, in the same frame
+    mov, ref = win.model.photos["moving"], win.model.photos["reference"]
+    fresh = Solver().run(SolveRequest(0, 0, released, (mov.width, mov.height), (ref.width, ref.height), mov.bgra,
+                                      win.preview_pixels, moving_factor=mov.bgra_factor, frame=final.frame))
+    np.testing.assert_allclose(final.warp.vertices, fresh.warp.vertices, atol=1e-3)
+    assert np.abs(final.overlay.astype(int) - fresh.overlay.astype(int)).max() <= 1
+    # (a drag frame's picture would not pass: the first one is far from the released state)
+    assert first_drag is not None and np.abs(first_drag.warp.vertices - final.warp.vertices).max() > 5
+
+
+@pytest.mark.parametrize("answering", [True, False])
+def test_file_quit_ends_the_child_even_one_that_does_not_answer(qtbot, win, answering):
+    solver = _serving(qtbot, win)
+    pid = solver.process.pid
+    names = [solver._image[1].name, solver._output.name]
+    if not answering:
+        os.kill(pid, signal.SIGSTOP)  # hung: it reads no "stop" and takes no SIGTERM
+    menu_action(win, "File", "Quit").trigger()
+    qtbot.waitUntil(lambda: not win.isVisible(), timeout=SLOW_MS)
+    assert solver.process is None and not win.worker.isRunning()
+    assert solver.exitcode == (0 if answering else -signal.SIGKILL)
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # gone and reaped: no zombie
+    for name in names:
+        with pytest.raises(FileNotFoundError):
+            shared_memory.SharedMemory(name=name)
