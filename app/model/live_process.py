@@ -225,6 +225,11 @@ class ProcessSolver:
         return self._process
 
     @property
+    def failed(self) -> bool:
+        """True when the child died or could not start: everything runs in the thread from then on."""
+        return self._failed
+
+    @property
     def ready(self) -> bool:
         """True once the child has started and answers requests."""
         return self._ready and not self._failed

@@ -137,7 +137,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             QApplication.sendEvent(vp, QMouseEvent(etype, pos, QPointF(vp.mapToGlobal(pos.toPoint())), button, buttons,
                                                    Qt.KeyboardModifier.NoModifier))
 
-        def drag() -> dict:
+        def drag(moves: int = moves) -> dict:
             """One drag around the circle and back to its start; the figures of :func:`main`."""
             events = []  # (t_event, request_id)
             paints = []  # (t_end_of_paint, drawn_request_id)
@@ -282,6 +282,26 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             figures.update({f"stage_{k}_ms": v for k, v in frames.items()})
             return figures
 
+        solver = win.worker.solver
+        asked = {"id": -1}
+
+        def serving() -> bool:
+            """True once the live process answers (asking again each time the last request is answered)."""
+            if solver.remote_runs > 0 or solver.failed:
+                return True
+            result = win.model.result
+            if asked["id"] < 0 or (result is not None and result.request_id >= asked["id"]):
+                asked["id"] = win.request_solve() or -1
+            return False
+
+        # untimed: each path's first drag (caches, and the live process started and answering)
+        for name in paths:
+            use_live_path(name, solver)
+            _gui_path(win, LIVE_PATHS[name])
+            if LIVE_PATHS[name].live_process and hasattr(solver, "remote_runs"):
+                if not pump_until(serving, 120) or solver.remote_runs == 0:
+                    errors.append(f"{name}: the live process did not answer; its drags ran in the thread")
+            drag(min(moves, 60))
         drags = []
         for _ in range(rounds):
             for name in paths:
