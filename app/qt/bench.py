@@ -331,6 +331,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
 def _gui_path(win, path) -> None:
     """The window's part of a live path (see :class:`app.qt.worker.LivePath`)."""
     win.reference_view.RESULT_REPAINT_MS = path.result_repaint_ms
+    win.reference_view.coalesce_repaints = path.coalesce_repaints
     win.status_after_paint = path.status_after_paint
 
 

@@ -58,10 +58,13 @@ class LivePath:
         (:attr:`app.qt.canvas.photo_view.PhotoView.RESULT_REPAINT_MS`; 16: the mouse moves' slot).
     status_after_paint : after a drag frame the status bar and scene bounds wait for its paint
         (:attr:`app.qt.main_window.MainWindow.status_after_paint`).
+    coalesce_repaints : a paint drops the repaint its limiter still holds (it drew the current
+        state already; :attr:`app.qt.canvas.photo_view.PhotoView.coalesce_repaints`).
     live_process : the engine's solves and preview renders run in a child process
         (:class:`app.model.live_process.ProcessSolver`), out of reach of the GUI thread's GIL;
         False: on the worker thread.
-    The bench sets result_repaint_ms and status_after_paint on its window (:func:`app.qt.bench.run`).
+    The bench sets result_repaint_ms, status_after_paint and coalesce_repaints on its window
+    (:func:`app.qt.bench.run`).
     """
 
     lattice: str
@@ -72,6 +75,7 @@ class LivePath:
     result_repaint_ms: float = 16.0
     status_after_paint: bool = False
     live_process: bool = False
+    coalesce_repaints: bool = False
 
 
 _LAST_STOP = LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True, display_frames=True,
@@ -82,7 +86,7 @@ _LAST_STOP = LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settle
 LIVE_PATHS = {
     "before": LivePath(lattice="scan", switch_interval=0.005, reuse_settled=False),
     "last-stop": _LAST_STOP,
-    "after": replace(_LAST_STOP, live_process=True),
+    "after": replace(_LAST_STOP, live_process=True, coalesce_repaints=True),
 }
 _live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
 

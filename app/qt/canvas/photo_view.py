@@ -69,6 +69,9 @@ class PhotoView(ZoomPanView):
     #: ... and between a repaint and the one that shows a new overlay (a new picture is what
     #: the person waits for: it goes out 4 ms after the last paint, not at the next 16 ms slot)
     RESULT_REPAINT_MS = 4.0
+    #: a paint answers every repaint asked for before it (it draws the model as it is): a
+    #: pending limiter slot is dropped, not painted again (issue 9: 390 paints for 133 frames)
+    coalesce_repaints = True
 
     def __init__(self, model: SessionModel, options: ViewOptions, side: str, commit: Commit,
                  detected_lines: DetectedLines | None = None, parent: QWidget | None = None):
@@ -281,6 +284,8 @@ class PhotoView(ZoomPanView):
     # --- painting --------------------------------------------------------------------------
     def paintEvent(self, event: QPaintEvent) -> None:
         t0 = self._last_paint_at = time.perf_counter()
+        if self.coalesce_repaints:
+            self._repaint_timer.stop()
         super().paintEvent(event)
         self.last_paint_ms = (time.perf_counter() - t0) * 1e3
         self.painted.emit(self.overlay_item.drawn_request_id if self.overlay_item is not None else -1)
