@@ -151,3 +151,19 @@ def test_methods_other_than_the_engine_s_stay_in_the_thread(pair):
     mls = replace(_session(), method=Method(name="mls-affine", cells=24))
     result = pair.run(_request(1, mls, image, frame))
     assert result.ok and pair.remote_runs == runs
+
+
+def test_without_display_frames_the_child_renders_the_whole_photo_as_the_thread_does(pair):
+    image = _coordinates()
+    small = view_frame((W, H), 1.9, (-200.4, -90.6), (120, 90))  # a view smaller than the photo
+    _started(pair, image, small)
+    assert pair.local._warper is None  # the child holds the factor: the thread's copy was let go
+    pair.display_frames = False  # the loop before issue 9: the whole photo within the pixel budget
+    local = Solver()
+    local.display_frames = False
+    runs = pair.remote_runs
+    remote = pair.run(_request(1, _session(1.5), image, small))
+    here = local.run(_request(1, _session(1.5), image, small))
+    assert pair.remote_runs == runs + 1 and remote.frame == here.frame != small
+    assert remote.overlay.shape[:2] == here.frame.shape
+    np.testing.assert_array_equal(remote.overlay, here.overlay)

@@ -42,6 +42,7 @@ import numpy as np
 
 from asapcore import Warp
 
+from .overlay_frame import whole_photo
 from .solving import Solver, SolveRequest, SolveResult, uses_engine
 
 __all__ = ["ProcessSolver", "serve", "dumps", "FLAGS"]
@@ -306,7 +307,9 @@ class ProcessSolver:
     def _run_remote(self, request: SolveRequest, skipped: int, cancel) -> SolveResult | None:
         photo = request.moving_display
         assert photo is not None
-        frames = [request.overlay_frame] + ([request.frame] if request.frame is not None else [])
+        # the frame the child renders into: the view's, or the whole photo (display_frames off)
+        frames = [whole_photo(request.reference_size, request.preview_pixels)] + \
+            ([request.frame] if request.frame is not None else [])
         # 4 channels of the photo's type (BGRA uint8 in the app; any picture the renderer takes)
         out = self._output_for(max(h * w for h, w in (f.shape for f in frames)) * 4 * max(1, photo.itemsize))
         image = self._segment_for_image(photo)
@@ -332,6 +335,8 @@ class ProcessSolver:
             return None  # the thread's solver answers this one (and says what went wrong)
         _, _, bare_result, warp_tag, overlay_tag, counts = reply
         self._child_counts = counts
+        if self.remote_runs == 0:
+            self.local.forget()  # the child holds the engine's factor now: not twice in memory
         self.remote_runs += 1
         if warp_tag is not None and warp_tag != "same":
             self._warp = warp_tag

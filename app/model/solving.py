@@ -295,6 +295,13 @@ class Solver:
         session.check_limits(grid, photos=False)
         self._load_checked = key
 
+    def forget(self) -> None:
+        """Drop the prepared method and the last frame (their memory: a 201^2 grid's factor is
+        ~0.6 GB); the next request prepares anew.  The counters stay."""
+        self._warper, self._key, self._shown = None, None, None
+        self._load_checked = None
+        self.auto_choice = None
+
     def warper_for(self, session, moving_size) -> tuple[Warper, bool]:
         """The kept engine Warper for ``session`` (prepared anew when its key changed)."""
         key = prepared_key(session, moving_size)

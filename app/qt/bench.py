@@ -59,7 +59,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
     from PySide6.QtWidgets import QApplication
 
     from ..model import edits
-    from ..model.solving import PREVIEW_PIXELS
+    from ..model.solving import PREVIEW_PIXELS, uses_engine
     from .gui import make_application
     from .main_window import MainWindow, demo_session_path
     from .worker import LIVE_PATHS, live_path, use_live_path
@@ -162,6 +162,7 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
             heart.setTimerType(Qt.TimerType.PreciseTimer)
             heart.timeout.connect(tick)
             superseded0 = win.worker.superseded_total
+            remote0 = getattr(win.worker.solver, "remote_runs", 0)
             shown = []
             received = {}
             def on_shown(r):
@@ -268,6 +269,8 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 "paints": len(paint_ms),
                 "results_shown": len(in_drag),
                 "skipped_superseded": win.worker.superseded_total - superseded0,
+                # requests of this drag (and its release) answered by the live process
+                "process_runs": getattr(win.worker.solver, "remote_runs", 0) - remote0,
                 "skipped_states": len(requested - ids_shown),
                 "solve_median_ms": statistics.median([r.solve_ms for r in in_drag]) if in_drag else math.nan,
                 "render_median_ms": statistics.median([r.render_ms for r in in_drag if r.overlay is not None])
@@ -298,7 +301,8 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         for name in paths:
             use_live_path(name, solver)
             _gui_path(win, LIVE_PATHS[name])
-            if LIVE_PATHS[name].live_process and hasattr(solver, "remote_runs"):
+            if LIVE_PATHS[name].live_process and hasattr(solver, "remote_runs") \
+                    and uses_engine(win.model.session.method):  # (other methods stay in the thread)
                 if not pump_until(serving, 120) or solver.remote_runs == 0:
                     errors.append(f"{name}: the live process did not answer; its drags ran in the thread")
             drag(min(moves, 60))
@@ -449,7 +453,8 @@ def main(argv=None) -> int:
           f"mouse-move handler median {f['handler_median_ms']:.1f} ms, max {f['handler_max_ms']:.1f} ms; "
           f"reference view repaint median {f['paint_median_ms']:.1f} ms ({f['paints']} repaints)")
     print(f"  results shown during the drag: {f['results_shown']}; intermediate snapshots skipped by the worker: "
-          f"{f['skipped_superseded']}; states never drawn: {f['skipped_states']}")
+          f"{f['skipped_superseded']}; states never drawn: {f['skipped_states']}; answered by the live "
+          f"process: {f['process_runs']:g}")
     print(f"  worker: solve median {f['solve_median_ms']:.1f} ms, preview render median {f['render_median_ms']:.1f} ms "
           f"(thread CPU time {f['solve_cpu_median_ms']:.1f} + {f['render_cpu_median_ms']:.1f} ms)")
     print(f"  machine: {f['cpus']} CPUs, load average {f['load_average']:.2f} during the run"
@@ -471,7 +476,8 @@ _COMPARED = [
     ("frame_latency_median_ms", "per drawn frame median, ms", None), ("frame_latency_p95_ms", "per drawn frame p95, ms", None),
     ("frame_interval_median_ms", "between drawn frames, ms", None), ("gui_block_max_ms", "longest GUI block, ms", 50),
     ("release_to_settled_ms", "release -> settled result, ms", None),
-    ("results_shown", "results shown", None), ("submit_to_finish_median_ms", "submit -> result, ms", None),
+    ("results_shown", "results shown", None), ("process_runs", "answered by the live process", None),
+    ("submit_to_finish_median_ms", "submit -> result, ms", None),
     ("finish_to_gui_median_ms", "result -> GUI thread, ms", None), ("solve_median_ms", "solve, ms", None),
     ("render_median_ms", "preview render, ms", None), ("solve_cpu_median_ms", "solve thread CPU, ms", None),
     ("render_cpu_median_ms", "render thread CPU, ms", None), ("paint_median_ms", "view repaint, ms", None),
