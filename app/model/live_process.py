@@ -51,8 +51,11 @@ _log = logging.getLogger(__name__)
 
 #: the live-path flags of a Solver (:func:`app.qt.worker.use_live_path`), sent with each request
 FLAGS = ("reuse_settled", "display_frames", "skip_unchanged_limits")
-#: seconds :meth:`ProcessSolver.close` waits for the child to leave before it terminates it
-STOP_WAIT_S = 1.0
+#: seconds :meth:`ProcessSolver.close` waits for the child to leave when asked (an idle child
+#: leaves in milliseconds; the margin is for a loaded machine), and then for each of SIGTERM and
+#: SIGKILL: a child that no longer answers holds the quit up for 3 + 1 + 1 s at most
+STOP_WAIT_S = 3.0
+KILL_WAIT_S = 1.0
 #: seconds between checks of ``cancel`` while a reply is awaited
 _POLL_S = 0.05
 
@@ -142,6 +145,15 @@ def _plain(warp):
         return Warp(warp.grid, warp.vertices, energy=warp.energy, residuals=warp.residuals,
                     solve_time_ms=warp.solve_time_ms, info=warp.info, conflicts=warp.conflicts)
     return warp
+
+
+def _child_main(conn) -> None:
+    """The child process: :func:`serve`, then leave at once (nothing to flush; the interpreter's
+    own teardown of numpy, scipy and OpenCV would only delay the app's quit)."""
+    import os
+
+    serve(conn)
+    os._exit(0)
 
 
 def _attached_image(images: dict, spec) -> np.ndarray:
@@ -268,7 +280,7 @@ class ProcessSolver:
     def _start(self) -> None:
         try:
             parent, child = self._context.Pipe(duplex=True)
-            process = self._context.Process(target=serve, args=(child,), name="rephoto-live", daemon=True)
+            process = self._context.Process(target=_child_main, args=(child,), name="rephoto-live", daemon=True)
             process.start()
         except Exception as exc:  # no process for us (a sandbox, a frozen app without support)
             self._give_up(f"cannot start the live solve's process ({exc}); solving in the app")
@@ -371,10 +383,10 @@ class ProcessSolver:
             process.join(STOP_WAIT_S)
             if process.is_alive():
                 process.terminate()
-                process.join(STOP_WAIT_S)
+                process.join(KILL_WAIT_S)
             if process.is_alive():
                 process.kill()
-                process.join(STOP_WAIT_S)
+                process.join(KILL_WAIT_S)
             self.exitcode = process.exitcode
             try:
                 process.close()
