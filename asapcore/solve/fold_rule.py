@@ -1,7 +1,9 @@
 """The fold rule (issue 8): a hard constraint set is held exactly unless exactness folds the photo.
 
-A photographer never wants a folded warp in exchange for holding a line closer than a hand can
-place it.  Lines placed by hand carry about ``HAND_PX`` of noise; where an endpoint of one line
+A photographer never wants a folded warp: a fold lays the photo over itself, and no line held
+to a thousandth of a pixel is worth that.  The misses the rule accepts are named, with their
+size, and are not always small: 0.1-1.7 px on hand-placed (noisy) facades, up to 26.5 px on the
+harness's generated scenes whose exact warps fold (docs/architecture.md).  Lines placed by hand carry about ``HAND_PX`` of noise; where an endpoint of one line
 lies on another (a ledge meeting a wall, a T-junction) the rows are nearly dependent, and
 holding them exactly turns a disagreement well below a pixel into a stretch that folds hundreds
 of cells.  Generated *consistent* facades fold the same way (a homography is not bilinear: a
