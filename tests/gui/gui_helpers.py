@@ -146,6 +146,54 @@ def repainted(qtbot, view, action, timeout=SLOW_MS) -> None:
         view.painted.disconnect(seen)
 
 
+def drag_endpoint_to_rest(qtbot, win, view, pause_ms: int = 0, steps: int = 30):
+    """Drag pair 1's reference endpoint 50 px with real mouse events (press, ``steps`` moves,
+    release), then wait until the released state is solved, the worker idle and the view
+    repainted after it: nothing queued or running can come after it.
+
+    ``pause_ms`` lets the event loop deliver results between moves, as a real mouse does (0: a
+    burst the worker supersedes).  Returns ``(first_drag, released, final)``: the result one move
+    into the drag, the released session and the result shown for it."""
+    start = win.model.session.find(1).reference[1]
+    points = line(start, (start[0] - 40, start[1] + 30), steps=steps)
+    mouse(view, "press", points[0])
+    first_drag = None
+    for k, p in enumerate(points[1:]):
+        mouse(view, "move", p)
+        if k == 0:
+            qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.request_id == win.last_request_id,
+                            timeout=SLOW_MS)
+            first_drag = win.model.result  # the state one move into the drag
+        elif pause_ms:
+            qtbot.wait(pause_ms)
+    mouse(view, "release", points[-1])
+    released = win.model.session
+    assert released.find(1).reference[1] != start and win.model.phase == "changed"
+    wait_for_state(qtbot, win)
+    qtbot.waitUntil(lambda: not win.worker.busy, timeout=SLOW_MS)
+    repainted(qtbot, view, view.viewport().update)
+    return first_drag, released, win.model.good_result
+
+
+def assert_shows_released_state(win, first_drag, released, final) -> None:
+    """The picture on screen is the released state's: a fresh in-thread solve of it, rendered
+    into the same frame, agrees within 1 level; a drag frame's picture would not (the first one
+    is more than 5 px off)."""
+    import numpy as np
+
+    from app.model.solving import Solver, SolveRequest
+
+    mov, ref = win.model.photos["moving"], win.model.photos["reference"]
+    fresh = Solver().run(SolveRequest(0, 0, released, (mov.width, mov.height), (ref.width, ref.height), mov.bgra,
+                                      win.preview_pixels, moving_factor=mov.bgra_factor, frame=final.frame))
+    # (the drag's incremental solve and a fresh one agree far below a pixel; a stale frame is px off)
+    np.testing.assert_allclose(final.warp.vertices, fresh.warp.vertices, atol=1e-3)
+    assert final.overlay is not None and fresh.overlay is not None
+    assert np.abs(final.overlay.astype(int) - fresh.overlay.astype(int)).max() <= 1
+    assert first_drag is not None and first_drag.session is not released
+    assert np.abs(first_drag.warp.vertices - final.warp.vertices).max() > 5
+
+
 def wait_for_window(proc, data_dir: Path, timeout_s: float = 240.0) -> None:
     """Wait until the app started by ``proc`` has its window open on a session: its autosave lock
     (``locks/<pid>-*.lock``), written when the session opens, after Ctrl+C is handled.

@@ -8,15 +8,13 @@ import signal
 from dataclasses import replace
 from multiprocessing import shared_memory
 
-import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import SLOW_MS, line, mouse, repainted, wait_for_state
+from gui_helpers import SLOW_MS, assert_shows_released_state, drag_endpoint_to_rest, wait_for_state
 from journey_helpers import menu_action
 
 from app.model import core
 from app.model.live_process import ProcessSolver
-from app.model.solving import Solver, SolveRequest
 from app.qt.worker import LIVE_PATHS, live_path
 from asapcore import LinePair
 
@@ -66,39 +64,14 @@ def test_a_drag_is_drawn_by_the_child_and_the_release_shows_the_released_state(q
     shown = []
     win.resultShown.connect(shown.append)
     runs0, local0 = solver.remote_runs, solver.local.solves
-    start = win.model.session.find(1).reference[1]
-    points = line(start, (start[0] - 40, start[1] + 30), steps=30)
-    mouse(view, "press", points[0])
-    first_drag = None
-    for k, p in enumerate(points[1:]):
-        mouse(view, "move", p)
-        if k == 0:
-            qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.request_id == win.last_request_id,
-                            timeout=SLOW_MS)
-            first_drag = win.model.result
-        else:
-            qtbot.wait(3)  # let the event loop deliver results between moves, as a real mouse does
-    mouse(view, "release", points[-1])
-    released = win.model.session
-    assert released.find(1).reference[1] != start and win.model.phase == "changed"
-    wait_for_state(qtbot, win)
-    qtbot.waitUntil(lambda: not win.worker.busy, timeout=SLOW_MS)
-    repainted(qtbot, view, view.viewport().update)
-    final = win.model.good_result
+    first_drag, released, final = drag_endpoint_to_rest(qtbot, win, view, pause_ms=3)
     # every frame of the drag came from the child, none from the thread
     drag_frames = [r for r in shown if r.session is not released]
     assert drag_frames and solver.remote_runs >= runs0 + len(drag_frames) and solver.local.solves == local0
     assert final.session is released and view.overlay_item.drawn_request_id == final.request_id
     ids = [r.request_id for r in shown]
     assert ids == sorted(ids) and len(set(ids)) == len(ids)  # never an older result after a newer one
-    # the picture on screen is the released state's: a fresh solve of it here, in the same frame
-    mov, ref = win.model.photos["moving"], win.model.photos["reference"]
-    fresh = Solver().run(SolveRequest(0, 0, released, (mov.width, mov.height), (ref.width, ref.height), mov.bgra,
-                                      win.preview_pixels, moving_factor=mov.bgra_factor, frame=final.frame))
-    np.testing.assert_allclose(final.warp.vertices, fresh.warp.vertices, atol=1e-3)
-    assert np.abs(final.overlay.astype(int) - fresh.overlay.astype(int)).max() <= 1
-    # (a drag frame's picture would not pass: the first one is far from the released state)
-    assert first_drag is not None and np.abs(first_drag.warp.vertices - final.warp.vertices).max() > 5
+    assert_shows_released_state(win, first_drag, released, final)
 
 
 @pytest.mark.parametrize("answering", [True, False])

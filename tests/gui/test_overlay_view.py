@@ -8,12 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from conftest import moving_point
-from gui_helpers import SLOW_MS, line, mouse, repainted, wait_for_state, wheel
+from gui_helpers import SLOW_MS, assert_shows_released_state, drag_endpoint_to_rest, repainted, wait_for_state, wheel
 from journey_helpers import screen_pixels
 
 from app.model import core
 from app.model.overlay_frame import shifted
-from app.model.solving import Solver, SolveRequest, scaled_warp
+from app.model.solving import scaled_warp
 from asapcore import LinePair
 
 pytestmark = pytest.mark.gui
@@ -90,38 +90,12 @@ def test_after_a_release_the_overlay_is_the_released_state_and_no_older_frame_fo
     qtbot.waitUntil(lambda: _at_view_frame(win), timeout=SLOW_MS)
     shown = []
     win.resultShown.connect(shown.append)
-    start = win.model.session.find(1).reference[1]
-    points = line(start, (start[0] - 40, start[1] + 30), steps=30)
-    mouse(view, "press", points[0])
-    first_drag = None
-    for k, p in enumerate(points[1:]):
-        mouse(view, "move", p)  # a burst: the worker supersedes most of these
-        if k == 0:
-            qtbot.waitUntil(lambda: win.model.result is not None and win.model.result.request_id == win.last_request_id,
-                            timeout=SLOW_MS)
-            first_drag = win.model.result  # the state one move into the drag
-    mouse(view, "release", points[-1])
-    released = win.model.session
-    assert released.find(1).reference[1] != start and win.model.phase == "changed"
-    wait_for_state(qtbot, win)
-    # nothing still queued or running can come after it: the worker is idle, one more paint
-    qtbot.waitUntil(lambda: not win.worker.busy, timeout=SLOW_MS)
-    repainted(qtbot, view, view.viewport().update)
-    final = win.model.good_result
+    first_drag, released, final = drag_endpoint_to_rest(qtbot, win, view)  # a burst: most moves superseded
     assert final.session is released and item.drawn_request_id == final.request_id
     ids = [r.request_id for r in shown]
     assert ids == sorted(ids) and len(set(ids)) == len(ids)  # never an older result after a newer one
     assert all(r.session is released for r in shown if r.request_id >= final.request_id)
-    # the picture is the released state's: a fresh solve of it, rendered into the same frame
-    mov, ref = win.model.photos["moving"], win.model.photos["reference"]
-    fresh = Solver().run(SolveRequest(0, 0, released, (mov.width, mov.height), (ref.width, ref.height), mov.bgra,
-                                      win.preview_pixels, moving_factor=mov.bgra_factor, frame=final.frame))
-    # (the drag's incremental solve and a fresh one agree far below a pixel; a stale frame is px off)
-    np.testing.assert_allclose(final.warp.vertices, fresh.warp.vertices, atol=1e-3)
-    assert np.abs(final.overlay.astype(int) - fresh.overlay.astype(int)).max() <= 1
-    # (and a drag frame's picture would not pass: the first one differs visibly)
-    assert first_drag is not None and first_drag.session is not released
-    assert np.abs(first_drag.warp.vertices - final.warp.vertices).max() > 5
+    assert_shows_released_state(win, first_drag, released, final)
 
 
 def test_the_overlay_lands_on_the_screen_pixels_it_was_rendered_for(qtbot, window, photos):
