@@ -78,15 +78,19 @@ class LivePath:
     coalesce_repaints: bool = False
 
 
-_LAST_STOP = LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True, display_frames=True,
-                      skip_unchanged_limits=True, result_repaint_ms=4.0, status_after_paint=True)
+_STOP_15 = LivePath(lattice="vectorised", switch_interval=0.0005, reuse_settled=True, display_frames=True,
+                    skip_unchanged_limits=True, result_repaint_ms=4.0, status_after_paint=True)
+_STOP_16 = replace(_STOP_15, live_process=True, coalesce_repaints=True)
 #: "before": the loop as it was before issue 9 (for ``python -m app.qt.bench --compare``);
-#: "last-stop": as the previous stop of issue 9 left it (everything on the worker thread);
-#: "after": what the app uses
+#: "stop-15": everything on the worker thread, as stop 15 left it; "last-stop": the live
+#: process as stop 16 left it; "after": what the app uses (a new overlay is painted as soon as
+#: it comes: the paint it waited for, up to 4 ms after the last one, was a quarter of the
+#: hand-over from the worker to the screen)
 LIVE_PATHS = {
     "before": LivePath(lattice="scan", switch_interval=0.005, reuse_settled=False),
-    "last-stop": _LAST_STOP,
-    "after": replace(_LAST_STOP, live_process=True, coalesce_repaints=True),
+    "stop-15": _STOP_15,
+    "last-stop": _STOP_16,
+    "after": replace(_STOP_16, result_repaint_ms=0.0),
 }
 _live_path: str | None = None  # chosen by the first SolverWorker unless the bench chose first
 

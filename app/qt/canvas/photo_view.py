@@ -66,9 +66,11 @@ class PhotoView(ZoomPanView):
     refused = Signal(str)
     #: shortest time between two repaints caused by mouse moves alone
     REPAINT_MS = 16.0
-    #: ... and between a repaint and the one that shows a new overlay (a new picture is what
-    #: the person waits for: it goes out 4 ms after the last paint, not at the next 16 ms slot)
-    RESULT_REPAINT_MS = 4.0
+    #: ... and between a repaint and the one that shows a new overlay: none (a new picture is
+    #: what the person waits for; waiting up to 4 ms after the last paint, as stop 15 did,
+    #: cost 1-2 ms of every frame's latency, and the paint it saved was a mouse move's, which
+    #: the new overlay's paint draws as well)
+    RESULT_REPAINT_MS = 0.0
     #: a paint answers every repaint asked for before it (it draws the model as it is): a
     #: pending limiter slot is dropped, not painted again (issue 9: 390 paints for 133 frames)
     coalesce_repaints = True
@@ -192,8 +194,8 @@ class PhotoView(ZoomPanView):
         if self.side == "reference" or self.options.show_mesh or not (result is None or result.ok) \
                 or self._drawn_error:
             self._drawn_error = result is not None and not result.ok
-            # through a limiter: results can arrive faster than a screen refreshes during a
-            # drag, and each paint competes with the solver for CPU
+            # RESULT_REPAINT_MS after the last paint (0: at once); a result comes at most once
+            # per solve, and its paint also draws the mouse moves' pending state
             self.request_repaint(urgent=False, gap_ms=self.RESULT_REPAINT_MS)
 
     def _on_photos(self, side: str) -> None:
