@@ -94,3 +94,20 @@ def test_warp_is_immutable_and_reports_solve():
     rebuilt = Warp.from_vertices(grid, warp.vertices)
     pts = np.array([[33.3, 44.4], [70.0, 5.0]])
     np.testing.assert_allclose(rebuilt(pts), warp(pts))
+
+
+def test_folded_cells_reads_the_corner_jacobians_of_every_cell_from_the_vertex_lattice():
+    # folded_cells takes its Jacobians from the vertex lattice, not from the gathered quads:
+    # the same cells must come out, on smooth warps and on folding ones, and the same values
+    from asapcore.transforms.grid_warp import _lattice_jacobians, corner_jacobians
+
+    rng = np.random.default_rng(3)
+    grid = Grid(7, 5, 10.0, (-0.5, -0.5))
+    for noise in (0.5, 4.0, 9.0):
+        v = grid.vertices + rng.normal(0, noise, grid.vertices.shape)
+        warp = Warp(grid, v)
+        quads_jac = corner_jacobians(v[grid.cells])  # (cells, 4)
+        assert np.array_equal(_lattice_jacobians(v, grid).T, quads_jac)
+        expected = np.flatnonzero(quads_jac.min(axis=1) <= 1e-12 * grid.cell_size**2)
+        assert np.array_equal(warp.folded_cells, expected)
+    assert len(Warp(grid, v).folded_cells) > 0  # the last one folds: both sides of the rule are seen

@@ -16,6 +16,11 @@ from .guards import VISIBLE_PX
 
 __all__ = ["collapses"]
 
+#: where a compiled constraint keeps its rows (in its own ``__dict__``, as a cached_property
+#: would: the Warper keeps its compiled constraints while they are in use, and a drag that
+#: changes one of 24 built the other 23 again every frame)
+_CACHE_KEY = "_similarity_rows"
+
 
 def _similarity_rows(cc: CompiledConstraint) -> np.ndarray:
     """The rows ``T`` of one constraint acting on the similarity parameters ``(t, s)``.
@@ -24,6 +29,9 @@ def _similarity_rows(cc: CompiledConstraint) -> np.ndarray:
     ``[[1, 0, p_x, -p_y], [0, 1, p_y, p_x]]``, filled in place (building it with ``np.c_``
     per constraint cost 1.5 ms of a 4 ms drag frame on the demo's 24 lines).
     """
+    cached = cc.__dict__.get(_CACHE_KEY)
+    if cached is not None:
+        return cached
     p = cc.samples
     basis = np.zeros((len(p), 2, 4))
     basis[:, 0, 0] = 1.0
@@ -31,7 +39,10 @@ def _similarity_rows(cc: CompiledConstraint) -> np.ndarray:
     basis[:, :, 2] = p
     basis[:, 0, 3] = -p[:, 1]
     basis[:, 1, 3] = p[:, 0]
-    return cc.T @ basis.reshape(-1, 4)
+    rows = cc.T @ basis.reshape(-1, 4)
+    rows.setflags(write=False)
+    cc.__dict__[_CACHE_KEY] = rows
+    return rows
 
 
 def collapses(compiled: Sequence[CompiledConstraint]) -> bool:

@@ -28,6 +28,23 @@ def corner_jacobians(quads: np.ndarray) -> np.ndarray:
     return e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
 
 
+def _lattice_jacobians(vertices: np.ndarray, grid: Grid) -> np.ndarray:
+    """:func:`corner_jacobians` of every cell, (4, n_cells), from the vertex lattice itself.
+
+    The same differences and products as ``corner_jacobians(vertices[grid.cells])`` (so the
+    same bits), without gathering the (n_cells, 4, 2) quads: every drag frame asks whether
+    the warp folds, and the gather and rolls were most of that test.
+    """
+    v = vertices.reshape(grid.ny + 1, grid.nx + 1, 2)
+    x, y = v[..., 0], v[..., 1]
+    corners = ((x[:-1, :-1], y[:-1, :-1]), (x[:-1, 1:], y[:-1, 1:]), (x[1:, 1:], y[1:, 1:]), (x[1:, :-1], y[1:, :-1]))
+    out = np.empty((4, grid.ny, grid.nx))
+    for k in range(4):  # TL, TR, BR, BL: (next - this) x (previous - this)
+        (qx, qy), (nx_, ny_), (px, py) = corners[k], corners[(k + 1) % 4], corners[(k - 1) % 4]
+        out[k] = (nx_ - qx) * (py - qy) - (ny_ - qy) * (px - qx)
+    return out.reshape(4, -1)
+
+
 def _cross(a0, a1, b0, b1):
     return a0 * b1 - a1 * b0
 
@@ -161,8 +178,8 @@ class Warp:
     @cached_property
     def folded_cells(self) -> np.ndarray:
         """Indices of cells whose image folds over (Jacobian <= 0 somewhere)."""
-        jac = corner_jacobians(self.quads)
-        return np.flatnonzero(jac.min(axis=1) <= 1e-12 * self.grid.cell_size**2)
+        return np.flatnonzero(_lattice_jacobians(self.vertices, self.grid).min(axis=0)
+                              <= 1e-12 * self.grid.cell_size**2)
 
     @property
     def max_residual(self) -> float:
