@@ -14,6 +14,7 @@ the grid too, which keeps the border sharp.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -190,13 +191,21 @@ def _extended_cells(warp: Warp, rings: int, shift: float, factor: float) -> Cell
     g = warp.grid
     v = (_extrapolated_vertices(warp, rings) - shift) * factor
     quads = np.stack([v[:-1, :-1], v[:-1, 1:], v[1:, 1:], v[1:, :-1]], axis=2)  # (ny', nx', 4, 2)
-    jj, ii = np.mgrid[-rings : g.ny + rings, -rings : g.nx + rings]
-    inner = (ii >= 0) & (ii < g.nx) & (jj >= 0) & (jj < g.ny)
-    # original cells keep their order and come first, so they win over the extension
+    order, origin = _ring_layout(g.nx, g.ny, rings, tuple(g.origin), g.cell_size)
+    return CellSet(quads.reshape(-1, 4, 2)[order], origin, g.cell_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _ring_layout(nx: int, ny: int, rings: int, grid_origin: tuple, cell_size: float):
+    """The order of the extended grid's cells (the grid's own first, so they win over the
+    extension) and each one's source origin: the same for every frame of a drag."""
+    jj, ii = np.mgrid[-rings : ny + rings, -rings : nx + rings]
+    inner = (ii >= 0) & (ii < nx) & (jj >= 0) & (jj < ny)
     order = (~inner).ravel().argsort(kind="stable")
-    quads = quads.reshape(-1, 4, 2)[order]
-    origin = np.asarray(g.origin) + g.cell_size * np.stack([ii.ravel()[order], jj.ravel()[order]], axis=1)
-    return CellSet(quads, origin, g.cell_size)
+    origin = np.asarray(grid_origin) + cell_size * np.stack([ii.ravel()[order], jj.ravel()[order]], axis=1)
+    order.setflags(write=False)
+    origin.setflags(write=False)
+    return order, origin
 
 
 def _preview_rings(warp: Warp, scale: float, step: int) -> int:
