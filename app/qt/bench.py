@@ -320,6 +320,13 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
         figures = dict(drags[-1], paths=summary, drags=drags, rounds=rounds)
         figures.update(summary[paths[-1]])
         figures["errors"] = [e for d in drags for e in d["errors"]]
+        # the same kind of frames in a loop of their own, in this process with nothing else
+        # running: how much the live loop's own solve and render cost more than their work
+        # (this machine's speed also varies 2x between quarters of an hour: this is the
+        # run's own yardstick)
+        alone = worker_steps(session_path, frames=60, rounds=2, paths=("after",),
+                             radius=radius, display_scale=figures["preview_scale"])["after"]
+        figures["alone_solve_ms"], figures["alone_render_ms"] = alone["solve_ms"], alone["render_ms"]
         return figures
     finally:
         if path_before is not None:
@@ -457,6 +464,9 @@ def main(argv=None) -> int:
           f"process: {f['process_runs']:g}")
     print(f"  worker: solve median {f['solve_median_ms']:.1f} ms, preview render median {f['render_median_ms']:.1f} ms "
           f"(thread CPU time {f['solve_cpu_median_ms']:.1f} + {f['render_cpu_median_ms']:.1f} ms)")
+    print(f"  the same frames in a loop of their own (this process, no window busy): solve {f['alone_solve_ms']:.1f} ms, "
+          f"render {f['alone_render_ms']:.1f} ms; in the drag {f['solve_median_ms'] / f['alone_solve_ms']:.1f}x "
+          f"and {f['render_median_ms'] / f['alone_render_ms']:.1f}x that")
     print(f"  machine: {f['cpus']} CPUs, load average {f['load_average']:.2f} during the run"
           + ("  -- other processes were busy: figures are pessimistic" if f['load_average'] > 1.2 else ""))
     print("  one drag frame, over the frames drawn (ms):   median    mean")
