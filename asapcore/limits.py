@@ -293,7 +293,11 @@ def check_solver_load(sample_counts, vertex_sets) -> None:
         raise ConstraintError(f"the constraints take {total} samples, more than the {MAX_SAMPLES} one solve can hold "
                               "in memory; lower samples_per_cell or use fewer constraints")
     sets = list(vertex_sets)
-    touched = len(np.unique(np.concatenate(sets))) if sets else 0
+    # their sum bounds the distinct vertices: only a sum over the limit needs the union (a drag
+    # frame asked for it every time, 0.1 ms of a 1 ms solve)
+    touched = int(sum(len(v) for v in sets))
+    if touched > MAX_TOUCHED_VERTICES:
+        touched = len(np.unique(np.concatenate(sets)))
     if touched > MAX_TOUCHED_VERTICES:
         raise ConstraintError(f"the constraints touch {touched} grid vertices, more than the {MAX_TOUCHED_VERTICES} "
                               "one solve can hold in memory; use fewer cells or fewer constraints")

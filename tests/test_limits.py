@@ -404,3 +404,18 @@ def test_a_hostile_key_cannot_break_the_one_line_message(folder):
         load(path)
     assert "\n" not in str(info.value)
     assert info.value.json_path == 'moving["x\\ny"][0]'
+
+
+def test_the_solver_load_counts_distinct_vertices_when_the_sets_overlap(monkeypatch):
+    # the sum of the sets bounds the distinct vertices, so the union is only taken above the
+    # limit: overlapping sets whose sum is over it but whose union is not still pass
+    import numpy as np
+
+    from asapcore import limits
+    from asapcore.errors import ConstraintError
+
+    monkeypatch.setattr(limits, "MAX_TOUCHED_VERTICES", 10)
+    same = [np.arange(8), np.arange(8), np.arange(2, 10)]  # 24 in all, 10 distinct
+    limits.check_solver_load([1, 1, 1], same)
+    with pytest.raises(ConstraintError, match="touch 11 grid vertices"):
+        limits.check_solver_load([1, 1], [np.arange(8), np.arange(5, 11)])  # 14 in all, 11 distinct
