@@ -306,7 +306,7 @@ def test_drags_reuse_the_factor_and_stay_exact():
             assert warp.max_residual < 1e-5
             fresh = Warper(grid).solve(pairs)
             assert np.abs(warp.vertices - fresh.vertices).max() < 1e-6
-        assert warper._drag is not None and warper._drag.k == len(pairs) - 1
+        assert warper._drag is not None and warper._drag.k == (len(pairs) - 1,)
     # the dragged line's shared endpoint pulled away from its partner is a conflict, named
     p = pairs[-1]
     pairs[-1] = LinePair(p.moving, ((60.0, 52.0), p.reference[1]), id=p.id)
@@ -314,6 +314,52 @@ def test_drags_reuse_the_factor_and_stay_exact():
         warper.solve(pairs, strict=True)
     assert set(err.value.ids) == {"a", "b"}
     assert set(warper.solve(pairs).conflicts) == {"a", "b"}
+
+
+@pytest.mark.parametrize("precision", [None, 1.0])
+def test_an_endpoint_shared_by_two_lines_drags_both_and_keeps_the_others_factor(precision):
+    # the canvas moves every endpoint under the pointer: a junction's drag edits two constraints
+    # at once on every frame; the factor of all the other rows is kept for them too, and every
+    # frame is the fresh solve's warp
+    rng = np.random.default_rng(12)
+    grid = Grid(40, 40, 10.0)
+    pairs = random_lines(rng, 400, 8)
+    a = LinePair(((50.0, 50.0), (200.0, 60.0)), ((55.0, 52.0), (195.0, 70.0)), id="a")
+    b = LinePair(((50.0, 50.0), (70.0, 250.0)), ((55.0, 52.0), (80.0, 240.0)), id="b")
+    pairs += [a, b]
+    warper = Warper(grid, precision=precision)
+    warper.drag_min_rows = 1
+    warper.solve(pairs)
+    dragged = []
+    for side in ("reference", "moving"):
+        for step in range(1, 6):
+            moved = []
+            for p in pairs[-2:]:  # the shared end (index 0 of both) moves, as the carried endpoint does
+                if side == "reference":
+                    end = (55.0 + 2 * step, 52.0 + 1.5 * step)
+                    moved.append(LinePair(p.moving, (end, p.reference[1]), id=p.id))
+                else:
+                    end = (50.0 - 1.5 * step, 50.0 + step)
+                    moved.append(LinePair((end, p.moving[1]), p.reference, id=p.id))
+            pairs[-2:] = moved
+            warp = warper.solve(pairs)
+            dragged.append(warp.info["dragged"])
+            fresh = Warper(grid, precision=precision).solve(pairs)
+            assert np.abs(warp.vertices - fresh.vertices).max() < 1e-6
+            if precision is None:
+                assert warp.max_residual < 1e-5
+    # the first frame factors plainly (no set of rows changed before it); every later one, on
+    # either side, keeps the other eight lines' factor, though the two lines' shared samples are
+    # dependent on each other (the Gram rank says which row is dropped, and S is factored on the
+    # others)
+    assert dragged == [0] + [2] * 9
+    # then one of them alone: a new drag, of one constraint
+    p = pairs[-1]
+    for step in range(1, 3):
+        pairs[-1] = LinePair(p.moving, (p.reference[0], (p.reference[1][0] + 3 * step, p.reference[1][1])), id=p.id)
+        warp = warper.solve(pairs)
+        assert np.abs(warp.vertices - Warper(grid, precision=precision).solve(pairs).vertices).max() < 1e-6
+        assert warp.info["dragged"] == (0 if step == 1 else 1)
 
 
 def test_a_line_along_a_fixed_border_names_the_border():

@@ -1,9 +1,11 @@
-"""The drag state: while one constraint is edited on consecutive solves, keep everyone else's factor.
+"""The drag state: while the same constraints are edited on consecutive solves, keep everyone else's factor.
 
-``A = [[A11, A12], [A21, A22]]`` with ``A11`` (every row but the dragged constraint's) factored
+``A = [[A11, A12], [A21, A22]]`` with ``A11`` (every row but the dragged constraints') factored
 once, ``A11 = U11^T U11``, and the coupling ``P = U11^-T T1 A0[others, k]`` kept while only the
-dragged constraint's reference side moves; each event factors only the Schur complement
-``S = A22 - W^T W`` (``W = P T_k^T``), whose size is one constraint's rows.
+dragged constraints' reference sides move; each event factors only the Schur complement
+``S = A22 - W^T W`` (``W = P T_k^T``), whose size is the dragged rows'.  Usually one constraint
+is dragged; an endpoint shared by several lines (the canvas grabs every endpoint under the
+pointer) drags them all, and ``k`` is then the set of them.
 
 Which rows are dependent is decided as in the plain solve (:func:`asapcore.solve.rank.factor_rows`),
 on the rows' Gram matrix ``C C^T``: ``A11`` is factored on the other rows the Gram rank keeps
@@ -18,27 +20,32 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import block_diag, lapack
 
 from .constraints import CompiledConstraint
 from .rank import RANK_RTOL, DenseSolve, check_info, pivoted_cholesky, trsolve
 from .system import RowSystem
 
-__all__ = ["DragFactor", "DragStep", "DragTracker", "drag_factor"]
+__all__ = ["DragFactor", "DragStep", "DragTracker", "drag_factor", "MAX_DRAGGED"]
+
+#: most constraints one drag moves together and still keeps the others' factor (a shared
+#: endpoint moves every line that ends there; past a handful, the Schur complement is as large
+#: as the plain factorisation)
+MAX_DRAGGED = 6
 
 
 @dataclass
 class DragFactor:
-    """The kept factor of every row but those of the dragged constraint ``k``."""
+    """The kept factor of every row but those of the dragged constraints ``k`` (positions)."""
 
-    k: int
+    k: tuple[int, ...]
     others: list  # the other constraints (compiled), by identity
     U11: np.ndarray
     local1: np.ndarray  # kept rows of A11, positions among the others' rows
     local_dropped1: np.ndarray
     shift: float
     diag_max: float  # of the whole A (+ shift): the rank rule is relative to it
-    pkey: object = None  # moving-side key of k for which P holds
+    pkey: object = None  # moving-side keys of k for which P holds
     P: np.ndarray | None = None
     #: exact rows: the Gram factor of the other rows it keeps (``Ug``, in its pivot order), those
     #: rows of ``C`` (positions of A), and the other rows' Gram matrix's largest diagonal entry
@@ -55,9 +62,9 @@ class DragStep:
     """What one drag event needs: the dragged rows, the coupling's source, ``A22``."""
 
     rows_k: np.ndarray
-    Tk: np.ndarray  # the dragged constraint's dense T (m_k, 2 s_k)
-    sk: slice  # its sample coordinates
-    key: object  # its moving-side key
+    Tk: np.ndarray  # the dragged constraints' dense T (m_k, 2 s_k), block diagonal for several
+    sk: slice | np.ndarray  # their sample coordinates
+    key: object  # their moving-side keys
     A22: np.ndarray
 
 
@@ -66,7 +73,7 @@ class DragTracker:
 
     def __init__(self) -> None:
         self.last_compiled: list | None = None
-        self.last_changed: int | None = None
+        self.last_changed: tuple[int, ...] | None = None
         self.state: DragFactor | None = None
 
     def forget(self) -> None:
@@ -81,18 +88,19 @@ class DragTracker:
         if prev is None or len(prev) != len(compiled) or m < min_rows:
             self.forget()
             return None
-        changed = [j for j, (a, b) in enumerate(zip(compiled, prev)) if a is not b]
-        if len(changed) != 1:
+        k = tuple(j for j, (a, b) in enumerate(zip(compiled, prev)) if a is not b)
+        if not k or len(k) > MAX_DRAGGED:
             self.forget()
             return None
-        k = changed[0]
-        if self.last_changed != k:  # first edit of this constraint: plain factorisation
+        if self.last_changed != k:  # first edit of these constraints: plain factorisation
             self.state, self.last_changed = None, k
             return None
         offsets, sample_off = system.offsets, system.sample_off
-        rows_k = np.arange(offsets[k], offsets[k + 1])
-        rows_other = np.r_[np.arange(0, offsets[k]), np.arange(offsets[k + 1], m)]
-        others = [c for j, c in enumerate(compiled) if j != k]
+        dragged = set(k)
+        rows_k = np.concatenate([np.arange(offsets[j], offsets[j + 1]) for j in k])
+        rows_other = np.concatenate([np.arange(offsets[j], offsets[j + 1]) for j in range(len(compiled))
+                                     if j not in dragged] + [np.arange(offsets[len(compiled)], m)])
+        others = [c for j, c in enumerate(compiled) if j not in dragged]
         dc = self.state
         if (dc is None or dc.k != k or dc.shift != shift
                 or any(a is not b for a, b in zip(dc.others, others))):
@@ -111,13 +119,19 @@ class DragTracker:
         dc.kept1 = rows_other[dc.local1]
         dc.dropped1 = rows_other[dc.local_dropped1]
         dc.gram_rows = rows_other[dc.gram_local]  # (the dragged rows' count can change: positions move)
-        sk = slice(sample_off[k], sample_off[k + 1])
-        Tk = compiled[k].T
-        A22 = Tk @ system.a0_full[sk, sk] @ Tk.T + shift * np.eye(len(rows_k))
-        return DragStep(rows_k, Tk, sk, keys[k], A22)
+        if len(k) == 1:
+            sk: slice | np.ndarray = slice(sample_off[k[0]], sample_off[k[0] + 1])
+            Tk = compiled[k[0]].T
+            a0 = system.a0_full[sk, sk]
+        else:
+            sk = np.concatenate([np.arange(sample_off[j], sample_off[j + 1]) for j in k])
+            Tk = block_diag(*(compiled[j].T for j in k))
+            a0 = system.a0_full[np.ix_(sk, sk)]
+        A22 = Tk @ a0 @ Tk.T + shift * np.eye(len(rows_k))
+        return DragStep(rows_k, Tk, sk, tuple(keys[j] for j in k), A22)
 
 
-def _exact_factor(k: int, others: list, A11: np.ndarray, rows_other: np.ndarray, system: RowSystem,
+def _exact_factor(k: tuple[int, ...], others: list, A11: np.ndarray, rows_other: np.ndarray, system: RowSystem,
                   diag_max: float) -> DragFactor | None:
     """The kept factor of exact rows: the Gram rank on the other rows, ``A11`` on those it keeps.
 
@@ -165,7 +179,7 @@ def coupling(dc: DragFactor, step: DragStep, system: RowSystem) -> np.ndarray:
 
 def drag_factor(dc: DragFactor, step: DragStep, system: RowSystem
                 ) -> tuple[np.ndarray, np.ndarray, DenseSolve] | None:
-    """Block factor for a drag of constraint ``k``: ``A11`` (all other rows) is kept.
+    """Block factor for a drag of the constraints ``k``: ``A11`` (all other rows) is kept.
 
     Returns ``(kept, dropped, a_solve)`` like :func:`asapcore.solve.rank.factor_rows`, kept
     rows in the factor's order; None when ``S`` and the Gram rank disagree on which of the
@@ -175,13 +189,23 @@ def drag_factor(dc: DragFactor, step: DragStep, system: RowSystem
     W = coupling(dc, step, system)
     S = step.A22 - W.T @ W
     # the same rank rule as the full factor, relative to the whole of A
-    c, piv, rank, info = lapack.dpstrf(S, tol=RANK_RTOL * (len(dc.kept1) + len(rows_k)) * dc.diag_max, lower=0)
+    tol = RANK_RTOL * (len(dc.kept1) + len(rows_k)) * dc.diag_max
+    c, piv, rank, info = lapack.dpstrf(S, tol=tol, lower=0)
     check_info("dpstrf", info)
     piv = piv[: len(rows_k)] - 1
     if dc.shift == 0.0 and rank < len(rows_k):
-        # S found a dependent row: is it dependent by the rows' own (Gram) rank?
-        if not np.array_equal(np.sort(piv[rank:]), _gram_dependent(dc, step, system)):
-            return None
+        # S found a dependent row: the rows' own (Gram) rank says which ones are dependent
+        gram_dropped = _gram_dependent(dc, step, system)
+        if not np.array_equal(np.sort(piv[rank:]), gram_dropped):
+            # two dragged constraints dependent on each other (a shared endpoint's samples):
+            # either row of such a pair may be the dropped one, and S picked the other one.
+            # Factor S on the rows the Gram rank keeps; it must find them independent.
+            keep = np.setdiff1d(np.arange(len(rows_k)), gram_dropped)
+            c, piv_keep, rank, info = lapack.dpstrf(S[np.ix_(keep, keep)], tol=tol, lower=0)
+            check_info("dpstrf", info)
+            if rank < len(keep):
+                return None
+            piv = np.concatenate([keep[piv_keep[: len(keep)] - 1], gram_dropped])
     U2 = np.triu(c[:rank, :rank])
     Wp = W[:, piv[:rank]]
     U11 = dc.U11

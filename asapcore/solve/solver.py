@@ -212,6 +212,7 @@ class Warper:
         self._rows_cache: dict[Constraint, Rows] = {}
         self._drags = DragTracker()
         self._gauge_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._dragged = 0  # constraints the last solve treated as dragged (its info["dragged"])
         self.last_stats: dict = {}
 
     @property
@@ -460,6 +461,7 @@ class Warper:
             drag = None
         exact_rows = shift == 0.0 or mixed  # some rows are held exactly
 
+        self._dragged = 0
         ref = Refinement(system, self._saddle(system, drag, row_shift), row_shift)
         t_dense = time.perf_counter()
         # rows the DEPENDENT_GAP retry counts dependent stay so: promoting them again (they are
@@ -502,6 +504,8 @@ class Warper:
             "new_vertices": new_vertices,
             "fresh_blocks": fresh_blocks,
             "refinements": ref.refinements,
+            # constraints this solve treated as dragged (the others' factor kept, asapcore.solve.drag)
+            "dragged": self._dragged,
             "given_up": 0 if self._given_up is None else len(self._given_up),  # rows out of reach (reach rule)
             "ms_compile": (t_compile - t_start) * 1e3,
             "ms_green": (t_gamma - t_compile) * 1e3,
@@ -548,6 +552,7 @@ class Warper:
                 assert self._drags.state is not None  # a DragStep comes with its factor
                 split = drag_factor(self._drags.state, drag, system)
                 if split is not None:
+                    self._dragged = len(self._drags.state.k)
                     return split
                 # the Gram rank and the drag's factor disagree on a dependent row: plain factor
             kept, dropped, a_solve, unresolved = factor_rows(system.A(), shift, system.C, self._gap,

@@ -10,7 +10,7 @@ from multiprocessing import shared_memory
 
 import pytest
 from conftest import moving_point
-from gui_helpers import SLOW_MS, assert_shows_released_state, drag_endpoint_to_rest, wait_for_state
+from gui_helpers import SLOW_MS, assert_shows_released_state, drag_endpoint_to_rest, line, mouse, wait_for_state
 from journey_helpers import menu_action
 
 from app.model import core
@@ -72,6 +72,38 @@ def test_a_drag_is_drawn_by_the_child_and_the_release_shows_the_released_state(q
     ids = [r.request_id for r in shown]
     assert ids == sorted(ids) and len(set(ids)) == len(ids)  # never an older result after a newer one
     assert_shows_released_state(win, first_drag, released, final)
+
+
+def test_dragging_an_endpoint_two_lines_share_keeps_the_other_lines_factor_in_the_child(qtbot, win):
+    # the canvas carries every endpoint at the pointer: pairs 1 and 2 meet at (40, 60), and a
+    # drag of that corner edits both on every frame; the child's solver keeps the factor of the
+    # other rows for the two of them (asapcore.solve.drag), as it does for one line
+    view = win.reference_view
+    solver = _serving(qtbot, win)
+    corner = (40.0, 60.0)
+    session = win.model.session
+    pairs = [replace(p, reference=(corner, p.reference[1])) if p.id == 2 else p for p in session.line_pairs]
+    pairs = [replace(p, moving=(moving_point(corner), p.moving[1])) if p.id == 2 else p for p in pairs]
+    win.start_session(replace(session, line_pairs=tuple(pairs)), None)
+    qtbot.waitUntil(lambda: solver.remote_runs > 0 and not win.worker.busy, timeout=START_MS)
+    wait_for_state(qtbot, win)
+    shown = []
+    win.resultShown.connect(shown.append)
+    runs0 = solver.remote_runs
+    points = line(corner, (corner[0] + 30, corner[1] + 24), steps=16)
+    mouse(view, "press", points[0])
+    for p in points[1:]:
+        mouse(view, "move", p)
+        qtbot.wait(25)  # as a hand moves: the frames come back between the moves
+    mouse(view, "release", points[-1])
+    wait_for_state(qtbot, win)
+    released = win.model.session
+    end = released.find(1).reference[0]
+    assert end == released.find(2).reference[0] and end == pytest.approx(points[-1], abs=1e-6)  # both moved
+    frames = [r for r in shown if r.session is not released and r.warp is not None]
+    assert len(frames) >= 3 and solver.remote_runs > runs0
+    dragged = [r.warp.info["dragged"] for r in frames]
+    assert dragged.count(2) >= len(frames) - 2, dragged  # all but the drag's first frames
 
 
 @pytest.mark.parametrize("answering", [True, False])
