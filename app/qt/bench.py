@@ -268,6 +268,8 @@ def run(session_path: str | None = None, moves: int = 300, interval_ms: float = 
                 "paint_median_ms": statistics.median(paint_ms) if paint_ms else math.nan,
                 "paints": len(paint_ms),
                 "results_shown": len(in_drag),
+                # frames whose solve kept the other rows' factor (asapcore.solve.drag)
+                "fast_path_frames": sum(1 for r in in_drag if (getattr(r.warp, "info", None) or {}).get("dragged", 0) > 0),
                 "skipped_superseded": win.worker.superseded_total - superseded0,
                 # requests of this drag (and its release) answered by the live process
                 "process_runs": getattr(win.worker.solver, "remote_runs", 0) - remote0,
@@ -461,7 +463,8 @@ def main(argv=None) -> int:
           f"reference view repaint median {f['paint_median_ms']:.1f} ms ({f['paints']} repaints)")
     print(f"  results shown during the drag: {f['results_shown']}; intermediate snapshots skipped by the worker: "
           f"{f['skipped_superseded']}; states never drawn: {f['skipped_states']}; answered by the live "
-          f"process: {f['process_runs']:g}")
+          f"process: {f['process_runs']:g}; solved on the drag path (the other rows' factor kept): "
+          f"{f['fast_path_frames']:g}")
     print(f"  worker: solve median {f['solve_median_ms']:.1f} ms, preview render median {f['render_median_ms']:.1f} ms "
           f"(thread CPU time {f['solve_cpu_median_ms']:.1f} + {f['render_cpu_median_ms']:.1f} ms)")
     print(f"  the same frames in a loop of their own (this process, no window busy): solve {f['alone_solve_ms']:.1f} ms, "
@@ -487,6 +490,7 @@ _COMPARED = [
     ("frame_interval_median_ms", "between drawn frames, ms", None), ("gui_block_max_ms", "longest GUI block, ms", 50),
     ("release_to_settled_ms", "release -> settled result, ms", None),
     ("results_shown", "results shown", None), ("process_runs", "answered by the live process", None),
+    ("fast_path_frames", "solved on the drag path", None),
     ("submit_to_finish_median_ms", "submit -> result, ms", None),
     ("finish_to_gui_median_ms", "result -> GUI thread, ms", None), ("solve_median_ms", "solve, ms", None),
     ("render_median_ms", "preview render, ms", None), ("solve_cpu_median_ms", "solve thread CPU, ms", None),
