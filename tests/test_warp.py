@@ -111,3 +111,16 @@ def test_folded_cells_reads_the_corner_jacobians_of_every_cell_from_the_vertex_l
         expected = np.flatnonzero(quads_jac.min(axis=1) <= 1e-12 * grid.cell_size**2)
         assert np.array_equal(warp.folded_cells, expected)
     assert len(Warp(grid, v).folded_cells) > 0  # the last one folds: both sides of the rule are seen
+
+
+def test_collapse_areas_from_the_vertex_lattice_are_the_gathered_quads_areas():
+    # collapse_reason sums the cells' areas straight from the vertex lattice (the status bar
+    # asks it of every drag frame): the same values as the shoelace areas of the gathered quads
+    from asapcore.transforms.degenerate import _area, _lattice_areas
+
+    rng = np.random.default_rng(5)
+    for nx, ny in ((60, 40), (7, 5), (1, 1)):
+        grid = Grid(nx, ny, 10.0)
+        for noise in (0.1, 5.0, 30.0):  # smooth, rough, and folding lattices
+            v = grid.vertices + rng.normal(0, noise, grid.vertices.shape)
+            assert np.array_equal(_lattice_areas(v, nx, ny), _area(v[grid.cells]))

@@ -30,6 +30,20 @@ def _area(quads: np.ndarray) -> np.ndarray:
     return 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1))
 
 
+def _lattice_areas(vertices: np.ndarray, nx: int, ny: int) -> np.ndarray:
+    """:func:`_area` of every cell of a (ny + 1) x (nx + 1) vertex lattice, cells in grid order:
+    the same products and sums in the same order (so the same bits), without gathering the
+    quads (the status bar asks it of every result a drag shows)."""
+    v = vertices.reshape(ny + 1, nx + 1, 2)
+    x, y = v[..., 0], v[..., 1]
+    cx = (x[:-1, :-1], x[:-1, 1:], x[1:, 1:], x[1:, :-1])  # TL, TR, BR, BL
+    cy = (y[:-1, :-1], y[:-1, 1:], y[1:, 1:], y[1:, :-1])
+    total = cx[0] * cy[1] - cx[1] * cy[0]
+    for k in (1, 2, 3):
+        total = total + (cx[k] * cy[(k + 1) % 4] - cx[(k + 1) % 4] * cy[k])
+    return (0.5 * np.abs(total)).ravel()
+
+
 def collapse_reason(warp, mask: np.ndarray | None = None) -> str | None:
     """Why ``warp`` (and its render ``mask``, when given) is no result, or None when it is fine.
 
@@ -46,8 +60,8 @@ def collapse_reason(warp, mask: np.ndarray | None = None) -> str | None:
     if not np.all(np.isfinite(verts)):
         return "the warp has no finite solution"
     grid = warp.grid
-    source = float(np.sum(_area(np.asarray(grid.vertices, dtype=float)[np.asarray(grid.cells)])))
-    deformed = float(np.sum(_area(np.asarray(warp.quads, dtype=float))))
+    source = float(np.sum(_lattice_areas(np.asarray(grid.vertices, dtype=float), grid.nx, grid.ny)))
+    deformed = float(np.sum(_lattice_areas(verts, grid.nx, grid.ny)))
     if source > 0 and deformed < MIN_AREA_RATIO * source:
         return (f"the warp collapses the photo (its mesh covers {deformed / source:.1e} of its area); "
                 + _ADVICE)
