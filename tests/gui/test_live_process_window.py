@@ -92,10 +92,15 @@ def test_dragging_an_endpoint_two_lines_share_keeps_the_other_lines_factor_in_th
     runs0 = solver.remote_runs
     points = line(corner, (corner[0] + 30, corner[1] + 24), steps=16)
     mouse(view, "press", points[0])
+    layers = []
     for p in points[1:]:
         mouse(view, "move", p)
         qtbot.wait(25)  # as a hand moves: the frames come back between the moves
+        layers.append(view.pairs_item._layer)
     mouse(view, "release", points[-1])
+    # the other pairs' layer is drawn once for the drag: the carried pair is drawn live, as the
+    # dragged one is, instead of invalidating the layer on every paint
+    assert all(layer is layers[0] for layer in layers)
     wait_for_state(qtbot, win)
     released = win.model.session
     end = released.find(1).reference[0]

@@ -121,11 +121,14 @@ class PairsItem(ModelItem):
             pm, origin = label_pixmap(label, font, QColor("white") if selected else colour)
             target.drawPixmap(QPointF(anchor.x() - origin.x(), anchor.y() - origin.y()), pm)
 
-        active_id = sel.pair_id if sel is not None else None
+        active_ids = {sel.pair_id} if sel is not None else set()
+        drag = self.view.controller.drag
+        if drag is not None and drag["kind"] == "endpoint":  # the endpoints a shared endpoint's drag carries
+            active_ids |= {pid for pid, _ in drag["carry"]}
         live: list[Pair] = []
         still: list[Pair] = []
-        for p in edits.all_pairs(session):  # drawn live: the edited pair, pairs in error, ghosts that follow the warp
-            edited = p.id == active_id or p.id in error_ids or edits.pair_points(p, side) is None
+        for p in edits.all_pairs(session):  # drawn live: the edited pairs, pairs in error, ghosts that follow the warp
+            edited = p.id in active_ids or p.id in error_ids or edits.pair_points(p, side) is None
             (live if edited else still).append(p)
         vp = self.view.viewport()
         ratio = vp.devicePixelRatioF()
