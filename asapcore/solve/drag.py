@@ -9,10 +9,11 @@ pointer) drags them all, and ``k`` is then the set of them.
 
 Which rows are dependent is decided as in the plain solve (:func:`asapcore.solve.rank.factor_rows`),
 on the rows' Gram matrix ``C C^T``: ``A11`` is factored on the other rows the Gram rank keeps
-(once per drag), and when the Schur complement ``S`` finds a dependent row of the dragged
-constraint, the Gram matrix's own Schur complement must find the same ones; where the two
-disagree (or ``A11`` cannot resolve a row the Gram rank keeps) the frame takes the plain
-factorisation instead.
+(once per drag), and when the Schur complement ``S`` finds a dependent row among the dragged
+ones, the Gram matrix's own Schur complement says which ones are dependent.  Where it names
+other rows (two dragged rows dependent on each other: either may go), ``S`` is factored on the
+rows the Gram rank keeps; where even those are not independent by ``S`` (or ``A11`` cannot
+resolve a row the Gram rank keeps) the frame takes the plain factorisation instead.
 """
 from __future__ import annotations
 
@@ -182,8 +183,9 @@ def drag_factor(dc: DragFactor, step: DragStep, system: RowSystem
     """Block factor for a drag of the constraints ``k``: ``A11`` (all other rows) is kept.
 
     Returns ``(kept, dropped, a_solve)`` like :func:`asapcore.solve.rank.factor_rows`, kept
-    rows in the factor's order; None when ``S`` and the Gram rank disagree on which of the
-    dragged rows are dependent (the frame then takes the plain factorisation).
+    rows in the factor's order, the dropped ones those the Gram rank drops; None when ``S`` on
+    the rows the Gram rank keeps is not of full rank (the frame then takes the plain
+    factorisation).
     """
     rows_k = step.rows_k
     W = coupling(dc, step, system)
