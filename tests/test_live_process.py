@@ -143,14 +143,39 @@ def test_close_ends_the_child_and_frees_the_shared_memory(pair):
     assert again.ok
 
 
-def test_methods_other_than_the_engine_s_stay_in_the_thread(pair):
+def test_methods_of_the_registry_are_solved_in_the_child_as_in_the_thread(pair):
+    # new sessions solve with "auto", a method of the registry: its drags belong in the child
+    # too (they stayed in the thread until stop 17, the GIL's reach and all)
+    image = _coordinates()
+    frame = view_frame((W, H), 0.64, (10.2, 7.9), (400, 300))
+    _started(pair, image, frame)
+    local = Solver()
+    for rid, name in enumerate(("auto", "homography", "aaap-h"), 1):
+        session = replace(_session(0.5 * rid), method=Method(name=name, cells=24))
+        runs = pair.remote_runs
+        remote = pair.run(_request(rid, session, image, frame, settled=True))
+        here = local.run(_request(rid, session, image, frame, settled=True))
+        assert remote.ok and pair.remote_runs == runs + 1, name
+        assert type(remote.warp) is type(here.warp)
+        np.testing.assert_array_equal(remote.overlay, here.overlay)
+
+
+def test_a_method_whose_warps_cannot_be_sent_back_stays_in_the_thread(pair, caplog):
+    # MLS keeps a closure in its transform: the child cannot pickle it; the thread answers that
+    # request and every later one of the method, and the child goes on with the others
     image = _coordinates()
     frame = view_frame((W, H), 0.64, (10.2, 7.9), (400, 300))
     _started(pair, image, frame)
     runs = pair.remote_runs
     mls = replace(_session(), method=Method(name="mls-affine", cells=24))
-    result = pair.run(_request(1, mls, image, frame))
-    assert result.ok and pair.remote_runs == runs
+    with caplog.at_level("INFO", logger="app.model.live_process"):
+        first = pair.run(_request(1, mls, image, frame))
+    assert first.ok and first.overlay is not None and pair.remote_runs == runs
+    assert "mls-affine" in pair.thread_methods and "cannot send mls-affine's warps back" in caplog.text
+    again = pair.run(_request(2, replace(_session(1.0), method=mls.method), image, frame))
+    assert again.ok and pair.remote_runs == runs  # not sent to the child again
+    engine = pair.run(_request(3, _session(2.0), image, frame))
+    assert engine.ok and pair.remote_runs == runs + 1  # the child still answers the engine
 
 
 def test_without_display_frames_the_child_renders_the_whole_photo_as_the_thread_does(pair):

@@ -16,8 +16,9 @@ overlay into a second shared segment, copied out when the reply arrives (0.2 ms 
 the warp or the overlay the child sent last (a zoom's redraw, a release answered from the last
 drag frame) comes back as the very objects the parent got then, as from the in-thread solver.
 
-What stays in the thread (the :attr:`ProcessSolver.local` solver): methods other than the
-engine's grid presets (their transforms are not all plain values), requests without a photo to
+What stays in the thread (the :attr:`ProcessSolver.local` solver): methods whose transforms
+the child cannot send back (MLS, TPS and APAP keep closures: the first such request fails in
+the child, and the method stays in the thread from then on), requests without a photo to
 draw, every request until the child is ready (it starts with the first request and imports
 for about a second, during which nothing waits for it), and everything after the child died
 or could not start (logged once; the app goes on in the thread).  The child is started with the
@@ -131,6 +132,9 @@ def serve(conn) -> None:
         except (EOFError, OSError, BrokenPipeError):
             break
         except Exception:
+            # (a transform that cannot be pickled, a bug): the parent solves this one itself, so
+            # nothing sent from now on may say "same" as something it never got
+            sent_warp = sent_overlay = None
             conn.send_bytes(dumps(("failed", request.request_id, traceback.format_exc())))
     for segment, _ in images.values():
         segment.close()
@@ -206,6 +210,8 @@ class ProcessSolver:
         self.display_frames = True
         self.skip_unchanged_limits = True
         self.remote_runs = 0
+        #: methods the child could not answer (their transforms do not pickle): solved in the thread
+        self.thread_methods: set[str] = set()
         #: exit code of the last child stopped (0: it left when asked; negative: a signal's number)
         self.exitcode: int | None = None
         self._context = multiprocessing.get_context("spawn")
@@ -262,7 +268,7 @@ class ProcessSolver:
     def _remote(self, request: SolveRequest) -> bool:
         """Whether the child answers ``request`` (starting it if needed; never waiting for it)."""
         if not self.use_process or self._failed or request.moving_display is None \
-                or not uses_engine(request.session.method):
+                or request.session.method.name in self.thread_methods:
             return False
         if self._process is None:
             self._start()
@@ -343,7 +349,15 @@ class ProcessSolver:
             if reply[1] == request.request_id:
                 break
         if reply[0] == "failed":
-            _log.error("the live solve's process failed on a request:\n%s", reply[2])
+            name = request.session.method.name
+            if not uses_engine(request.session.method):
+                # a method of asapcore.methods whose transform is no plain value (MLS, TPS and
+                # APAP keep closures): the thread solves it from now on, the child the others
+                self.thread_methods.add(name)
+                _log.info("the live solve's process cannot send %s's warps back; solving them in the app:\n%s",
+                          name, reply[2])
+            else:
+                _log.error("the live solve's process failed on a request:\n%s", reply[2])
             return None  # the thread's solver answers this one (and says what went wrong)
         _, _, bare_result, warp_tag, overlay_tag, counts = reply
         self._child_counts = counts
