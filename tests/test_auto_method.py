@@ -74,6 +74,28 @@ def test_auto_is_deterministic_and_keeps_a_given_choice():
     assert kept.info["auto"]["reason"].startswith("kept")
 
 
+def test_a_kept_choice_judges_contradictions_without_the_fold_rule(monkeypatch):
+    # a drag frame keeps the choice; its exact judge of contradictions (disagreements) leaves
+    # the fold rule (4-6 more solves) to the settled solve, as the engine's own drag frames do
+    from asapcore import Warper
+
+    asked = []
+    solve = Warper.solve
+
+    def spy(self, constraints, **kw):
+        asked.append(kw.get("fold_rule"))
+        return solve(self, constraints, **kw)
+
+    monkeypatch.setattr(Warper, "solve", spy)
+    prepared = methods.prepare("auto", SIZE)
+    pairs = _planar_pairs()
+    settled = prepared.solve(pairs)
+    judged_settled = asked[-1]
+    kept = prepared.solve(pairs, choice=settled.info["auto"]["index"])
+    assert judged_settled is None and asked[-1] is False
+    assert set(kept.conflicts) == set(settled.conflicts)  # consistent lines: nothing named either way
+
+
 def test_auto_with_few_lines_takes_soft_aaap_h():
     pairs = _planar_pairs()[:4]
     t = methods.solve("auto", SIZE, pairs)

@@ -158,18 +158,20 @@ class AutoMethod:
                                   samples_per_cell=self.samples_per_cell)
         return self._exact
 
-    def disagreements(self, pairs, points, shown) -> dict:
+    def disagreements(self, pairs, points, shown, drag: bool = False) -> dict:
         """``{pair id: miss in px}`` of the constraints that contradict one another.
 
         Soft lines (and the homography's least squares) absorb a contradiction silently; the
         exact AAAP solve of the same constraints names the pairs that cannot all hold (the
         engine's criterion, ``Warp.conflicts``), and each is reported with its miss in the warp
         that is shown (``shown.residuals``), so that the GUI marks them as for an exact method.
+        ``drag``: a drag frame (the choice kept), whose judge leaves the fold rule (4-6 more
+        solves) to the settled solve after it, as the engine's own drag frames do.
         """
         from ..errors import ConstraintError
 
         try:
-            hard = self.exact().solve(list(pairs), list(points))
+            hard = self.exact().solve(list(pairs), list(points), fold_rule=False if drag else None)
         except (ConstraintError, np.linalg.LinAlgError, ValueError):
             return {}
         return {k: float(shown.residuals.get(k, v)) for k, v in hard.conflicts.items()}
@@ -212,7 +214,7 @@ class AutoMethod:
             "loo_rms_px": {candidate_label(self.candidates[i]): s for i, s in sorted(scores.items())},
             "choose_ms": choose_ms,
         }
-        conflicts = self.disagreements(pairs, points, t)
+        conflicts = self.disagreements(pairs, points, t, drag=kept)
         report["disagreeing"] = dict(conflicts)
         return t._with_report(method="auto", params={**self.params, "choice": report["choice"]},
                               conflicts=conflicts, solve_time_ms=(time.perf_counter() - t0) * 1e3,

@@ -59,13 +59,15 @@ class GridMethod:
             self.warper = Warper(self.grid, self.alpha, self.beta, border=border,
                                  samples_per_cell=samples_per_cell, precision=self.precision)
 
-    def solve(self, pairs, points=()):
+    def solve(self, pairs, points=(), fold_rule: bool | None = None):
+        """``fold_rule``: as :meth:`asapcore.Warper.solve` (False: a drag frame leaves the fold
+        rule to the settled solve); the soft mesh solvers have none."""
         t0 = time.perf_counter()
         constraints = [*pairs, *points]
         if self._soft is not None:
             warp = self._soft.solve_grid(constraints, precision=self.precision)
         else:
             assert self.warper is not None  # __init__ makes one of the two
-            warp = self.warper.solve(constraints)
+            warp = self.warper.solve(constraints, fold_rule=fold_rule)
         return GridTransform(warp, method=self.name, params=self.params,
                              solve_time_ms=(time.perf_counter() - t0) * 1e3, info=dict(warp.info))
