@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import RephotoError
+from .grid_warp import cell_corners
 
 __all__ = ["DegenerateWarp", "check_warp", "collapse_reason", "MIN_AREA_RATIO"]
 
@@ -34,10 +35,8 @@ def _lattice_areas(vertices: np.ndarray, nx: int, ny: int) -> np.ndarray:
     """:func:`_area` of every cell of a (ny + 1) x (nx + 1) vertex lattice, cells in grid order:
     the same products and sums in the same order (so the same bits), without gathering the
     quads (the status bar asks it of every result a drag shows)."""
-    v = vertices.reshape(ny + 1, nx + 1, 2)
-    x, y = v[..., 0], v[..., 1]
-    cx = (x[:-1, :-1], x[:-1, 1:], x[1:, 1:], x[1:, :-1])  # TL, TR, BR, BL
-    cy = (y[:-1, :-1], y[:-1, 1:], y[1:, 1:], y[1:, :-1])
+    corners = cell_corners(vertices, nx, ny)
+    cx, cy = [c[0] for c in corners], [c[1] for c in corners]
     total = cx[0] * cy[1] - cx[1] * cy[0]
     for k in (1, 2, 3):
         total = total + (cx[k] * cy[(k + 1) % 4] - cx[(k + 1) % 4] * cy[k])
@@ -60,7 +59,7 @@ def collapse_reason(warp, mask: np.ndarray | None = None) -> str | None:
     if not np.all(np.isfinite(verts)):
         return "the warp has no finite solution"
     grid = warp.grid
-    source = float(np.sum(_lattice_areas(np.asarray(grid.vertices, dtype=float), grid.nx, grid.ny)))
+    source = grid.nx * grid.ny * grid.cell_size**2  # the undeformed grid's area
     deformed = float(np.sum(_lattice_areas(verts, grid.nx, grid.ny)))
     if source > 0 and deformed < MIN_AREA_RATIO * source:
         return (f"the warp collapses the photo (its mesh covers {deformed / source:.1e} of its area); "

@@ -28,6 +28,14 @@ def corner_jacobians(quads: np.ndarray) -> np.ndarray:
     return e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
 
 
+def cell_corners(vertices: np.ndarray, nx: int, ny: int) -> tuple:
+    """``((x, y) of TL, TR, BR, BL)``, each (ny, nx), of every cell of a vertex lattice: views
+    of ``vertices`` (n, 2) in grid order, the cells' quads without gathering them."""
+    v = vertices.reshape(ny + 1, nx + 1, 2)
+    x, y = v[..., 0], v[..., 1]
+    return ((x[:-1, :-1], y[:-1, :-1]), (x[:-1, 1:], y[:-1, 1:]), (x[1:, 1:], y[1:, 1:]), (x[1:, :-1], y[1:, :-1]))
+
+
 def _lattice_jacobians(vertices: np.ndarray, grid: Grid) -> np.ndarray:
     """:func:`corner_jacobians` of every cell, (4, n_cells), from the vertex lattice itself.
 
@@ -35,9 +43,7 @@ def _lattice_jacobians(vertices: np.ndarray, grid: Grid) -> np.ndarray:
     same bits), without gathering the (n_cells, 4, 2) quads: every drag frame asks whether
     the warp folds, and the gather and rolls were most of that test.
     """
-    v = vertices.reshape(grid.ny + 1, grid.nx + 1, 2)
-    x, y = v[..., 0], v[..., 1]
-    corners = ((x[:-1, :-1], y[:-1, :-1]), (x[:-1, 1:], y[:-1, 1:]), (x[1:, 1:], y[1:, 1:]), (x[1:, :-1], y[1:, :-1]))
+    corners = cell_corners(vertices, grid.nx, grid.ny)
     out = np.empty((4, grid.ny, grid.nx))
     for k in range(4):  # TL, TR, BR, BL: (next - this) x (previous - this)
         (qx, qy), (nx_, ny_), (px, py) = corners[k], corners[(k + 1) % 4], corners[(k - 1) % 4]
